@@ -10,6 +10,8 @@
 use glam::{Mat4, Vec4};
 use sinew_scene::{LocalMatrix, Transform};
 
+use crate::simd::{dispatch, Math, WithMath};
+
 /// The parent index of a root node.
 pub const NO_PARENT: u32 = u32::MAX;
 
@@ -258,24 +260,47 @@ impl<L: ToLocalMatrix> LocalToGlobalJob<'_, L> {
     /// Validates, then computes every global matrix.
     pub fn run(&mut self) -> Result<(), JobError> {
         self.validate()?;
-        let (parents, globals) = (self.parents, &mut self.globals[..self.parents.len()]);
-        // Local matrices four at a time (SIMD across nodes), then the parent products in
-        // order; the last `len % 4` nodes one by one.
-        let split = parents.len() / 4 * 4;
-        let (locals4, rest) = self.locals.split_at(split);
-        let blocks = locals4
-            .chunks_exact(4)
-            .zip(parents[..split].chunks_exact(4));
-        for (b, (block, parents4)) in blocks.enumerate() {
-            let local = L::local_matrices_x4([&block[0], &block[1], &block[2], &block[3]]);
-            for (j, (l, &p)) in local.iter().zip(parents4).enumerate() {
-                let i = b * 4 + j;
-                globals[i] = compose(globals, p, l);
+        struct Run<'a, L> {
+            parents: &'a [u32],
+            locals: &'a [L],
+            globals: &'a mut [Mat4],
+        }
+        impl<L: ToLocalMatrix> WithMath for Run<'_, L> {
+            type Output = ();
+            // Plain loops, no closures: a closure would be compiled without the AVX2 of
+            // `dispatch`.
+            #[inline(always)]
+            fn run<M: Math>(self, math: M) {
+                let Run {
+                    parents,
+                    locals,
+                    globals,
+                } = self;
+                let globals = &mut globals[..parents.len()];
+                // Local matrices four at a time (SIMD across nodes), then the parent products
+                // in order; the last `len % 4` nodes one by one.
+                let split = parents.len() / 4 * 4;
+                let (locals4, rest) = locals.split_at(split);
+                let blocks = locals4
+                    .chunks_exact(4)
+                    .zip(parents[..split].chunks_exact(4));
+                for (b, (block, parents4)) in blocks.enumerate() {
+                    let local = L::local_matrices_x4([&block[0], &block[1], &block[2], &block[3]]);
+                    for (j, (l, &p)) in local.iter().zip(parents4).enumerate() {
+                        let i = b * 4 + j;
+                        globals[i] = math.compose(globals, p, l);
+                    }
+                }
+                for (i, l) in (split..).zip(rest) {
+                    globals[i] = math.compose(globals, parents[i], &l.local_matrix());
+                }
             }
         }
-        for (i, l) in (split..).zip(rest) {
-            globals[i] = compose(globals, parents[i], &l.local_matrix());
-        }
+        dispatch(Run {
+            parents: self.parents,
+            locals: self.locals,
+            globals: self.globals,
+        });
         Ok(())
     }
 }

@@ -54,6 +54,7 @@
 pub mod hierarchy;
 pub mod job;
 mod propagation;
+mod simd;
 
 pub use hierarchy::{despawn_recursive, remove_parent, set_parent, HierarchyError};
 pub use job::{

@@ -1,6 +1,7 @@
 //! The ECS layer: [`TransformPropagation`], a cached parent-before-child order over a
 //! `hecs::World`, fed to the slice kernel of [`crate::job`].
 
+use std::collections::BTreeMap;
 use std::ops::Range;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -9,7 +10,8 @@ use hecs::{Entity, Or, World};
 use rayon::prelude::*;
 use sinew_scene::{GlobalTransform, LocalMatrix, Parent, Transform};
 
-use crate::job::{compose, propagate_with, trs_x4, ToLocalMatrix, NO_PARENT};
+use crate::job::{propagate_with, ToLocalMatrix, NO_PARENT};
+use crate::simd::{dispatch, Math, WithMath};
 
 /// How a pass over the cached order ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -53,12 +55,15 @@ pub enum TransformError {
 ///
 /// # What is cached, and when it is rebuilt
 ///
-/// The struct keeps every node in parent-before-child order, one contiguous run per root
-/// (tree), with parent indices, grouped into chunks of whole trees that rayon propagates in
-/// parallel, and where each node's components lie in the world's archetype tables
-/// (archetype and row), so that a frame reads `Transform` and writes `GlobalTransform` by row
-/// rather than looking each entity up. Each [`run`](Self::run) checks, without a separate
-/// scan of the world:
+/// The struct keeps every node in parent-before-child order, in blocks of whole trees (about
+/// 256 nodes, whose matrices stay in L1) grouped into chunks that rayon propagates in
+/// parallel. Within a block the order prefers, among the nodes whose parent is already
+/// placed, the next row of the archetype just used, so nodes spawned tree after tree (as
+/// `sinew-gltf` spawns scenes) form a few long runs of consecutive rows, one per archetype:
+/// a frame then reads `Transform` and writes `GlobalTransform` as contiguous slices of the
+/// world's archetype columns, the way the slice kernel reads and writes its arrays, rather
+/// than looking each entity up. Each [`run`](Self::run) checks, without a separate scan of
+/// the world:
 ///
 /// * the number of entities with `Transform` or `LocalMatrix` (a sum over archetypes, not
 ///   over entities) against the cached count — this catches spawns, and components added;
@@ -66,8 +71,8 @@ pub enum TransformError {
 ///   of the id arrays per archetype), and that each cached node is still alive (not
 ///   despawned with its id reused in the same row) with the same `Parent` as when the order
 ///   was built — this catches despawns, components added or removed (the entity moves to
-///   another archetype) and reparenting. These checks run in tight loops over the rows,
-///   each parallel chunk over its own rows, before the chunk computes.
+///   another archetype) and reparenting. These checks run in tight loops over the runs of
+///   rows, block by block, before the block computes.
 ///
 /// Together these detect every change that affects the result, whether made with the
 /// [`hierarchy`](crate::hierarchy) helpers or with plain `hecs` calls (`spawn`, `despawn`,
@@ -91,6 +96,8 @@ pub enum TransformError {
 ///
 /// Results are bit-identical however many threads run it: each node's matrix is computed by
 /// the same operations in the same order, only different trees go to different threads.
+/// (On x86-64 CPUs with AVX2 the loops run with 256-bit registers; the operations, hence
+/// the bits, are the same as glam's `Mat4` product.)
 /// When trees were spawned one after another (as `sinew-gltf` spawns scenes), each chunk's
 /// rows are disjoint from the other chunks' in every archetype, so each parallel task is
 /// handed its own pieces of the `GlobalTransform` columns and writes them in place: one
@@ -124,14 +131,18 @@ pub enum TransformError {
 /// [`Children`]: sinew_scene::Children
 #[derive(Debug, Default)]
 pub struct TransformPropagation {
-    /// Nodes in parent-before-child order, each tree contiguous.
+    /// Nodes in parent-before-child order, each block (of whole trees) contiguous.
     entities: Vec<Entity>,
     /// The `Parent` value each node had when the order was built.
     parent_entity: Vec<Option<Entity>>,
-    /// Parent index of each node relative to the start of its chunk, or `NO_PARENT`.
+    /// Parent index of each node relative to the start of its block, or `NO_PARENT`.
     parents: Vec<u32>,
-    /// Node ranges of the chunks; each holds whole trees.
+    /// Node ranges of the blocks; each holds whole trees, about `BLOCK_NODES` nodes.
+    blocks: Vec<Range<usize>>,
+    /// Node ranges of the chunks (parallel tasks); each holds whole blocks.
     chunks: Vec<Range<usize>>,
+    /// Block ranges of the chunks.
+    chunk_blocks: Vec<Range<usize>>,
     /// Number of trees (roots).
     roots: usize,
     /// Nodes left out because they have no root, with the `Parent` they had.
@@ -160,25 +171,32 @@ pub struct TransformPropagation {
 struct Storage {
     /// Index in `World::archetypes()` of each archetype that holds nodes.
     archetypes: Vec<usize>,
-    /// Per node: (index into `archetypes`, row in that archetype).
-    location: Vec<(u32, u32)>,
     /// `rows[c * archetypes.len() + k]`: the rows of archetype `k` that chunk `c` touches.
     /// Empty when the chunks' rows are not disjoint and increasing in every archetype: then
     /// the fused pass cannot hand each chunk its own `&mut [GlobalTransform]` pieces.
     rows: Vec<Range<u32>>,
-    /// Most nodes in one tree: the size of the per-tree scratch buffer.
-    max_tree: usize,
     /// Each archetype's entity ids, row by row, when the order was built: if a frame finds
     /// the same, every row still holds the same entity id (one `memcmp` per archetype
     /// instead of a check per node).
     ids: Vec<Vec<u32>>,
-    /// Each archetype's rows when the order was built: the cached node there and its
-    /// `Parent`, or `None` for a node left out as cyclic (checked on its own).
-    snapshot: Vec<Vec<Option<RowSnapshot>>>,
+    /// The nodes in cached order as runs of consecutive rows of one archetype.
+    runs: Vec<Run>,
+    /// Per block: its range of `runs`.
+    block_runs: Vec<Range<u32>>,
+    /// Most nodes in one block: the size of the per-task buffer.
+    max_block: usize,
 }
 
-/// A cached node in an archetype row, and its `Parent` when the order was built.
-type RowSnapshot = (Entity, Option<Entity>);
+/// Consecutive nodes of the cached order that lie in consecutive rows of one archetype.
+#[derive(Clone, Copy, Debug)]
+struct Run {
+    /// Index into `Storage::archetypes`.
+    archetype: u32,
+    /// First row.
+    row: u32,
+    /// Number of nodes (and rows).
+    len: u32,
+}
 
 /// One archetype's columns, borrowed for a frame.
 struct Columns<'w> {
@@ -186,6 +204,10 @@ struct Columns<'w> {
     matrix: Option<&'w [LocalMatrix]>,
     parent: Option<&'w [Parent]>,
 }
+
+/// Nodes per block (whole trees, so a block may be larger): 256 matrices are 16 KiB, which
+/// stay in L1 between gathering, composing and scattering.
+const BLOCK_NODES: usize = 256;
 
 /// Default smallest number of nodes per parallel chunk.
 const DEFAULT_MIN_CHUNK_NODES: usize = 512;
@@ -309,7 +331,7 @@ impl TransformPropagation {
         self.rebuilds += 1;
 
         // Nodes in query order, with their raw Parent.
-        let mut nodes: Vec<(Entity, Option<Entity>)> = world
+        let nodes: Vec<(Entity, Option<Entity>)> = world
             .query::<(Entity, Option<&Parent>, Or<&Transform, &LocalMatrix>)>()
             .iter()
             .map(|(e, p, _)| (e, p.map(|p| p.0)))
@@ -357,93 +379,38 @@ impl TransformPropagation {
         }
 
         // Depth-first pre-order from every root with an explicit stack: each tree ends up
-        // contiguous, every parent before its children.
-        self.entities.clear();
-        self.parent_entity.clear();
-        self.parents.clear();
-        self.chunks.clear();
-        self.entities.reserve(n);
-        let mut global_parent: Vec<u32> = Vec::with_capacity(n);
-        let mut new_slot = vec![NO_SLOT; n];
+        // contiguous in `dfs`, every parent before its children.
+        let mut dfs: Vec<u32> = Vec::with_capacity(n);
+        let mut reached = vec![false; n];
         let mut tree_ends = Vec::new();
         let mut stack: Vec<u32> = Vec::new();
         for root in (0..n as u32).filter(|&k| parent_of[k as usize] == NO_PARENT) {
             stack.push(root);
             while let Some(k) = stack.pop() {
-                let k = k as usize;
-                let slot = self.entities.len() as u32;
-                new_slot[k] = slot;
-                self.entities.push(nodes[k].0);
-                self.parent_entity.push(nodes[k].1);
-                let p = parent_of[k];
-                global_parent.push(if p == NO_PARENT {
-                    NO_PARENT
-                } else {
-                    new_slot[p as usize]
-                });
-                let children = &child_list[child_start[k] as usize..child_start[k + 1] as usize];
+                dfs.push(k);
+                reached[k as usize] = true;
+                let children = &child_list[child_start[k as usize] as usize..]
+                    [..(child_start[k as usize + 1] - child_start[k as usize]) as usize];
                 // Reversed, so the first child is visited first.
                 stack.extend(children.iter().rev());
             }
-            tree_ends.push(self.entities.len());
+            tree_ends.push(dfs.len());
         }
         self.roots = tree_ends.len();
 
         // Nodes never reached have no root: they are in or below a cycle.
         self.cyclic.clear();
-        for (k, &s) in new_slot.iter().enumerate() {
-            if s == NO_SLOT {
+        for (k, &r) in reached.iter().enumerate() {
+            if !r {
                 self.cyclic.push(nodes[k]);
             }
         }
 
-        // Chunks of whole trees: enough of them for rayon to balance, big enough to amortise.
-        let threads = rayon::current_num_threads().max(1);
-        let target = (self.entities.len() / (threads * 8))
-            .max(self.min_chunk_nodes.unwrap_or(DEFAULT_MIN_CHUNK_NODES));
-        let mut start = 0;
-        for (t, &end) in tree_ends.iter().enumerate() {
-            if end - start >= target || t + 1 == tree_ends.len() {
-                self.chunks.push(start..end);
-                start = end;
-            }
-        }
-        self.parents.resize(self.entities.len(), NO_PARENT);
-        for range in &self.chunks {
-            for s in range.clone() {
-                let p = global_parent[s];
-                // Parents are in the same tree, hence the same chunk, and before `s`.
-                self.parents[s] = if p == NO_PARENT {
-                    NO_PARENT
-                } else {
-                    p - range.start as u32
-                };
-            }
-        }
-
-        // Entity id → slot in the new order, for the write-back.
-        self.slot_of.iter_mut().for_each(|s| *s = NO_SLOT);
-        for (s, e) in self.entities.iter().enumerate() {
-            self.slot_of[e.id() as usize] = s as u32;
-        }
-        self.globals.clear();
-        self.build_storage(world, &tree_ends);
-        nodes.clear();
-    }
-
-    /// Records where each node lies in the archetype tables, and whether every chunk's rows
-    /// are disjoint from and after the previous chunk's in every archetype (true when trees
-    /// were spawned one after another, as a glTF scene is), which the parallel fused pass
-    /// needs.
-    fn build_storage(&mut self, world: &World, tree_ends: &[usize]) {
+        // Where each node's components lie: (index into `storage.archetypes`, row).
         let st = &mut self.storage;
         st.archetypes.clear();
         st.ids.clear();
-        st.snapshot.clear();
-        st.location.clear();
-        st.location
-            .resize(self.entities.len(), (u32::MAX, u32::MAX));
-        st.rows.clear();
+        let mut location = vec![(u32::MAX, u32::MAX); n];
         for (index, archetype) in world.archetypes().enumerate() {
             if archetype.is_empty()
                 || !(archetype.has::<Transform>() || archetype.has::<LocalMatrix>())
@@ -453,40 +420,122 @@ impl TransformPropagation {
             let k = st.archetypes.len() as u32;
             st.archetypes.push(index);
             st.ids.push(archetype.ids().to_vec());
-            let mut snapshot = Vec::with_capacity(archetype.len() as usize);
             for (row, &id) in archetype.ids().iter().enumerate() {
                 // Ids are unique among live entities, so the id alone identifies the node.
-                let slot = self.slot_of.get(id as usize).copied();
-                match slot {
-                    Some(s) if s != NO_SLOT => {
-                        let s = s as usize;
-                        st.location[s] = (k, row as u32);
-                        snapshot.push(Some((self.entities[s], self.parent_entity[s])));
+                if let Some(&q) = self.slot_of.get(id as usize) {
+                    if q != NO_SLOT {
+                        location[q as usize] = (k, row as u32);
                     }
-                    _ => snapshot.push(None),
                 }
             }
-            st.snapshot.push(snapshot);
         }
-        st.max_tree = tree_ends
-            .iter()
-            .scan(0, |start, &end| {
-                let len = end - *start;
-                *start = end;
-                Some(len)
-            })
-            .max()
-            .unwrap_or(0);
 
+        // Blocks of whole trees, each small enough for its matrices to stay in L1 while its
+        // locals are gathered and composed.
+        self.blocks.clear();
+        let mut start = 0;
+        for (t, &end) in tree_ends.iter().enumerate() {
+            if end - start >= BLOCK_NODES || t + 1 == tree_ends.len() {
+                self.blocks.push(start..end);
+                start = end;
+            }
+        }
+
+        // Within each block, an order that keeps parents before children and, among the
+        // nodes whose parent is placed, prefers the next row of the archetype just used:
+        // nodes spawned tree after tree then form a few long runs of consecutive rows, one
+        // per archetype, that a frame reads and writes as contiguous slices.
+        self.entities.clear();
+        self.parent_entity.clear();
+        self.parents.clear();
+        st.runs.clear();
+        st.block_runs.clear();
+        self.entities.reserve(n);
+        let mut new_slot = vec![NO_SLOT; n];
+        let mut ready: BTreeMap<(u32, u32), u32> = BTreeMap::new();
+        for block in &self.blocks {
+            let base = self.entities.len();
+            let first_run = st.runs.len() as u32;
+            for &q in &dfs[block.clone()] {
+                let q = q as usize;
+                if parent_of[q] == NO_PARENT {
+                    ready.insert(location[q], q as u32);
+                }
+            }
+            let mut last: Option<(u32, u32)> = None;
+            while let Some(((k, row), q)) = last
+                .and_then(|(k, row)| ready.remove_entry(&(k, row + 1)))
+                .or_else(|| ready.pop_first())
+            {
+                let q = q as usize;
+                let slot = self.entities.len();
+                new_slot[q] = slot as u32;
+                self.entities.push(nodes[q].0);
+                self.parent_entity.push(nodes[q].1);
+                let p = parent_of[q];
+                self.parents.push(if p == NO_PARENT {
+                    NO_PARENT
+                } else {
+                    // The parent is in the same tree, hence the same block, and placed.
+                    new_slot[p as usize] - base as u32
+                });
+                // `last` is `None` at the start of each block, so runs never span blocks.
+                match st.runs.last_mut() {
+                    Some(run) if last == Some((k, row.wrapping_sub(1))) => run.len += 1,
+                    _ => st.runs.push(Run {
+                        archetype: k,
+                        row,
+                        len: 1,
+                    }),
+                }
+                last = Some((k, row));
+                for &c in &child_list[child_start[q] as usize..child_start[q + 1] as usize] {
+                    ready.insert(location[c as usize], c);
+                }
+            }
+            debug_assert_eq!(self.entities.len() - base, block.len());
+            st.block_runs.push(first_run..st.runs.len() as u32);
+        }
+
+        // Chunks of whole blocks, enough of them for rayon to balance, big enough to amortise
+        // the scheduling.
+        self.chunks.clear();
+        self.chunk_blocks.clear();
+        let threads = rayon::current_num_threads().max(1);
+        let target = (self.entities.len() / (threads * 8))
+            .max(self.min_chunk_nodes.unwrap_or(DEFAULT_MIN_CHUNK_NODES));
+        let (mut first_block, mut start) = (0, 0);
+        for (b, block) in self.blocks.iter().enumerate() {
+            if block.end - start >= target || b + 1 == self.blocks.len() {
+                self.chunks.push(start..block.end);
+                self.chunk_blocks.push(first_block..b + 1);
+                (first_block, start) = (b + 1, block.end);
+            }
+        }
+
+        // Entity id → slot in the new order, for the write-back.
+        self.slot_of.iter_mut().for_each(|s| *s = NO_SLOT);
+        for (s, e) in self.entities.iter().enumerate() {
+            self.slot_of[e.id() as usize] = s as u32;
+        }
+        self.globals.clear();
+        st.max_block = self.blocks.iter().map(|b| b.len()).max().unwrap_or(0);
+
+        // Whether every chunk's rows are disjoint from and after the previous chunk's in every
+        // archetype (true when trees were spawned one after another, as a glTF scene is),
+        // which the parallel fused pass needs to hand each chunk its own pieces of the
+        // `GlobalTransform` columns.
         let kinds = st.archetypes.len();
+        st.rows.clear();
         // Start at u32::MAX, end at 0: no row seen yet.
         #[allow(clippy::reversed_empty_ranges)]
         let mut rows = vec![u32::MAX..0; self.chunks.len() * kinds];
-        for (c, range) in self.chunks.iter().enumerate() {
-            for &(k, row) in &st.location[range.clone()] {
-                let r = &mut rows[c * kinds + k as usize];
-                r.start = r.start.min(row);
-                r.end = r.end.max(row + 1);
+        for (c, blocks) in self.chunk_blocks.iter().enumerate() {
+            let runs = st.block_runs[blocks.start].start..st.block_runs[blocks.end - 1].end;
+            for run in &st.runs[runs.start as usize..runs.end as usize] {
+                let r = &mut rows[c * kinds + run.archetype as usize];
+                r.start = r.start.min(run.row);
+                r.end = r.end.max(run.row + run.len);
             }
         }
         for k in 0..kinds {
@@ -506,10 +555,9 @@ impl TransformPropagation {
         st.rows = rows;
     }
 
-    /// The fused pass: for each node in cached order, reads its local from the archetype
-    /// columns, composes it with its parent's global (kept in a per-tree scratch buffer that
-    /// stays in cache) and writes its `GlobalTransform` row. With `parallel`, chunks of trees
-    /// run on rayon, each owning the `GlobalTransform` rows of its own trees.
+    /// The fused pass, straight on the archetype columns, one block of trees at a time (see
+    /// [`Frame::block`]). With `parallel`, chunks of blocks run on rayon, each owning the
+    /// `GlobalTransform` rows of its own trees.
     fn fused(&mut self, world: &mut World, parallel: bool) -> Pass {
         let world = &*world;
         let archetypes: Vec<_> = world.archetypes().collect();
@@ -521,6 +569,8 @@ impl TransformPropagation {
             let Some(archetype) = archetypes.get(index) else {
                 return Pass::Stale;
             };
+            // Every row of every node archetype still holds the same entity id (one memcmp);
+            // `Frame::block` checks generations and parents.
             if archetype.ids() != &ids[..] {
                 return Pass::Stale;
             }
@@ -546,46 +596,15 @@ impl TransformPropagation {
             writes.iter_mut().map(|g| &mut **g).collect();
         // `View::contains` is generic, so it inlines here, unlike `World::contains`.
         let alive = world.view::<()>();
-        let chunk = |c: usize,
-                     outputs: &mut [&mut [GlobalTransform]],
-                     first: &[Range<u32>],
-                     scratch: &mut Vec<Mat4>| {
-            let range = self.chunks[c].clone();
-            fused_chunk(
-                Nodes {
-                    parents: &self.parents[range.clone()],
-                    location: &st.location[range],
-                },
-                &columns,
-                outputs,
-                first,
-                scratch,
-            )
-        };
-        // Whether the rows `rows(k)` of every archetype `k` still hold the cached nodes, alive
-        // (not despawned with the id reused in the same row), with the cached `Parent`. The
-        // ids were compared above; this is the rest, in tight loops over the rows.
-        let unchanged = |rows: &dyn Fn(usize) -> Range<usize>| {
-            columns
-                .iter()
-                .zip(&st.snapshot)
-                .enumerate()
-                .all(|(k, (c, snapshot))| {
-                    let Some(snapshot) = snapshot.get(rows(k)) else {
-                        return false;
-                    };
-                    match c.parent.and_then(|p| p.get(rows(k))) {
-                        Some(parents) => snapshot.iter().zip(parents).all(|(s, p)| match s {
-                            Some((e, expected)) => alive.contains(*e) && Some(p.0) == *expected,
-                            None => true,
-                        }),
-                        None if c.parent.is_some() => false,
-                        None => snapshot
-                            .iter()
-                            .flatten()
-                            .all(|(e, expected)| alive.contains(*e) && expected.is_none()),
-                    }
-                })
+        let frame = Frame {
+            columns: &columns,
+            alive: &alive,
+            entities: &self.entities,
+            parent_entity: &self.parent_entity,
+            parents: &self.parents,
+            blocks: &self.blocks,
+            block_runs: &st.block_runs,
+            runs: &st.runs,
         };
         let ok = if parallel {
             // Cut every archetype's `GlobalTransform` column into one piece per chunk.
@@ -611,15 +630,25 @@ impl TransformPropagation {
             }
             pieces.into_par_iter().enumerate().all(|(c, mut piece)| {
                 let first = &st.rows[c * kinds..(c + 1) * kinds];
-                let mut scratch = Vec::with_capacity(st.max_tree);
-                unchanged(&|k| first[k].start as usize..first[k].end as usize)
-                    && chunk(c, &mut piece, first, &mut scratch)
+                let mut buffer = vec![Mat4::IDENTITY; st.max_block];
+                run_blocks(
+                    &frame,
+                    self.chunk_blocks[c].clone(),
+                    &mut piece,
+                    first,
+                    &mut buffer,
+                )
             })
         } else {
             let whole = vec![0..0; kinds];
-            let mut scratch = Vec::with_capacity(st.max_tree);
-            unchanged(&|k| 0..st.snapshot[k].len())
-                && (0..self.chunks.len()).all(|c| chunk(c, &mut outputs, &whole, &mut scratch))
+            let mut buffer = vec![Mat4::IDENTITY; st.max_block];
+            run_blocks(
+                &frame,
+                0..self.blocks.len(),
+                &mut outputs,
+                &whole,
+                &mut buffer,
+            )
         };
         if ok {
             Pass::Done
@@ -638,7 +667,7 @@ impl TransformPropagation {
         })
     }
 
-    /// Gathers locals and computes globals, chunks in parallel, into `self.globals` only.
+    /// Gathers locals and computes globals, blocks in parallel, into `self.globals` only.
     fn compute(&mut self, world: &mut World) -> Pass {
         if !self.cyclic_unchanged(world) {
             return Pass::Stale;
@@ -647,9 +676,9 @@ impl TransformPropagation {
         let stale = AtomicBool::new(false);
         self.globals.resize(self.entities.len(), Mat4::IDENTITY);
 
-        let mut parts = Vec::with_capacity(self.chunks.len());
+        let mut parts = Vec::with_capacity(self.blocks.len());
         let mut rest = &mut self.globals[..];
-        for range in &self.chunks {
+        for range in &self.blocks {
             let (head, tail) = rest.split_at_mut(range.len());
             parts.push((range.clone(), head));
             rest = tail;
@@ -738,74 +767,199 @@ fn insert_missing_globals(world: &mut World) {
     }
 }
 
-/// The cached nodes of one chunk.
-struct Nodes<'a> {
-    /// Parent indices relative to the chunk's start.
-    parents: &'a [u32],
-    location: &'a [(u32, u32)],
-}
-
-/// Propagates one chunk of whole trees: `outputs[k]` holds the `GlobalTransform` rows of
-/// archetype `k` from `first[k].start` on. Returns `false` as soon as a node is not where,
-/// or not what, the cache says (the caller rebuilds and redoes the frame).
-#[inline(always)]
-fn fused_chunk(
-    nodes: Nodes,
-    columns: &[Columns],
+/// Runs [`Frame::block`] over `blocks` in order; `false` as soon as one finds the cache stale.
+/// With AVX2 arithmetic where the CPU has it (same bits either way, see [`crate::simd`]).
+fn run_blocks(
+    frame: &Frame,
+    blocks: Range<usize>,
     outputs: &mut [&mut [GlobalTransform]],
     first: &[Range<u32>],
-    scratch: &mut Vec<Mat4>,
+    buffer: &mut [Mat4],
 ) -> bool {
-    // Padding for lanes of a block that hold a `LocalMatrix` or no node.
-    const PAD: Transform = Transform::IDENTITY;
-    let mut base = 0;
-    let n = nodes.parents.len();
-    let mut start = 0;
-    // Blocks of four nodes: check and fetch the four locals, turn the TRS ones into matrices
-    // with one SIMD lane each (`trs_x4`), then compose in order.
-    while start < n {
-        let end = (start + 4).min(n);
-        let mut trs = [&PAD; 4];
-        let mut matrix: [Option<&Mat4>; 4] = [None; 4];
-        for (j, i) in (start..end).enumerate() {
-            let (k, row) = nodes.location[i];
-            let (k, row) = (k as usize, row as usize);
-            let Some(c) = columns.get(k) else {
+    struct Run<'a, 'b, 'c, 'w> {
+        frame: &'a Frame<'b, 'w>,
+        blocks: Range<usize>,
+        outputs: &'a mut [&'c mut [GlobalTransform]],
+        first: &'a [Range<u32>],
+        buffer: &'a mut [Mat4],
+    }
+    impl WithMath for Run<'_, '_, '_, '_> {
+        type Output = bool;
+        #[inline(always)]
+        fn run<M: Math>(self, math: M) -> bool {
+            let Run {
+                frame,
+                blocks,
+                outputs,
+                first,
+                buffer,
+            } = self;
+            // A loop, not `Iterator::all`: a closure would be compiled without AVX2.
+            for b in blocks {
+                if !frame.block(math, b, outputs, first, buffer) {
+                    return false;
+                }
+            }
+            true
+        }
+    }
+    dispatch(Run {
+        frame,
+        blocks,
+        outputs,
+        first,
+        buffer,
+    })
+}
+
+/// What one frame's fused pass reads: the world's columns and the cached order.
+struct Frame<'a, 'w> {
+    columns: &'a [Columns<'w>],
+    alive: &'a hecs::ViewBorrow<'w, ()>,
+    entities: &'a [Entity],
+    parent_entity: &'a [Option<Entity>],
+    parents: &'a [u32],
+    blocks: &'a [Range<usize>],
+    block_runs: &'a [Range<u32>],
+    runs: &'a [Run],
+}
+
+impl Frame<'_, '_> {
+    /// Propagates block `b` (whole trees) in three steps, each a tight loop over runs of
+    /// consecutive rows: check that every row still holds the cached node, alive, with the
+    /// cached `Parent`; gather the local matrices into `buffer`, four `T·R·S` at a time;
+    /// compose parent before child in `buffer`, which stays in L1, writing each global to its
+    /// `GlobalTransform` row as soon as it is known, so that the stores (mostly cache misses
+    /// on a crowd) overlap the arithmetic of the next nodes. `outputs[k]` holds the rows of
+    /// archetype `k` from `first[k].start` on.
+    ///
+    /// Returns `false`, having written nothing, when a node is not where, or not what, the
+    /// cache says (the caller rebuilds and redoes the frame).
+    #[inline(always)]
+    fn block<M: Math>(
+        &self,
+        math: M,
+        b: usize,
+        outputs: &mut [&mut [GlobalTransform]],
+        first: &[Range<u32>],
+        buffer: &mut [Mat4],
+    ) -> bool {
+        // Padding for the lanes of a last, partial group of four.
+        const PAD: Transform = Transform::IDENTITY;
+        let nodes = self.blocks[b].clone();
+        let entities = &self.entities[nodes.clone()];
+        let expected = &self.parent_entity[nodes.clone()];
+        let parents = &self.parents[nodes.clone()];
+        let Some(buffer) = buffer.get_mut(..nodes.len()) else {
+            return false;
+        };
+        let range = &self.block_runs[b];
+        let runs = &self.runs[range.start as usize..range.end as usize];
+
+        let mut start = 0;
+        for run in runs {
+            let (rows, here) = run.ranges(start);
+            start = here.end;
+            let Some(c) = self.columns.get(run.archetype as usize) else {
+                return false;
+            };
+            let (Some(entities), Some(expected)) =
+                (entities.get(here.clone()), expected.get(here.clone()))
+            else {
+                return false;
+            };
+            let unchanged = match c.parent {
+                Some(column) => column.get(rows).is_some_and(|column| {
+                    column
+                        .iter()
+                        .zip(expected)
+                        .zip(entities)
+                        .all(|((p, &x), &e)| Some(p.0) == x && self.alive.contains(e))
+                }),
+                None => expected
+                    .iter()
+                    .zip(entities)
+                    .all(|(x, &e)| x.is_none() && self.alive.contains(e)),
+            };
+            if !unchanged {
+                return false;
+            }
+        }
+
+        let mut start = 0;
+        for run in runs {
+            let (rows, here) = run.ranges(start);
+            start = here.end;
+            let c = &self.columns[run.archetype as usize];
+            let Some(out) = buffer.get_mut(here) else {
                 return false;
             };
             match (c.matrix, c.transform) {
                 // A glTF `matrix` wins over TRS and is used exactly.
-                (Some(m), _) => matrix[j] = Some(&m[row].0),
-                (None, Some(t)) => trs[j] = &t[row],
+                (Some(m), _) => {
+                    let Some(m) = m.get(rows) else {
+                        return false;
+                    };
+                    for (out, m) in out.iter_mut().zip(m) {
+                        *out = m.0;
+                    }
+                }
+                (None, Some(t)) => {
+                    let Some(t) = t.get(rows) else {
+                        return false;
+                    };
+                    let mut fours = t.chunks_exact(4);
+                    let mut outs = out.chunks_exact_mut(4);
+                    for (t, out) in (&mut fours).zip(&mut outs) {
+                        out.copy_from_slice(&math.trs_x4([&t[0], &t[1], &t[2], &t[3]]));
+                    }
+                    let (t, out) = (fours.remainder(), outs.into_remainder());
+                    let mut trs = [&PAD; 4];
+                    for (lane, t) in trs.iter_mut().zip(t) {
+                        *lane = t;
+                    }
+                    for (out, local) in out.iter_mut().zip(math.trs_x4(trs)) {
+                        *out = local;
+                    }
+                }
                 (None, None) => return false,
             }
         }
-        let mut locals = trs_x4(trs);
-        for (local, m) in locals.iter_mut().zip(matrix) {
-            if let Some(m) = m {
-                *local = *m;
-            }
-        }
-        for (local, i) in locals.iter().zip(start..end) {
-            let p = nodes.parents[i];
-            // The scratch buffer holds the current tree's globals, its root at index 0.
-            let g = if p == NO_PARENT {
-                base = i as u32;
-                scratch.clear();
-                *local
-            } else {
-                compose(scratch, p.wrapping_sub(base), local)
-            };
-            scratch.push(g);
-            let (k, row) = nodes.location[i];
-            let Some(out) = outputs.get_mut(k as usize).and_then(|o| {
-                o.get_mut((row as usize).wrapping_sub(first[k as usize].start as usize))
-            }) else {
+
+        let mut start = 0;
+        for run in runs {
+            let (rows, here) = run.ranges(start);
+            start = here.end;
+            let k = run.archetype as usize;
+            let (Some(out), Some(first)) = (outputs.get_mut(k), first.get(k)) else {
                 return false;
             };
-            out.0 = g;
+            let first = first.start as usize;
+            let Some(out) =
+                out.get_mut(rows.start.wrapping_sub(first)..rows.end.wrapping_sub(first))
+            else {
+                return false;
+            };
+            let Some(parents) = parents.get(here.clone()) else {
+                return false;
+            };
+            for ((i, &p), out) in here.zip(parents).zip(out) {
+                // Parents come before their children in the same block (by construction).
+                let global = math.compose(buffer, p, &buffer[i]);
+                buffer[i] = global;
+                out.0 = global;
+            }
         }
-        start = end;
+        true
     }
-    true
+}
+
+impl Run {
+    /// The run's rows in its archetype, and its nodes' indices in its block given the index
+    /// of its first node.
+    #[inline(always)]
+    fn ranges(&self, start: usize) -> (Range<usize>, Range<usize>) {
+        let (row, len) = (self.row as usize, self.len as usize);
+        (row..row + len, start..start + len)
+    }
 }
