@@ -4,8 +4,9 @@
 //!
 //! Reported per frame; divide by the node count (26 per instance) for ns per node:
 //! * `job`: the slice kernel alone (`local_to_global`), no ECS;
+//! * `copy`: the memory floor — each local read and a matrix written, no product;
 //! * `system/1thread`: `TransformPropagation::run` in a one-thread rayon pool;
-//! * `system/all`: the same on the global pool (all cores);
+//! * `system/all`: the same in a pool of one thread per core;
 //! * `naive`: a per-entity recursive walk from each root through `world.get`.
 //!
 //! `cargo bench -p sinew-transform --bench transform -- --warm-up-time 1 --measurement-time 3`
@@ -124,10 +125,13 @@ fn timed(world: &mut World, iters: u64, mut frame: impl FnMut(&mut World)) -> Du
 }
 
 fn bench(c: &mut Criterion) {
+    // Every timed frame runs inside a pool, as an engine's systems do: a parallel section
+    // then wakes the other workers, not also the calling thread.
     let one = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()
         .unwrap();
+    let all = rayon::ThreadPoolBuilder::new().build().unwrap();
     let mut group = c.benchmark_group("transform");
     for instances in [1_000usize, 10_000] {
         let nodes = instances * FOX_PARENTS.len();
@@ -163,6 +167,31 @@ fn bench(c: &mut Criterion) {
             })
         });
 
+        // The memory floor: read every local and write every global, no arithmetic to speak
+        // of. On a crowd that does not fit the caches, no propagation can beat it.
+        group.bench_function(BenchmarkId::new("copy/1thread", instances), |b| {
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                for i in 0..iters {
+                    for (k, l) in locals.iter_mut().enumerate() {
+                        l.rotation = pose(k % 26, i as u32).rotation;
+                    }
+                    let start = Instant::now();
+                    for (g, l) in globals.iter_mut().zip(&locals) {
+                        *g = Mat4::from_cols(
+                            l.translation.extend(1.0),
+                            l.rotation.into(),
+                            l.scale.extend(0.0),
+                            glam::Vec4::W,
+                        );
+                    }
+                    std::hint::black_box(&mut globals);
+                    total += start.elapsed();
+                }
+                total
+            })
+        });
+
         let mut world = spawn_foxes(instances);
         let mut propagation = TransformPropagation::new();
         group.bench_function(BenchmarkId::new("system/1thread", instances), |b| {
@@ -172,7 +201,9 @@ fn bench(c: &mut Criterion) {
         });
         let mut propagation = TransformPropagation::new();
         group.bench_function(BenchmarkId::new("system/all", instances), |b| {
-            b.iter_custom(|iters| timed(&mut world, iters, |w| propagation.run(w).unwrap()))
+            b.iter_custom(|iters| {
+                all.install(|| timed(&mut world, iters, |w| propagation.run(w).unwrap()))
+            })
         });
 
         let roots: Vec<Entity> = world

@@ -88,9 +88,11 @@ fn main() {
     let instances: usize = args.get(2).map_or(1000, |a| a.parse().unwrap());
     let frames: u32 = args.get(3).map_or(1000, |a| a.parse().unwrap());
     let threads: usize = args.get(4).map_or(1, |a| a.parse().unwrap());
-    rayon::ThreadPoolBuilder::new()
+    // The frames run inside the pool, as an engine's systems would: a parallel section then
+    // wakes the other workers only, not also the calling thread.
+    let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
-        .build_global()
+        .build()
         .unwrap();
     let nodes = instances * FOX_PARENTS.len();
     let mut world = World::new();
@@ -130,25 +132,39 @@ fn main() {
     let mut propagation = TransformPropagation::new();
 
     let mut times: Vec<Duration> = Vec::with_capacity(frames as usize);
-    for frame in 0..frames {
-        // The same "animation" in every mode, so that mode `animate` measures it alone.
-        let rotations: [Quat; 26] = std::array::from_fn(|n| rotation(n, frame));
-        for (k, l) in locals.iter_mut().enumerate() {
-            l.rotation = rotations[k % 26];
+    pool.install(|| {
+        for frame in 0..frames {
+            // The same "animation" in every mode, so that mode `animate` measures it alone.
+            let rotations: [Quat; 26] = std::array::from_fn(|n| rotation(n, frame));
+            for (k, l) in locals.iter_mut().enumerate() {
+                l.rotation = rotations[k % 26];
+            }
+            for (k, t) in world.query_mut::<&mut Transform>().into_iter().enumerate() {
+                t.rotation = rotations[k % 26];
+            }
+            if let Some(us) = std::env::var_os("SPIN") {
+                let us: u64 = us.to_str().unwrap().parse().unwrap();
+                let t = Instant::now();
+                while t.elapsed() < Duration::from_micros(us) {
+                    std::hint::spin_loop();
+                }
+            }
+            if std::env::var_os("HEAVY").is_some() {
+                for (k, t) in world.query_mut::<&mut Transform>().into_iter().enumerate() {
+                    t.rotation = rotation(k % 26, frame);
+                }
+            }
+            let start = Instant::now();
+            match mode.as_str() {
+                "job" => local_to_global(&parents, &locals, &mut globals).unwrap(),
+                "system" => propagation.run(&mut world).unwrap(),
+                "naive" => naive(&world, &roots),
+                "animate" => {}
+                other => panic!("unknown mode {other}"),
+            }
+            times.push(start.elapsed());
         }
-        for (k, t) in world.query_mut::<&mut Transform>().into_iter().enumerate() {
-            t.rotation = rotations[k % 26];
-        }
-        let start = Instant::now();
-        match mode.as_str() {
-            "job" => local_to_global(&parents, &locals, &mut globals).unwrap(),
-            "system" => propagation.run(&mut world).unwrap(),
-            "naive" => naive(&world, &roots),
-            "animate" => {}
-            other => panic!("unknown mode {other}"),
-        }
-        times.push(start.elapsed());
-    }
+    });
     std::hint::black_box(&globals);
     if mode == "system" {
         eprintln!("rebuilds: {}", propagation.rebuild_count());

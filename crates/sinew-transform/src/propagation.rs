@@ -135,6 +135,8 @@ pub struct TransformPropagation {
     entities: Vec<Entity>,
     /// The `Parent` value each node had when the order was built.
     parent_entity: Vec<Option<Entity>>,
+    /// The same as `Entity::to_bits`, 0 for `None`: what the fused pass compares.
+    parent_bits: Vec<u64>,
     /// Parent index of each node relative to the start of its block, or `NO_PARENT`.
     parents: Vec<u32>,
     /// Node ranges of the blocks; each holds whole trees, about `BLOCK_NODES` nodes.
@@ -520,6 +522,12 @@ impl TransformPropagation {
         }
         self.globals.clear();
         st.max_block = self.blocks.iter().map(|b| b.len()).max().unwrap_or(0);
+        self.parent_bits.clear();
+        self.parent_bits.extend(
+            self.parent_entity
+                .iter()
+                .map(|p| p.map_or(0, |p| p.to_bits().get())),
+        );
 
         // Whether every chunk's rows are disjoint from and after the previous chunk's in every
         // archetype (true when trees were spawned one after another, as a glTF scene is),
@@ -600,7 +608,7 @@ impl TransformPropagation {
             columns: &columns,
             alive: &alive,
             entities: &self.entities,
-            parent_entity: &self.parent_entity,
+            parent_bits: &self.parent_bits,
             parents: &self.parents,
             blocks: &self.blocks,
             block_runs: &st.block_runs,
@@ -817,7 +825,7 @@ struct Frame<'a, 'w> {
     columns: &'a [Columns<'w>],
     alive: &'a hecs::ViewBorrow<'w, ()>,
     entities: &'a [Entity],
-    parent_entity: &'a [Option<Entity>],
+    parent_bits: &'a [u64],
     parents: &'a [u32],
     blocks: &'a [Range<usize>],
     block_runs: &'a [Range<u32>],
@@ -848,7 +856,7 @@ impl Frame<'_, '_> {
         const PAD: Transform = Transform::IDENTITY;
         let nodes = self.blocks[b].clone();
         let entities = &self.entities[nodes.clone()];
-        let expected = &self.parent_entity[nodes.clone()];
+        let expected = &self.parent_bits[nodes.clone()];
         let parents = &self.parents[nodes.clone()];
         let Some(buffer) = buffer.get_mut(..nodes.len()) else {
             return false;
@@ -868,20 +876,25 @@ impl Frame<'_, '_> {
             else {
                 return false;
             };
-            let unchanged = match c.parent {
-                Some(column) => column.get(rows).is_some_and(|column| {
-                    column
-                        .iter()
-                        .zip(expected)
-                        .zip(entities)
-                        .all(|((p, &x), &e)| Some(p.0) == x && self.alive.contains(e))
-                }),
-                None => expected
-                    .iter()
-                    .zip(entities)
-                    .all(|(x, &e)| x.is_none() && self.alive.contains(e)),
-            };
-            if !unchanged {
+            // `Parent`s as bits, OR-ed together: one test per run, and a loop the compiler
+            // vectorizes. (`Entity::to_bits` is never 0, the bits of "no parent".)
+            let mut changed = 0;
+            match c.parent {
+                Some(column) => {
+                    let Some(column) = column.get(rows) else {
+                        return false;
+                    };
+                    for (p, &x) in column.iter().zip(expected) {
+                        changed |= p.0.to_bits().get() ^ x;
+                    }
+                }
+                None => {
+                    for &x in expected {
+                        changed |= x;
+                    }
+                }
+            }
+            if changed != 0 || !entities.iter().all(|&e| self.alive.contains(e)) {
                 return false;
             }
         }
