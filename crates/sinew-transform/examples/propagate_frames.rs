@@ -142,18 +142,6 @@ fn main() {
             for (k, t) in world.query_mut::<&mut Transform>().into_iter().enumerate() {
                 t.rotation = rotations[k % 26];
             }
-            if let Some(us) = std::env::var_os("SPIN") {
-                let us: u64 = us.to_str().unwrap().parse().unwrap();
-                let t = Instant::now();
-                while t.elapsed() < Duration::from_micros(us) {
-                    std::hint::spin_loop();
-                }
-            }
-            if std::env::var_os("HEAVY").is_some() {
-                for (k, t) in world.query_mut::<&mut Transform>().into_iter().enumerate() {
-                    t.rotation = rotation(k % 26, frame);
-                }
-            }
             let start = Instant::now();
             match mode.as_str() {
                 "job" => local_to_global(&parents, &locals, &mut globals).unwrap(),
