@@ -4,7 +4,8 @@
 //!
 //! Reported per frame; divide by the node count (26 per instance) for ns per node:
 //! * `job`: the slice kernel alone (`local_to_global`), no ECS;
-//! * `copy`: the memory floor — each local read and a matrix written, no product;
+//! * `copy/1thread`, `copy/all`: the memory floor — each local read and a matrix written, no
+//!   product — on one thread and on all;
 //! * `system/1thread`: `TransformPropagation::run` in a one-thread rayon pool;
 //! * `system/all`: the same in a pool of one thread per core;
 //! * `naive`: a per-entity recursive walk from each root through `world.get`.
@@ -16,6 +17,7 @@ use std::time::{Duration, Instant};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use glam::{Mat4, Quat, Vec3};
 use hecs::{Entity, World};
+use rayon::prelude::*;
 use sinew_scene::{Children, GlobalTransform, GltfNode, Name, Parent, Transform};
 use sinew_transform::{local_to_global, TransformPropagation, NO_PARENT};
 
@@ -95,6 +97,18 @@ fn animate(world: &mut World, frame: u32) {
     }
 }
 
+/// The copy baseline: each local's fields moved into a matrix, no product.
+fn copy(globals: &mut [Mat4], locals: &[Transform]) {
+    for (g, l) in globals.iter_mut().zip(locals) {
+        *g = Mat4::from_cols(
+            l.translation.extend(1.0),
+            l.rotation.into(),
+            l.scale.extend(0.0),
+            glam::Vec4::W,
+        );
+    }
+}
+
 /// The naive baseline: recursive descent from each root, every access a `world.get`.
 fn naive(world: &World, roots: &[Entity]) {
     fn visit(world: &World, e: Entity, parent: Mat4) {
@@ -168,29 +182,30 @@ fn bench(c: &mut Criterion) {
         });
 
         // The memory floor: read every local and write every global, no arithmetic to speak
-        // of. On a crowd that does not fit the caches, no propagation can beat it.
-        group.bench_function(BenchmarkId::new("copy/1thread", instances), |b| {
-            b.iter_custom(|iters| {
-                let mut total = Duration::ZERO;
-                for i in 0..iters {
-                    for (k, l) in locals.iter_mut().enumerate() {
-                        l.rotation = pose(k % 26, i as u32).rotation;
-                    }
-                    let start = Instant::now();
-                    for (g, l) in globals.iter_mut().zip(&locals) {
-                        *g = Mat4::from_cols(
-                            l.translation.extend(1.0),
-                            l.rotation.into(),
-                            l.scale.extend(0.0),
-                            glam::Vec4::W,
-                        );
-                    }
-                    std::hint::black_box(&mut globals);
-                    total += start.elapsed();
-                }
-                total
-            })
-        });
+        // of; on one thread and, split in chunks of 4,096 nodes, on all. On a crowd that does
+        // not fit the caches, no propagation can beat it, nor scale better with threads.
+        for (name, pool) in [("copy/1thread", &one), ("copy/all", &all)] {
+            group.bench_function(BenchmarkId::new(name, instances), |b| {
+                b.iter_custom(|iters| {
+                    pool.install(|| {
+                        let mut total = Duration::ZERO;
+                        for i in 0..iters {
+                            for (k, l) in locals.iter_mut().enumerate() {
+                                l.rotation = pose(k % 26, i as u32).rotation;
+                            }
+                            let start = Instant::now();
+                            globals
+                                .par_chunks_mut(4096)
+                                .zip(locals.par_chunks(4096))
+                                .for_each(|(g, l)| copy(g, l));
+                            std::hint::black_box(&mut globals);
+                            total += start.elapsed();
+                        }
+                        total
+                    })
+                })
+            });
+        }
 
         let mut world = spawn_foxes(instances);
         let mut propagation = TransformPropagation::new();

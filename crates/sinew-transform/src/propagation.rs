@@ -921,6 +921,14 @@ impl Frame<'_, '_> {
                     let Some(t) = t.get(rows) else {
                         return false;
                     };
+                    let mut eights = t.chunks_exact(8);
+                    let mut outs = out.chunks_exact_mut(8);
+                    for (t, out) in (&mut eights).zip(&mut outs) {
+                        let t: [&Transform; 8] =
+                            [&t[0], &t[1], &t[2], &t[3], &t[4], &t[5], &t[6], &t[7]];
+                        out.copy_from_slice(&math.trs_x8(t));
+                    }
+                    let (t, out) = (eights.remainder(), outs.into_remainder());
                     let mut fours = t.chunks_exact(4);
                     let mut outs = out.chunks_exact_mut(4);
                     for (t, out) in (&mut fours).zip(&mut outs) {

@@ -24,6 +24,16 @@ pub(crate) trait Math: Copy {
     fn trs_x4(self, t: [&Transform; 4]) -> [Mat4; 4] {
         trs_x4(t)
     }
+
+    /// `T · R · S` of eight transforms, the same bits as [`trs_x4`](Self::trs_x4).
+    #[inline(always)]
+    fn trs_x8(self, t: [&Transform; 8]) -> [Mat4; 8] {
+        let [a, b] = [
+            self.trs_x4([t[0], t[1], t[2], t[3]]),
+            self.trs_x4([t[4], t[5], t[6], t[7]]),
+        ];
+        [a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3]]
+    }
 }
 
 /// glam's own arithmetic: SSE2 on x86-64, NEON or scalar elsewhere.
@@ -51,6 +61,131 @@ impl Math for pulp::x86::V3 {
             mul_mat4_avx(self, &globals[p as usize], local)
         }
     }
+
+    #[inline(always)]
+    fn trs_x8(self, t: [&Transform; 8]) -> [Mat4; 8] {
+        trs_x8_avx(self, t)
+    }
+}
+
+/// `T · R · S` of eight transforms with one 256-bit lane each: the lane-wise operations of
+/// [`trs_x4`] (which are glam's scalar ones), so the same bits. No closures (see
+/// [`mul_mat4_avx`]).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8]) -> [Mat4; 8] {
+    use core::arch::x86_64::{__m128, __m256};
+    let avx = s.avx;
+    // Quaternions i and i + 4 in the two halves of one register, then a 4×4 transpose in
+    // each half: lane j of `x` is transform j's x, and so on.
+    let mut pairs = [avx._mm256_setzero_ps(); 4];
+    for (i, pair) in pairs.iter_mut().enumerate() {
+        let low: __m128 = bytemuck::cast(glam::Vec4::from(t[i].rotation));
+        let high: __m128 = bytemuck::cast(glam::Vec4::from(t[i + 4].rotation));
+        *pair = avx._mm256_insertf128_ps::<1>(avx._mm256_castps128_ps256(low), high);
+    }
+    let [x, y, z, w] = transpose_halves(s, pairs);
+    let mut scales = [[0f32; 8]; 3];
+    for (axis, scale) in scales.iter_mut().enumerate() {
+        for (lane, t) in scale.iter_mut().zip(t) {
+            *lane = t.scale[axis];
+        }
+    }
+    let [sx, sy, sz]: [__m256; 3] = bytemuck::cast(scales);
+
+    let (x2, y2, z2) = (
+        avx._mm256_add_ps(x, x),
+        avx._mm256_add_ps(y, y),
+        avx._mm256_add_ps(z, z),
+    );
+    let (xx, xy, xz) = (
+        avx._mm256_mul_ps(x, x2),
+        avx._mm256_mul_ps(x, y2),
+        avx._mm256_mul_ps(x, z2),
+    );
+    let (yy, yz, zz) = (
+        avx._mm256_mul_ps(y, y2),
+        avx._mm256_mul_ps(y, z2),
+        avx._mm256_mul_ps(z, z2),
+    );
+    let (wx, wy, wz) = (
+        avx._mm256_mul_ps(w, x2),
+        avx._mm256_mul_ps(w, y2),
+        avx._mm256_mul_ps(w, z2),
+    );
+    let one = avx._mm256_set1_ps(1.0);
+    let zero = avx._mm256_setzero_ps();
+    // Rows 0..4 of rotation·scale column c, across the eight transforms (glam's
+    // `quat_to_axes`, each axis times its scale; row 3 is `0 · scale`, which keeps the sign
+    // of a negative scale on the zero).
+    let c0 = [
+        avx._mm256_mul_ps(avx._mm256_sub_ps(one, avx._mm256_add_ps(yy, zz)), sx),
+        avx._mm256_mul_ps(avx._mm256_add_ps(xy, wz), sx),
+        avx._mm256_mul_ps(avx._mm256_sub_ps(xz, wy), sx),
+        avx._mm256_mul_ps(zero, sx),
+    ];
+    let c1 = [
+        avx._mm256_mul_ps(avx._mm256_sub_ps(xy, wz), sy),
+        avx._mm256_mul_ps(avx._mm256_sub_ps(one, avx._mm256_add_ps(xx, zz)), sy),
+        avx._mm256_mul_ps(avx._mm256_add_ps(yz, wx), sy),
+        avx._mm256_mul_ps(zero, sy),
+    ];
+    let c2 = [
+        avx._mm256_mul_ps(avx._mm256_add_ps(xz, wy), sz),
+        avx._mm256_mul_ps(avx._mm256_sub_ps(yz, wx), sz),
+        avx._mm256_mul_ps(avx._mm256_sub_ps(one, avx._mm256_add_ps(xx, yy)), sz),
+        avx._mm256_mul_ps(zero, sz),
+    ];
+    // Back to one column per transform: `k0[i]` holds column 0 of transforms i (low half)
+    // and i + 4 (high half).
+    let (k0, k1, k2) = (
+        transpose_halves(s, c0),
+        transpose_halves(s, c1),
+        transpose_halves(s, c2),
+    );
+    let mut out = [Mat4::IDENTITY; 8];
+    for i in 0..4 {
+        let low: __m128 = bytemuck::cast(t[i].translation.extend(1.0));
+        let high: __m128 = bytemuck::cast(t[i + 4].translation.extend(1.0));
+        let first: [__m256; 2] = [
+            avx._mm256_permute2f128_ps::<0x20>(k0[i], k1[i]),
+            avx._mm256_insertf128_ps::<1>(k2[i], low),
+        ];
+        let second: [__m256; 2] = [
+            avx._mm256_permute2f128_ps::<0x31>(k0[i], k1[i]),
+            avx._mm256_insertf128_ps::<1>(
+                avx._mm256_castps128_ps256(avx._mm256_extractf128_ps::<1>(k2[i])),
+                high,
+            ),
+        ];
+        out[i] = bytemuck::cast(first);
+        out[i + 4] = bytemuck::cast(second);
+    }
+    out
+}
+
+/// A 4×4 transpose in each 128-bit half of four registers.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn transpose_halves(
+    s: pulp::x86::V3,
+    r: [core::arch::x86_64::__m256; 4],
+) -> [core::arch::x86_64::__m256; 4] {
+    let avx = s.avx;
+    let (u0, u1) = (
+        avx._mm256_unpacklo_ps(r[0], r[1]),
+        avx._mm256_unpacklo_ps(r[2], r[3]),
+    );
+    let (u2, u3) = (
+        avx._mm256_unpackhi_ps(r[0], r[1]),
+        avx._mm256_unpackhi_ps(r[2], r[3]),
+    );
+    [
+        avx._mm256_shuffle_ps::<0x44>(u0, u1),
+        avx._mm256_shuffle_ps::<0xEE>(u0, u1),
+        avx._mm256_shuffle_ps::<0x44>(u2, u3),
+        avx._mm256_shuffle_ps::<0xEE>(u2, u3),
+    ]
 }
 
 /// `parent · local` two columns at a time: each parent column broadcast to both halves of a
@@ -133,6 +268,41 @@ mod tests {
                 x.to_bits()
             }
         })
+    }
+
+    /// The eight-lane `T · R · S` and glam's agree bit for bit, negative scales and signed
+    /// zeros included.
+    #[test]
+    fn trs_x8_is_bit_identical_to_glam() {
+        let mut k = 0u32;
+        let mut next = || {
+            k = k.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (k >> 8) as f32 / (1u32 << 24) as f32 * 4.0 - 2.0
+        };
+        for round in 0..500 {
+            let t: Vec<Transform> = (0..8)
+                .map(|i| {
+                    let mut t = Transform {
+                        translation: Vec3::new(next(), next(), next()),
+                        rotation: Quat::from_xyzw(next(), next(), next(), next()).normalize(),
+                        scale: Vec3::new(next(), next(), next()),
+                    };
+                    if (round + i) % 5 == 0 {
+                        t.rotation = Quat::IDENTITY;
+                        t.scale = Vec3::new(-0.0, 1.0, -2.0);
+                    }
+                    t
+                })
+                .collect();
+            let four = |m: [Mat4; 8]| m.map(|m| m.to_cols_array().map(f32::to_bits));
+            let expected = four(std::array::from_fn(|i| t[i].compute_matrix()));
+            let refs: [&Transform; 8] = std::array::from_fn(|i| &t[i]);
+            assert_eq!(four(Portable.trs_x8(refs)), expected);
+            #[cfg(target_arch = "x86_64")]
+            if let Some(simd) = pulp::x86::V3::try_new() {
+                assert_eq!(four(simd.trs_x8(refs)), expected, "{t:?}");
+            }
+        }
     }
 
     /// The AVX2 product and glam's agree bit for bit, signed zeros, infinities and
