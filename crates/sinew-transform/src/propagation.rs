@@ -105,6 +105,11 @@ pub enum TransformError {
 /// after components were added to some roots) the parallel path computes into a buffer and
 /// then writes back in parallel in archetype order.
 ///
+/// [`run`](Self::run) uses the current rayon pool. Call it from inside the pool that runs
+/// the engine's systems (`ThreadPool::install`, or from a rayon task): a call from a thread
+/// outside the pool blocks that thread and wakes every worker (measured: about 80 µs more
+/// per call on the 2-vCPU benchmark VM, a third of a 1,000-Fox propagation).
+///
 /// On the first run after nodes were spawned without a `GlobalTransform`, the component is
 /// inserted (moving them to another archetype, hence one rebuild), so that every pass can
 /// write in place.
