@@ -64,6 +64,10 @@ impl Runtime {
 
     /// Advances animation by `dt` seconds, propagates transforms and skins every mesh node.
     ///
+    /// Each step runs in parallel on the current rayon pool; call it from inside the pool
+    /// (`ThreadPool::install`, as `sinew bench` does), so that each parallel step does not
+    /// block the calling thread and wake every worker.
+    ///
     /// # Errors
     /// [`TransformError`] when `Parent` links form a cycle (made with plain `hecs` calls);
     /// every other entity was still updated. Skinning problems of single nodes (a despawned
