@@ -67,12 +67,13 @@ pub enum TransformError {
 ///
 /// * the number of entities with `Transform` or `LocalMatrix` (a sum over archetypes, not
 ///   over entities) against the cached count — this catches spawns, and components added;
-/// * that every archetype holding nodes has the same entity ids row by row (one comparison
-///   of the id arrays per archetype), and that each cached node is still alive (not
-///   despawned with its id reused in the same row) with the same `Parent` as when the order
-///   was built — this catches despawns, components added or removed (the entity moves to
-///   another archetype) and reparenting. These checks run in tight loops over the runs of
-///   rows, block by block, before the block computes.
+/// * that every archetype holding nodes has its cached length, and that every cached row
+///   still holds the cached node — the same entity id, alive with the same generation (not
+///   despawned with its id reused in the same row) — with the same `Parent` as when the
+///   order was built: this catches despawns, components added or removed (the entity moves
+///   to another archetype) and reparenting. These checks run in tight loops over the runs of
+///   rows, block by block (so in parallel, each chunk over its own rows), before the block
+///   writes anything.
 ///
 /// Together these detect every change that affects the result, whether made with the
 /// [`hierarchy`](crate::hierarchy) helpers or with plain `hecs` calls (`spawn`, `despawn`,
@@ -182,10 +183,8 @@ struct Storage {
     /// Empty when the chunks' rows are not disjoint and increasing in every archetype: then
     /// the fused pass cannot hand each chunk its own `&mut [GlobalTransform]` pieces.
     rows: Vec<Range<u32>>,
-    /// Each archetype's entity ids, row by row, when the order was built: if a frame finds
-    /// the same, every row still holds the same entity id (one `memcmp` per archetype
-    /// instead of a check per node).
-    ids: Vec<Vec<u32>>,
+    /// Each archetype's length when the order was built.
+    lens: Vec<u32>,
     /// The nodes in cached order as runs of consecutive rows of one archetype.
     runs: Vec<Run>,
     /// Per block: its range of `runs`.
@@ -207,6 +206,8 @@ struct Run {
 
 /// One archetype's columns, borrowed for a frame.
 struct Columns<'w> {
+    /// The entity id in each row.
+    ids: &'w [u32],
     transform: Option<&'w [Transform]>,
     matrix: Option<&'w [LocalMatrix]>,
     parent: Option<&'w [Parent]>,
@@ -416,7 +417,7 @@ impl TransformPropagation {
         // Where each node's components lie: (index into `storage.archetypes`, row).
         let st = &mut self.storage;
         st.archetypes.clear();
-        st.ids.clear();
+        st.lens.clear();
         let mut location = vec![(u32::MAX, u32::MAX); n];
         for (index, archetype) in world.archetypes().enumerate() {
             if archetype.is_empty()
@@ -426,7 +427,7 @@ impl TransformPropagation {
             }
             let k = st.archetypes.len() as u32;
             st.archetypes.push(index);
-            st.ids.push(archetype.ids().to_vec());
+            st.lens.push(archetype.len());
             for (row, &id) in archetype.ids().iter().enumerate() {
                 // Ids are unique among live entities, so the id alone identifies the node.
                 if let Some(&q) = self.slot_of.get(id as usize) {
@@ -578,19 +579,19 @@ impl TransformPropagation {
         let kinds = st.archetypes.len();
         let mut reads = Vec::with_capacity(kinds);
         let mut writes = Vec::with_capacity(kinds);
-        for (&index, ids) in st.archetypes.iter().zip(&st.ids) {
+        for (&index, &len) in st.archetypes.iter().zip(&st.lens) {
             let Some(archetype) = archetypes.get(index) else {
                 return Pass::Stale;
             };
-            // Every row of every node archetype still holds the same entity id (one memcmp);
-            // `Frame::block` checks generations and parents.
-            if archetype.ids() != &ids[..] {
+            // `Frame::block` checks each run's rows: ids, generations and parents.
+            if archetype.len() != len {
                 return Pass::Stale;
             }
             let Some(globals) = archetype.get::<&mut GlobalTransform>() else {
                 return Pass::Stale;
             };
             reads.push((
+                archetype.ids(),
                 archetype.get::<&Transform>(),
                 archetype.get::<&LocalMatrix>(),
                 archetype.get::<&Parent>(),
@@ -599,7 +600,8 @@ impl TransformPropagation {
         }
         let columns: Vec<Columns> = reads
             .iter()
-            .map(|(t, m, p)| Columns {
+            .map(|(ids, t, m, p)| Columns {
+                ids,
                 transform: t.as_deref(),
                 matrix: m.as_deref(),
                 parent: p.as_deref(),
@@ -886,7 +888,7 @@ impl Frame<'_, '_> {
             let mut changed = 0;
             match c.parent {
                 Some(column) => {
-                    let Some(column) = column.get(rows) else {
+                    let Some(column) = column.get(rows.clone()) else {
                         return false;
                     };
                     for (p, &x) in column.iter().zip(expected) {
@@ -899,7 +901,17 @@ impl Frame<'_, '_> {
                     }
                 }
             }
-            if changed != 0 || !entities.iter().all(|&e| self.alive.contains(e)) {
+            // Each row still holds the cached entity: same id, and alive with the cached
+            // generation (not despawned with its id reused in the same row).
+            let Some(ids) = c.ids.get(rows.clone()) else {
+                return false;
+            };
+            if changed != 0
+                || !ids
+                    .iter()
+                    .zip(entities)
+                    .all(|(&id, &e)| id == e.id() && self.alive.contains(e))
+            {
                 return false;
             }
         }
