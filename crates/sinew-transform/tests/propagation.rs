@@ -561,3 +561,35 @@ fn reused_entity_id_in_the_same_row_is_noticed() {
         );
     }
 }
+
+/// Two siblings trade archetypes (a component added to one, removed from the other): every
+/// archetype keeps its length and the node count is unchanged, every node is alive with the
+/// same `Parent`; only the rows' entity ids tell that the cached rows are stale — without
+/// that check `c` would be composed with `b`'s global instead of its parent `a`'s.
+#[test]
+fn siblings_trading_archetypes_are_noticed() {
+    struct Marker;
+    struct Other;
+    let g = GlobalTransform::default;
+    let t = |y: f32| Transform::from_translation(Vec3::new(0.0, y, 0.0));
+    for threads in [1, 2] {
+        let mut world = World::new();
+        let root = world.spawn((t(1.0), g()));
+        let a = world.spawn((t(2.0), g(), Parent(root)));
+        let b = world.spawn((t(3.0), g(), Parent(root), Marker));
+        let c = world.spawn((t(4.0), g(), Parent(a), Other));
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut p = TransformPropagation::new().with_min_chunk_nodes(1);
+        pool.install(|| p.run(&mut world)).unwrap();
+        assert_matches_reference(&world);
+        world.insert_one(a, Marker).unwrap();
+        world.remove_one::<Marker>(b).unwrap();
+        pool.install(|| p.run(&mut world)).unwrap();
+        assert_matches_reference(&world);
+        assert_eq!(p.rebuild_count(), 2);
+        assert_eq!(world.get::<&GlobalTransform>(c).unwrap().0.w_axis.y, 7.0);
+    }
+}
