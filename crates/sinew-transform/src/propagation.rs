@@ -79,11 +79,11 @@ pub enum TransformError {
 /// [`hierarchy`](crate::hierarchy) helpers or with plain `hecs` calls (`spawn`, `despawn`,
 /// `insert_one(e, Parent(..))`, `remove_one::<Parent>`): if the cached nodes are all still
 /// nodes with unchanged parents and the count is unchanged, the node set and the hierarchy
-/// are exactly the cached ones. On a mismatch the order is rebuilt (iteratively, O(n)) and
-/// the frame re-run. Edits to `Children` alone are not looked at (it is not read), and moving
-/// a node (writing `Transform` or `LocalMatrix`) or spawning entities that are not nodes
-/// never causes a rebuild. [`mark_hierarchy_changed`](Self::mark_hierarchy_changed) forces a
-/// rebuild anyway.
+/// are exactly the cached ones. On a mismatch the order is rebuilt (iteratively, in
+/// O(n log n)) and the frame re-run. Edits to `Children` alone are not looked at (it is not
+/// read), and moving a node (writing `Transform` or `LocalMatrix`) or spawning entities that
+/// are not nodes never causes a rebuild.
+/// [`mark_hierarchy_changed`](Self::mark_hierarchy_changed) forces a rebuild anyway.
 ///
 /// # Why unchanged subtrees are recomputed
 ///
@@ -332,7 +332,8 @@ impl TransformPropagation {
         }
     }
 
-    /// Builds the parent-before-child order from scratch. Iterative, O(n).
+    /// Builds the parent-before-child order from scratch. Iterative, O(n log n): the order
+    /// within a block keeps the nodes ready to place in a sorted map.
     fn rebuild(&mut self, world: &World) {
         self.dirty = false;
         self.built = true;
