@@ -528,20 +528,17 @@ fn parallel_layouts_are_bit_identical_to_single_threaded() {
     }
 }
 
-/// A despawned node whose id is reused, at the same row of the same archetype, by a new
-/// entity with the same components and Parent: the dead node's children must become roots.
-#[test]
-fn reused_entity_id_in_the_same_row_is_noticed() {
-    struct Marker;
-    let g = GlobalTransform::default;
-    let t = |y: f32| Transform::from_translation(Vec3::new(0.0, y, 0.0));
+/// Builds a world with `build`, propagates it, applies `edit`, propagates again and compares
+/// both results with the reference, on one thread and on two (chunks of single trees); then
+/// hands the world, the propagation and `build`'s entities to `check`.
+fn across_an_edit<E>(
+    build: impl Fn(&mut World) -> E,
+    edit: impl Fn(&mut World, &E),
+    check: impl Fn(&World, &TransformPropagation, &E),
+) {
     for threads in [1, 2] {
         let mut world = World::new();
-        let root = world.spawn((t(1.0), g()));
-        world.spawn((t(2.0), g(), Parent(root)));
-        let c = world.spawn((t(3.0), g(), Parent(root)));
-        // Another archetype, so that despawning `c` moves nothing.
-        let d = world.spawn((t(4.0), g(), Parent(c), Marker));
+        let entities = build(&mut world);
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
@@ -549,17 +546,43 @@ fn reused_entity_id_in_the_same_row_is_noticed() {
         let mut p = TransformPropagation::new().with_min_chunk_nodes(1);
         pool.install(|| p.run(&mut world)).unwrap();
         assert_matches_reference(&world);
-        world.despawn(c).unwrap();
-        let c2 = world.spawn((t(3.0), g(), Parent(root)));
-        assert_eq!(c2.id(), c.id());
+        edit(&mut world, &entities);
         pool.install(|| p.run(&mut world)).unwrap();
         assert_matches_reference(&world);
-        assert_eq!(
-            world.get::<&GlobalTransform>(d).unwrap().0.w_axis.y,
-            4.0,
-            "d's parent is dead: d is a root"
-        );
+        check(&world, &p, &entities);
     }
+}
+
+/// A node at height `y` above its parent.
+fn at(y: f32) -> Transform {
+    Transform::from_translation(Vec3::new(0.0, y, 0.0))
+}
+
+/// A despawned node whose id is reused, at the same row of the same archetype, by a new
+/// entity with the same components and Parent: the dead node's children must become roots.
+#[test]
+fn reused_entity_id_in_the_same_row_is_noticed() {
+    struct Marker;
+    let g = GlobalTransform::default;
+    across_an_edit(
+        |world| {
+            let root = world.spawn((at(1.0), g()));
+            world.spawn((at(2.0), g(), Parent(root)));
+            let c = world.spawn((at(3.0), g(), Parent(root)));
+            // Another archetype, so that despawning `c` moves nothing.
+            let d = world.spawn((at(4.0), g(), Parent(c), Marker));
+            (root, c, d)
+        },
+        |world, &(root, c, _)| {
+            world.despawn(c).unwrap();
+            let c2 = world.spawn((at(3.0), g(), Parent(root)));
+            assert_eq!(c2.id(), c.id());
+        },
+        |world, _, &(_, _, d)| {
+            let y = world.get::<&GlobalTransform>(d).unwrap().0.w_axis.y;
+            assert_eq!(y, 4.0, "d's parent is dead: d is a root");
+        },
+    );
 }
 
 /// Two siblings trade archetypes (a component added to one, removed from the other): every
@@ -571,25 +594,21 @@ fn siblings_trading_archetypes_are_noticed() {
     struct Marker;
     struct Other;
     let g = GlobalTransform::default;
-    let t = |y: f32| Transform::from_translation(Vec3::new(0.0, y, 0.0));
-    for threads in [1, 2] {
-        let mut world = World::new();
-        let root = world.spawn((t(1.0), g()));
-        let a = world.spawn((t(2.0), g(), Parent(root)));
-        let b = world.spawn((t(3.0), g(), Parent(root), Marker));
-        let c = world.spawn((t(4.0), g(), Parent(a), Other));
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        let mut p = TransformPropagation::new().with_min_chunk_nodes(1);
-        pool.install(|| p.run(&mut world)).unwrap();
-        assert_matches_reference(&world);
-        world.insert_one(a, Marker).unwrap();
-        world.remove_one::<Marker>(b).unwrap();
-        pool.install(|| p.run(&mut world)).unwrap();
-        assert_matches_reference(&world);
-        assert_eq!(p.rebuild_count(), 2);
-        assert_eq!(world.get::<&GlobalTransform>(c).unwrap().0.w_axis.y, 7.0);
-    }
+    across_an_edit(
+        |world| {
+            let root = world.spawn((at(1.0), g()));
+            let a = world.spawn((at(2.0), g(), Parent(root)));
+            let b = world.spawn((at(3.0), g(), Parent(root), Marker));
+            let c = world.spawn((at(4.0), g(), Parent(a), Other));
+            (a, b, c)
+        },
+        |world, &(a, b, _)| {
+            world.insert_one(a, Marker).unwrap();
+            world.remove_one::<Marker>(b).unwrap();
+        },
+        |world, p, &(_, _, c)| {
+            assert_eq!(p.rebuild_count(), 2);
+            assert_eq!(world.get::<&GlobalTransform>(c).unwrap().0.w_axis.y, 7.0);
+        },
+    );
 }
