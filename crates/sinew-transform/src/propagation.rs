@@ -171,6 +171,10 @@ pub struct TransformPropagation {
     min_chunk_nodes: Option<usize>,
     /// Where each node's components are stored.
     storage: Storage,
+    /// Per parallel chunk (one when single-threaded): the globals of its current block, kept
+    /// between frames so that a frame does not allocate and fill them anew (a 100,000-node
+    /// chain is one 6 MiB block); emptied at each rebuild.
+    buffers: Vec<Vec<Mat4>>,
 }
 
 /// Where the cached nodes' components lie in the world's archetype tables, so that a frame
@@ -529,6 +533,7 @@ impl TransformPropagation {
         }
         self.globals.clear();
         st.max_block = self.blocks.iter().map(|b| b.len()).max().unwrap_or(0);
+        self.buffers.clear();
         self.parent_bits.clear();
         self.parent_bits.extend(
             self.parent_entity
@@ -644,27 +649,31 @@ impl TransformPropagation {
                     offset = r.end;
                 }
             }
-            pieces.into_par_iter().enumerate().all(|(c, mut piece)| {
-                let first = &st.rows[c * kinds..(c + 1) * kinds];
-                let mut buffer = vec![Mat4::IDENTITY; st.max_block];
-                run_blocks(
-                    &frame,
-                    self.chunk_blocks[c].clone(),
-                    &mut piece,
-                    first,
-                    &mut buffer,
-                )
-            })
+            let buffers = &mut self.buffers;
+            buffers.resize_with(chunks, Vec::new);
+            let (blocks, chunk_blocks) = (&self.blocks, &self.chunk_blocks);
+            pieces
+                .into_par_iter()
+                .zip(buffers.par_iter_mut())
+                .enumerate()
+                .all(|(c, (mut piece, buffer))| {
+                    let first = &st.rows[c * kinds..(c + 1) * kinds];
+                    let mine = chunk_blocks[c].clone();
+                    let largest = mine.clone().map(|b| blocks[b].len()).max().unwrap_or(0);
+                    if buffer.len() < largest {
+                        buffer.resize(largest, Mat4::IDENTITY);
+                    }
+                    run_blocks(&frame, mine, &mut piece, first, buffer)
+                })
         } else {
             let whole = vec![0..0; kinds];
-            let mut buffer = vec![Mat4::IDENTITY; st.max_block];
-            run_blocks(
-                &frame,
-                0..self.blocks.len(),
-                &mut outputs,
-                &whole,
-                &mut buffer,
-            )
+            let buffers = &mut self.buffers;
+            buffers.resize_with(buffers.len().max(1), Vec::new);
+            let buffer = &mut buffers[0];
+            if buffer.len() < st.max_block {
+                buffer.resize(st.max_block, Mat4::IDENTITY);
+            }
+            run_blocks(&frame, 0..self.blocks.len(), &mut outputs, &whole, buffer)
         };
         if ok {
             Pass::Done
