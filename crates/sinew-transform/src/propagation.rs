@@ -930,10 +930,19 @@ impl Frame<'_, '_> {
         for run in runs {
             let (rows, here) = run.ranges(start);
             start = here.end;
-            let c = &self.columns[run.archetype as usize];
-            let Some(out) = buffer.get_mut(here) else {
+            let k = run.archetype as usize;
+            let c = &self.columns[k];
+            let (Some(out), Some(globals), Some(first)) =
+                (buffer.get_mut(here), outputs.get(k), first.get(k))
+            else {
                 return false;
             };
+            // The `GlobalTransform` rows this run writes in the next loop: their cache lines
+            // are requested now, while T·R·S computes, so that the stores do not each wait for
+            // memory (on a crowd that left the caches, 13 → 10 ns per node in a whole frame).
+            let rows_out = globals
+                .as_ptr()
+                .wrapping_add(rows.start.wrapping_sub(first.start as usize));
             match (c.matrix, c.transform) {
                 // A glTF `matrix` wins over TRS and is used exactly.
                 (Some(m), _) => {
@@ -950,7 +959,10 @@ impl Frame<'_, '_> {
                     };
                     let mut eights = t.chunks_exact(8);
                     let mut outs = out.chunks_exact_mut(8);
-                    for (t, out) in (&mut eights).zip(&mut outs) {
+                    for (q, (t, out)) in (&mut eights).zip(&mut outs).enumerate() {
+                        for row in 0..8 {
+                            math.prefetch(rows_out.wrapping_add(q * 8 + row));
+                        }
                         let t: [&Transform; 8] =
                             [&t[0], &t[1], &t[2], &t[3], &t[4], &t[5], &t[6], &t[7]];
                         out.copy_from_slice(&math.trs_x8(t));

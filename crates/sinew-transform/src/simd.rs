@@ -19,6 +19,13 @@ pub(crate) trait Math: Copy {
     /// its local one), or `local` when `p` is [`NO_PARENT`].
     fn compose(self, globals: &[Mat4], p: u32, local: &Mat4) -> Mat4;
 
+    /// Asks for the cache line holding `*p` in L2, for a store soon; never reads or writes
+    /// through `p` (a hint: any address is fine). A no-op where there is no safe way to say it.
+    #[inline(always)]
+    fn prefetch<T>(self, p: *const T) {
+        let _ = p;
+    }
+
     /// `T · R · S` of four transforms, bit for bit `Mat4::from_scale_rotation_translation`.
     #[inline(always)]
     fn trs_x4(self, t: [&Transform; 4]) -> [Mat4; 4] {
@@ -65,6 +72,13 @@ impl Math for pulp::x86::V3 {
     #[inline(always)]
     fn trs_x8(self, t: [&Transform; 8]) -> [Mat4; 8] {
         trs_x8_avx(self, t)
+    }
+
+    #[inline(always)]
+    fn prefetch<T>(self, p: *const T) {
+        // To L2 only (T1): a line brought into L1 early would evict the block's buffer.
+        self.sse
+            ._mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T1 }>(p as *const i8);
     }
 }
 
