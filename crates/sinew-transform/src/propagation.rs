@@ -939,7 +939,7 @@ impl Frame<'_, '_> {
             };
             // The `GlobalTransform` rows this run writes in the next loop: their cache lines
             // are requested now, while T·R·S computes, so that the stores do not each wait for
-            // memory (on a crowd that left the caches, 13 → 10 ns per node in a whole frame).
+            // memory (see BENCHMARKS.md: a quarter of the time on crowds that left the caches).
             let rows_out = globals
                 .as_ptr()
                 .wrapping_add(rows.start.wrapping_sub(first.start as usize));
