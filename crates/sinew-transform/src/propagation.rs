@@ -221,6 +221,12 @@ struct Columns<'w> {
 /// stay in L1 between gathering, composing and scattering.
 const BLOCK_NODES: usize = 256;
 
+/// Above this many bytes of `GlobalTransform` the rows to be written are prefetched. Rows
+/// that fit in a core's L2 (2 MiB on the benchmark machine) are usually still cached from the
+/// previous frame, and the prefetches then only cost time (about 0.5 ns per node measured
+/// on 1,000 Foxes, 1.6 MiB); larger crowds never are, and gain a quarter of their time.
+const PREFETCH_BYTES: usize = 2 << 20;
+
 /// Default smallest number of nodes per parallel chunk.
 const DEFAULT_MIN_CHUNK_NODES: usize = 512;
 
@@ -626,6 +632,7 @@ impl TransformPropagation {
             blocks: &self.blocks,
             block_runs: &st.block_runs,
             runs: &st.runs,
+            prefetch: self.entities.len() * std::mem::size_of::<GlobalTransform>() > PREFETCH_BYTES,
         };
         let ok = if parallel {
             // Cut every archetype's `GlobalTransform` column into one piece per chunk.
@@ -847,6 +854,8 @@ struct Frame<'a, 'w> {
     blocks: &'a [Range<usize>],
     block_runs: &'a [Range<u32>],
     runs: &'a [Run],
+    /// Whether to prefetch the `GlobalTransform` rows (see `PREFETCH_BYTES`).
+    prefetch: bool,
 }
 
 impl Frame<'_, '_> {
@@ -960,8 +969,10 @@ impl Frame<'_, '_> {
                     let mut eights = t.chunks_exact(8);
                     let mut outs = out.chunks_exact_mut(8);
                     for (q, (t, out)) in (&mut eights).zip(&mut outs).enumerate() {
-                        for row in 0..8 {
-                            math.prefetch(rows_out.wrapping_add(q * 8 + row));
+                        if self.prefetch {
+                            for row in 0..8 {
+                                math.prefetch(rows_out.wrapping_add(q * 8 + row));
+                            }
                         }
                         let t: [&Transform; 8] =
                             [&t[0], &t[1], &t[2], &t[3], &t[4], &t[5], &t[6], &t[7]];
