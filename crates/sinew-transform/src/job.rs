@@ -10,7 +10,7 @@
 use glam::{Mat4, Vec4};
 use sinew_scene::{LocalMatrix, Transform};
 
-use crate::simd::{dispatch, Math, WithMath};
+use crate::simd::{dispatch, Math, Portable, WithMath};
 
 /// The parent index of a root node.
 pub const NO_PARENT: u32 = u32::MAX;
@@ -348,19 +348,7 @@ pub(crate) fn propagate_with(
     let globals = &mut globals[..parents.len()];
     for (i, &p) in parents.iter().enumerate() {
         let l = local(i);
-        globals[i] = compose(globals, p, &l);
-    }
-}
-
-/// `globals[p] · local`, or `local` for [`NO_PARENT`]: the one formula every path uses, so
-/// that all of them give bit-identical results.
-#[inline(always)]
-pub(crate) fn compose(globals: &[Mat4], p: u32, local: &Mat4) -> Mat4 {
-    if p == NO_PARENT {
-        *local
-    } else {
-        // glTF 2.0 §3.5.3: global = parent global · local (column vectors).
-        globals[p as usize].mul_mat4(local)
+        globals[i] = Portable.compose(globals, p, &l);
     }
 }
 

@@ -139,17 +139,14 @@ pub enum TransformError {
 pub struct TransformPropagation {
     /// Nodes in parent-before-child order, each block (of whole trees) contiguous.
     entities: Vec<Entity>,
-    /// The `Parent` value each node had when the order was built.
-    parent_entity: Vec<Option<Entity>>,
-    /// The same as `Entity::to_bits`, 0 for `None`: what the fused pass compares.
+    /// The `Parent` each node had when the order was built, as `Entity::to_bits` (never 0),
+    /// or 0 for none: bits, so that a frame compares a run of them in a vectorized loop.
     parent_bits: Vec<u64>,
     /// Parent index of each node relative to the start of its block, or `NO_PARENT`.
     parents: Vec<u32>,
     /// Node ranges of the blocks; each holds whole trees, about `BLOCK_NODES` nodes.
     blocks: Vec<Range<usize>>,
-    /// Node ranges of the chunks (parallel tasks); each holds whole blocks.
-    chunks: Vec<Range<usize>>,
-    /// Block ranges of the chunks.
+    /// Block ranges of the chunks (parallel tasks); each holds whole blocks.
     chunk_blocks: Vec<Range<usize>>,
     /// Number of trees (roots).
     roots: usize,
@@ -218,7 +215,7 @@ struct Columns<'w> {
 }
 
 /// Nodes per block (whole trees, so a block may be larger): 256 matrices are 16 KiB, which
-/// stay in L1 between gathering, composing and scattering.
+/// stay in L1 between computing the locals and composing them.
 const BLOCK_NODES: usize = 256;
 
 /// Above this many bytes of `GlobalTransform` the rows to be written are prefetched. Rows
@@ -303,7 +300,7 @@ impl TransformPropagation {
         if !self.built || self.dirty || count != self.node_count {
             self.rebuild(world);
         }
-        let parallel = parallel && self.chunks.len() > 1;
+        let parallel = parallel && self.chunk_blocks.len() > 1;
         let mut outcome = self.pass(world, parallel);
         if outcome == Pass::Stale {
             // The hierarchy changed in a way only the pass itself sees: rebuild and redo.
@@ -465,7 +462,7 @@ impl TransformPropagation {
         // nodes spawned tree after tree then form a few long runs of consecutive rows, one
         // per archetype, that a frame reads and writes as contiguous slices.
         self.entities.clear();
-        self.parent_entity.clear();
+        self.parent_bits.clear();
         self.parents.clear();
         st.runs.clear();
         st.block_runs.clear();
@@ -490,7 +487,7 @@ impl TransformPropagation {
                 let slot = self.entities.len();
                 new_slot[q] = slot as u32;
                 self.entities.push(nodes[q].0);
-                self.parent_entity.push(nodes[q].1);
+                self.parent_bits.push(parent_bits(nodes[q].1));
                 let p = parent_of[q];
                 self.parents.push(if p == NO_PARENT {
                     NO_PARENT
@@ -518,7 +515,6 @@ impl TransformPropagation {
 
         // Chunks of whole blocks, enough of them for rayon to balance, big enough to amortise
         // the scheduling.
-        self.chunks.clear();
         self.chunk_blocks.clear();
         let threads = rayon::current_num_threads().max(1);
         let target = (self.entities.len() / (threads * 8))
@@ -526,7 +522,6 @@ impl TransformPropagation {
         let (mut first_block, mut start) = (0, 0);
         for (b, block) in self.blocks.iter().enumerate() {
             if block.end - start >= target || b + 1 == self.blocks.len() {
-                self.chunks.push(start..block.end);
                 self.chunk_blocks.push(first_block..b + 1);
                 (first_block, start) = (b + 1, block.end);
             }
@@ -540,12 +535,6 @@ impl TransformPropagation {
         self.globals.clear();
         st.max_block = self.blocks.iter().map(|b| b.len()).max().unwrap_or(0);
         self.buffers.clear();
-        self.parent_bits.clear();
-        self.parent_bits.extend(
-            self.parent_entity
-                .iter()
-                .map(|p| p.map_or(0, |p| p.to_bits().get())),
-        );
 
         // Whether every chunk's rows are disjoint from and after the previous chunk's in every
         // archetype (true when trees were spawned one after another, as a glTF scene is),
@@ -555,7 +544,7 @@ impl TransformPropagation {
         st.rows.clear();
         // Start at u32::MAX, end at 0: no row seen yet.
         #[allow(clippy::reversed_empty_ranges)]
-        let mut rows = vec![u32::MAX..0; self.chunks.len() * kinds];
+        let mut rows = vec![u32::MAX..0; self.chunk_blocks.len() * kinds];
         for (c, blocks) in self.chunk_blocks.iter().enumerate() {
             let runs = st.block_runs[blocks.start].start..st.block_runs[blocks.end - 1].end;
             for run in &st.runs[runs.start as usize..runs.end as usize] {
@@ -566,7 +555,7 @@ impl TransformPropagation {
         }
         for k in 0..kinds {
             let mut end = 0;
-            for c in 0..self.chunks.len() {
+            for c in 0..self.chunk_blocks.len() {
                 let r = &mut rows[c * kinds + k];
                 if r.start == u32::MAX {
                     // This chunk has no node in archetype k: an empty piece.
@@ -636,7 +625,7 @@ impl TransformPropagation {
         };
         let ok = if parallel {
             // Cut every archetype's `GlobalTransform` column into one piece per chunk.
-            let chunks = self.chunks.len();
+            let chunks = self.chunk_blocks.len();
             let mut pieces: Vec<Vec<&mut [GlobalTransform]>> =
                 (0..chunks).map(|_| Vec::with_capacity(kinds)).collect();
             for (k, column) in outputs.into_iter().enumerate() {
@@ -715,15 +704,15 @@ impl TransformPropagation {
             parts.push((range.clone(), head));
             rest = tail;
         }
-        let (entities, parent_entity, parents) =
-            (&self.entities, &self.parent_entity, &self.parents);
+        let (entities, parent_bits_of, parents) =
+            (&self.entities, &self.parent_bits, &self.parents);
         parts.into_par_iter().for_each(|(range, globals)| {
             let entities = &entities[range.clone()];
-            let expected = &parent_entity[range.clone()];
+            let expected = &parent_bits_of[range.clone()];
             let mut ok = true;
             propagate_with(&parents[range], globals, |i| {
                 match view.get(entities[i]) {
-                    Some((t, m, p)) if p.map(|p| p.0) == expected[i] => match (m, t) {
+                    Some((t, m, p)) if parent_bits(p.map(|p| p.0)) == expected[i] => match (m, t) {
                         // A glTF `matrix` wins over TRS and is used exactly.
                         (Some(m), _) => m.0,
                         (None, Some(t)) => t.local_matrix(),
@@ -1033,4 +1022,9 @@ impl Run {
         let (row, len) = (self.row as usize, self.len as usize);
         (row..row + len, start..start + len)
     }
+}
+
+/// `Entity::to_bits` of a `Parent` (never 0), or 0 for none.
+fn parent_bits(parent: Option<Entity>) -> u64 {
+    parent.map_or(0, |p| p.to_bits().get())
 }
