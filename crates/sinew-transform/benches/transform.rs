@@ -15,25 +15,14 @@
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use glam::{Mat4, Quat, Vec3};
-use hecs::{Entity, World};
+use glam::Mat4;
+use hecs::World;
 use rayon::prelude::*;
-use sinew_scene::{Children, GlobalTransform, GltfNode, Name, Parent, Transform};
-use sinew_transform::{local_to_global, TransformPropagation, NO_PARENT};
+use sinew_scene::{GltfNode, Transform};
+use sinew_transform::{local_to_global, TransformPropagation};
 
-/// Fox.glb's node hierarchy: parent of node i (-1: root). Node 1 is the mesh node.
-const FOX_PARENTS: [i32; 26] = [
-    -1, -1, 0, 2, 3, 4, 5, 6, 7, 6, 9, 10, 6, 12, 13, 4, 15, 16, 4, 18, 19, 20, 4, 22, 23, 24,
-];
-
-fn pose(i: usize, frame: u32) -> Transform {
-    let a = (i as f32 * 0.37 + frame as f32 * 0.01).sin();
-    Transform {
-        translation: Vec3::new(0.0, 0.1 + 0.01 * a, 0.02 * a),
-        rotation: Quat::from_euler(glam::EulerRot::XYZ, 0.3 * a, 0.2, -0.1 * a),
-        scale: Vec3::ONE,
-    }
-}
+mod fox;
+use fox::{fox_parents, naive, pose, roots, spawn_fox_shaped, FOX_PARENTS};
 
 /// Fox.glb from `SINEW_ASSETS` (or `../shared/assets`), if present.
 fn fox_asset() -> Option<sinew_gltf::GltfAsset> {
@@ -59,34 +48,7 @@ fn spawn_foxes(instances: usize) -> World {
         return world;
     }
     eprintln!("Fox.glb not found (set SINEW_ASSETS): using hand-built Fox-shaped hierarchies");
-    for f in 0..instances {
-        let mut entities: Vec<Entity> = Vec::with_capacity(26);
-        for (n, &p) in FOX_PARENTS.iter().enumerate() {
-            let t = pose(n, 0);
-            let base = (
-                Name(format!("node{n}")),
-                GltfNode(n),
-                t,
-                GlobalTransform::default(),
-            );
-            let e = if p < 0 {
-                let root = Transform::from_translation(Vec3::new(f as f32, 0.0, 0.0));
-                world.spawn((base.0, base.1, root, base.3))
-            } else {
-                world.spawn((base.0, base.1, base.2, base.3, Parent(entities[p as usize])))
-            };
-            entities.push(e);
-        }
-        for (n, &e) in entities.iter().enumerate() {
-            let kids: Vec<Entity> = (0..26)
-                .filter(|&c| FOX_PARENTS[c] == n as i32)
-                .map(|c| entities[c])
-                .collect();
-            if !kids.is_empty() {
-                world.insert_one(e, Children(kids)).unwrap();
-            }
-        }
-    }
+    spawn_fox_shaped(&mut world, instances);
     world
 }
 
@@ -106,23 +68,6 @@ fn copy(globals: &mut [Mat4], locals: &[Transform]) {
             l.scale.extend(0.0),
             glam::Vec4::W,
         );
-    }
-}
-
-/// The naive baseline: recursive descent from each root, every access a `world.get`.
-fn naive(world: &World, roots: &[Entity]) {
-    fn visit(world: &World, e: Entity, parent: Mat4) {
-        let local = world.get::<&Transform>(e).unwrap().compute_matrix();
-        let global = parent * local;
-        world.get::<&mut GlobalTransform>(e).unwrap().0 = global;
-        if let Ok(children) = world.get::<&Children>(e) {
-            for &c in &children.0 {
-                visit(world, c, global);
-            }
-        }
-    }
-    for &r in roots {
-        visit(world, r, Mat4::IDENTITY);
     }
 }
 
@@ -152,17 +97,7 @@ fn bench(c: &mut Criterion) {
         group.throughput(Throughput::Elements(nodes as u64));
 
         // The slice kernel alone.
-        let parents: Vec<u32> = (0..instances)
-            .flat_map(|f| {
-                FOX_PARENTS.iter().map(move |&p| {
-                    if p < 0 {
-                        NO_PARENT
-                    } else {
-                        (f * 26) as u32 + p as u32
-                    }
-                })
-            })
-            .collect();
+        let parents = fox_parents(instances);
         let mut locals: Vec<Transform> = (0..nodes).map(|i| pose(i % 26, 0)).collect();
         let mut globals = vec![Mat4::IDENTITY; nodes];
         group.bench_function(BenchmarkId::new("job/1thread", instances), |b| {
@@ -221,11 +156,7 @@ fn bench(c: &mut Criterion) {
             })
         });
 
-        let roots: Vec<Entity> = world
-            .query::<hecs::Without<Entity, &Parent>>()
-            .with::<&Transform>()
-            .iter()
-            .collect();
+        let roots = roots(&world);
         group.bench_function(BenchmarkId::new("naive", instances), |b| {
             b.iter_custom(|iters| timed(&mut world, iters, |w| naive(w, &roots)))
         });

@@ -16,71 +16,14 @@
 
 use std::time::{Duration, Instant};
 
-use glam::{Mat4, Quat, Vec3};
-use hecs::{Entity, World};
-use sinew_scene::{Children, GlobalTransform, Parent, Transform};
-use sinew_transform::{local_to_global, TransformPropagation, NO_PARENT};
+use glam::{Mat4, Quat};
+use hecs::World;
+use sinew_scene::Transform;
+use sinew_transform::{local_to_global, TransformPropagation};
 
-/// Fox.glb's node hierarchy: parent of node i (-1: root). Node 1 is the mesh node.
-const FOX_PARENTS: [i32; 26] = [
-    -1, -1, 0, 2, 3, 4, 5, 6, 7, 6, 9, 10, 6, 12, 13, 4, 15, 16, 4, 18, 19, 20, 4, 22, 23, 24,
-];
-
-fn rotation(i: usize, frame: u32) -> Quat {
-    let a = (i as f32 * 0.37 + frame as f32 * 0.01).sin();
-    Quat::from_euler(glam::EulerRot::XYZ, 0.3 * a, 0.2, -0.1 * a)
-}
-
-/// Fox-shaped hierarchies spawned the way a glTF loader spawns them (one scene after
-/// another), with the components transform propagation looks at.
-fn spawn(world: &mut World, instances: usize) -> Vec<Entity> {
-    let mut roots = Vec::new();
-    for f in 0..instances {
-        let mut entities: Vec<Entity> = Vec::with_capacity(26);
-        for (n, &p) in FOX_PARENTS.iter().enumerate() {
-            let t = Transform {
-                translation: Vec3::new(f as f32 * (p < 0) as u8 as f32, 0.1, 0.0),
-                rotation: rotation(n, 0),
-                scale: Vec3::ONE,
-            };
-            let e = if p < 0 {
-                world.spawn((t, GlobalTransform::default()))
-            } else {
-                world.spawn((t, GlobalTransform::default(), Parent(entities[p as usize])))
-            };
-            if p < 0 {
-                roots.push(e);
-            }
-            entities.push(e);
-        }
-        for (n, &e) in entities.iter().enumerate() {
-            let kids: Vec<Entity> = (0..26)
-                .filter(|&c| FOX_PARENTS[c] == n as i32)
-                .map(|c| entities[c])
-                .collect();
-            if !kids.is_empty() {
-                world.insert_one(e, Children(kids)).unwrap();
-            }
-        }
-    }
-    roots
-}
-
-fn naive(world: &World, roots: &[Entity]) {
-    fn visit(world: &World, e: Entity, parent: Mat4) {
-        let local = world.get::<&Transform>(e).unwrap().compute_matrix();
-        let global = parent * local;
-        world.get::<&mut GlobalTransform>(e).unwrap().0 = global;
-        if let Ok(children) = world.get::<&Children>(e) {
-            for &c in &children.0 {
-                visit(world, c, global);
-            }
-        }
-    }
-    for &r in roots {
-        visit(world, r, Mat4::IDENTITY);
-    }
-}
+#[path = "../benches/fox/mod.rs"]
+mod fox;
+use fox::{fox_parents, naive, pose, roots, spawn_fox_shaped, FOX_PARENTS};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -96,32 +39,18 @@ fn main() {
         .unwrap();
     let nodes = instances * FOX_PARENTS.len();
     let mut world = World::new();
-    let roots = match std::env::var_os("SINEW_FOX") {
+    match std::env::var_os("SINEW_FOX") {
         // The real Fox.glb, spawned by sinew-gltf (as the criterion bench does).
         Some(path) => {
             let fox = sinew_gltf::GltfAsset::from_path(std::path::Path::new(&path)).unwrap();
             for _ in 0..instances {
                 fox.spawn(&mut world).unwrap();
             }
-            world
-                .query::<hecs::Without<Entity, &Parent>>()
-                .iter()
-                .collect()
         }
-        None => spawn(&mut world, instances),
-    };
-
-    let parents: Vec<u32> = (0..instances)
-        .flat_map(|f| {
-            FOX_PARENTS.iter().map(move |&p| {
-                if p < 0 {
-                    NO_PARENT
-                } else {
-                    (f * 26) as u32 + p as u32
-                }
-            })
-        })
-        .collect();
+        None => spawn_fox_shaped(&mut world, instances),
+    }
+    let roots = roots(&world);
+    let parents = fox_parents(instances);
     let mut locals: Vec<Transform> = world
         .query_mut::<&Transform>()
         .into_iter()
@@ -135,7 +64,7 @@ fn main() {
     pool.install(|| {
         for frame in 0..frames {
             // The same "animation" in every mode, so that mode `animate` measures it alone.
-            let rotations: [Quat; 26] = std::array::from_fn(|n| rotation(n, frame));
+            let rotations: [Quat; 26] = std::array::from_fn(|n| pose(n, frame).rotation);
             for (k, l) in locals.iter_mut().enumerate() {
                 l.rotation = rotations[k % 26];
             }

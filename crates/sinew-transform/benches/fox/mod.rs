@@ -1,0 +1,96 @@
+//! Fox-shaped crowds shared by the `transform` bench and the `propagate_frames` example (the
+//! example includes this file by path): Fox.glb's hierarchy, a pose per node and frame,
+//! hand-built instances for when the asset is absent, the slice kernel's parent array and the
+//! naive `world.get` baseline.
+
+use glam::{Mat4, Quat, Vec3};
+use hecs::{Entity, World};
+use sinew_scene::{Children, GlobalTransform, GltfNode, Name, Parent, Transform};
+use sinew_transform::NO_PARENT;
+
+/// Fox.glb's node hierarchy: parent of node i (-1: root). Node 1 is the mesh node.
+pub const FOX_PARENTS: [i32; 26] = [
+    -1, -1, 0, 2, 3, 4, 5, 6, 7, 6, 9, 10, 6, 12, 13, 4, 15, 16, 4, 18, 19, 20, 4, 22, 23, 24,
+];
+
+/// Node `i`'s pose at `frame`.
+pub fn pose(i: usize, frame: u32) -> Transform {
+    let a = (i as f32 * 0.37 + frame as f32 * 0.01).sin();
+    Transform {
+        translation: Vec3::new(0.0, 0.1 + 0.01 * a, 0.02 * a),
+        rotation: Quat::from_euler(glam::EulerRot::XYZ, 0.3 * a, 0.2, -0.1 * a),
+        scale: Vec3::ONE,
+    }
+}
+
+/// `instances` hand-built Fox-shaped hierarchies, spawned one after another as a glTF loader
+/// spawns scenes, with Fox.glb's components but the mesh/skin bindings.
+pub fn spawn_fox_shaped(world: &mut World, instances: usize) {
+    for f in 0..instances {
+        let mut entities: Vec<Entity> = Vec::with_capacity(26);
+        for (n, &p) in FOX_PARENTS.iter().enumerate() {
+            let (name, node, g) = (
+                Name(format!("node{n}")),
+                GltfNode(n),
+                GlobalTransform::default(),
+            );
+            let e = if p < 0 {
+                let root = Transform::from_translation(Vec3::new(f as f32, 0.0, 0.0));
+                world.spawn((name, node, root, g))
+            } else {
+                world.spawn((name, node, pose(n, 0), g, Parent(entities[p as usize])))
+            };
+            entities.push(e);
+        }
+        for (n, &e) in entities.iter().enumerate() {
+            let kids: Vec<Entity> = (0..26)
+                .filter(|&c| FOX_PARENTS[c] == n as i32)
+                .map(|c| entities[c])
+                .collect();
+            if !kids.is_empty() {
+                world.insert_one(e, Children(kids)).unwrap();
+            }
+        }
+    }
+}
+
+/// The slice kernel's parents for `instances` Fox hierarchies laid out one after another.
+pub fn fox_parents(instances: usize) -> Vec<u32> {
+    (0..instances)
+        .flat_map(|f| {
+            FOX_PARENTS.iter().map(move |&p| {
+                if p < 0 {
+                    NO_PARENT
+                } else {
+                    (f * 26) as u32 + p as u32
+                }
+            })
+        })
+        .collect()
+}
+
+/// The roots: nodes without a `Parent`.
+pub fn roots(world: &World) -> Vec<Entity> {
+    world
+        .query::<hecs::Without<Entity, &Parent>>()
+        .with::<&Transform>()
+        .iter()
+        .collect()
+}
+
+/// The naive baseline: recursive descent from each root, every access a `world.get`.
+pub fn naive(world: &World, roots: &[Entity]) {
+    fn visit(world: &World, e: Entity, parent: Mat4) {
+        let local = world.get::<&Transform>(e).unwrap().compute_matrix();
+        let global = parent * local;
+        world.get::<&mut GlobalTransform>(e).unwrap().0 = global;
+        if let Ok(children) = world.get::<&Children>(e) {
+            for &c in &children.0 {
+                visit(world, c, global);
+            }
+        }
+    }
+    for &r in roots {
+        visit(world, r, Mat4::IDENTITY);
+    }
+}
