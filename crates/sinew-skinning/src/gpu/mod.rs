@@ -629,13 +629,6 @@ pub(crate) fn dispatch_size(invocations: u64) -> (u32, u32) {
     (x as u32, y as u32)
 }
 
-/// Copies joint matrices into column-major floats.
-pub(crate) fn write_matrices(dst: &mut [u8], matrices: &[Mat4]) {
-    for (chunk, m) in dst.chunks_exact_mut(64).zip(matrices) {
-        chunk.copy_from_slice(bytemuck::cast_slice(&m.to_cols_array()));
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -35,7 +35,7 @@ use gpu_allocator::vulkan::{
 };
 use gpu_allocator::MemoryLocation;
 
-use super::{dispatch_size, write_matrices, GpuError, OutputLayout, PackedMesh, ReadBack, Result};
+use super::{dispatch_size, GpuError, OutputLayout, PackedMesh, ReadBack, Result};
 
 /// How long [`VulkanSkinner`] waits for its own submissions before reporting an error.
 const FENCE_TIMEOUT_NS: u64 = 120_000_000_000;
@@ -852,7 +852,9 @@ impl VulkanSkinner {
             morph_weights.len(),
         )?;
         if !joint_matrices.is_empty() {
-            write_matrices(batch.joints.mapped_mut()?, joint_matrices);
+            // glam's `Mat4` is column-major `[f32; 16]`, the shader's `mat4x4<f32>` layout.
+            let bytes: &[u8] = bytemuck::cast_slice(joint_matrices);
+            batch.joints.mapped_mut()?[..bytes.len()].copy_from_slice(bytes);
         }
         if !morph_weights.is_empty() {
             let bytes: &[u8] = bytemuck::cast_slice(morph_weights);

@@ -36,7 +36,7 @@ use std::sync::{Arc, Mutex};
 
 use glam::Mat4;
 
-use super::{dispatch_size, write_matrices, GpuError, OutputLayout, PackedMesh, ReadBack, Result};
+use super::{dispatch_size, GpuError, OutputLayout, PackedMesh, ReadBack, Result};
 
 /// Compute skinning on a wgpu device (see the [module documentation](self)).
 pub struct WgpuSkinner {
@@ -79,7 +79,6 @@ pub struct WgpuBatch {
     weights: wgpu::Buffer,
     output: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
-    scratch: Vec<u8>,
 }
 
 impl WgpuBatch {
@@ -403,7 +402,6 @@ impl WgpuSkinner {
                 weights,
                 output,
                 bind_group,
-                scratch: Vec::new(),
             }
         })
     }
@@ -429,9 +427,9 @@ impl WgpuSkinner {
             morph_weights.len(),
         )?;
         if !joint_matrices.is_empty() {
-            batch.scratch.resize(joint_matrices.len() * 64, 0);
-            write_matrices(&mut batch.scratch, joint_matrices);
-            self.queue.write_buffer(&batch.joints, 0, &batch.scratch);
+            // glam's `Mat4` is column-major `[f32; 16]`, the shader's `mat4x4<f32>` layout.
+            self.queue
+                .write_buffer(&batch.joints, 0, bytemuck::cast_slice(joint_matrices));
         }
         if !morph_weights.is_empty() {
             self.queue
