@@ -619,14 +619,15 @@ impl AnimationPlayer {
         let rc = &self.clips[clip];
         self.scratch.copy_from_slice(&b.rest);
         self.scratch_weights.copy_from_slice(&b.rest_weights);
-        self.clip_weights.resize(rc.weights_len(), 0.0);
-        rc.sample(time, cursor, &mut self.scratch, &mut self.clip_weights)
-            .expect("pose sized at bind");
-        for &(from, to, len) in &b.clip_weight_maps[clip] {
-            let len = len.min(self.scratch_weights.len().saturating_sub(to));
-            self.scratch_weights[to..to + len]
-                .copy_from_slice(&self.clip_weights[from..from + len]);
-        }
+        sample_over(
+            rc,
+            &b.clip_weight_maps[clip],
+            time,
+            cursor,
+            &mut self.scratch,
+            &mut self.scratch_weights,
+            &mut self.clip_weights,
+        );
     }
 
     /// Advances every clip by `dt` seconds (scaled by each clip's speed; fades by real time)
@@ -655,21 +656,16 @@ impl AnimationPlayer {
             // the properties the clip animates change; no copy of the rest pose needed.
             let layer = &mut self.layers[0];
             let (clip, time) = (layer.clip, layer.sample_time());
-            let rc = &self.clips[clip];
-            self.clip_weights.resize(rc.weights_len(), 0.0);
-            rc.sample(
+            let b = self.binding.as_ref().expect("bound");
+            sample_over(
+                &self.clips[clip],
+                &b.clip_weight_maps[clip],
                 time,
                 &mut layer.cursor,
                 &mut self.pose,
+                &mut self.pose_weights,
                 &mut self.clip_weights,
-            )
-            .expect("pose sized at bind");
-            let b = self.binding.as_ref().expect("bound");
-            for &(from, to, len) in &b.clip_weight_maps[clip] {
-                let len = len.min(self.pose_weights.len().saturating_sub(to));
-                self.pose_weights[to..to + len]
-                    .copy_from_slice(&self.clip_weights[from..from + len]);
-            }
+            );
         } else if single {
             // Fast path: one clip at full weight is sampled over the rest pose.
             let layer = &mut self.layers[0];
@@ -777,6 +773,29 @@ impl AnimationPlayer {
                 *p += w * (c - r);
             }
         }
+    }
+}
+
+/// Samples `rc` at `time` over what `pose` / `pose_weights` already hold: the properties the
+/// clip animates are overwritten, the rest kept; its morph weights go through `maps`
+/// (`(clip offset, node-weight offset, length)` ranges, clamped to `pose_weights`), with
+/// `clip_weights` as scratch.
+#[allow(clippy::too_many_arguments)]
+fn sample_over(
+    rc: &RuntimeClip,
+    maps: &[(usize, usize, usize)],
+    time: f32,
+    cursor: &mut SamplingCursor,
+    pose: &mut [Transform],
+    pose_weights: &mut [f32],
+    clip_weights: &mut Vec<f32>,
+) {
+    clip_weights.resize(rc.weights_len(), 0.0);
+    rc.sample(time, cursor, pose, clip_weights)
+        .expect("pose sized at bind");
+    for &(from, to, len) in maps {
+        let len = len.min(pose_weights.len().saturating_sub(to));
+        pose_weights[to..to + len].copy_from_slice(&clip_weights[from..from + len]);
     }
 }
 
