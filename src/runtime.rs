@@ -39,7 +39,7 @@ use sinew_transform::{TransformError, TransformPropagation};
 /// assert_eq!(skinned.primitives[0].positions.len(), asset.meshes[0].primitives[0].vertex_count);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
-#[derive(Debug)]
+#[derive(Debug, Default)]
 pub struct Runtime {
     /// The transform propagation system and its cached order.
     pub propagation: TransformPropagation,
@@ -47,19 +47,10 @@ pub struct Runtime {
     pub skinning: SkinningSystem,
 }
 
-impl Default for Runtime {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
 impl Runtime {
     /// A runtime with empty caches (they fill on the first [`update`](Self::update)).
     pub fn new() -> Self {
-        Self {
-            propagation: TransformPropagation::new(),
-            skinning: SkinningSystem::new(),
-        }
+        Self::default()
     }
 
     /// Advances animation by `dt` seconds, propagates transforms and skins every mesh node.

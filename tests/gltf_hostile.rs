@@ -306,8 +306,9 @@ fn base_doc(bin: &[u8]) -> Value {
 fn load_case(mutate: impl Fn(&mut Value, &mut Vec<u8>)) -> Result<GltfAsset, Error> {
     let mut bin = base_bin();
     let mut doc = base_doc(&bin);
+    let base_uri = data_uri(&bin);
     mutate(&mut doc, &mut bin);
-    if doc["buffers"][0]["uri"].as_str() == Some(&data_uri(&base_bin())) {
+    if doc["buffers"][0]["uri"].as_str() == Some(&base_uri) {
         doc["buffers"][0]["uri"] = data_uri(&bin).into();
     }
     GltfAsset::from_slice(&serde_json::to_vec(&doc).unwrap(), &LoadOptions::default())

@@ -154,7 +154,7 @@ pub(crate) fn spawn(asset: &GltfAsset, plan: &Plan, world: &mut World) -> Result
             && node.light.is_none()
             && node.matrix.is_none();
         if plain {
-            let base = (
+            let (a, b, c, d) = (
                 Name(node.name.clone().unwrap_or_default()),
                 node.transform,
                 GlobalTransform(plan.global[slot]),
@@ -164,7 +164,6 @@ pub(crate) fn spawn(asset: &GltfAsset, plan: &Plan, world: &mut World) -> Result
             let children = (!children.is_empty())
                 .then(|| Children(children.iter().map(|&c| entities[c as usize]).collect()));
             let e = entities[slot];
-            let (a, b, c, d) = base;
             match (plan.parent[slot], children) {
                 (Some(p), Some(ch)) => {
                     world.spawn_at(e, (a, b, c, d, Parent(entities[p as usize]), ch))
