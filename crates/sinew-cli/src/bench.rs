@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use sinew_animation::{animate, AnimationPlayer, LoopMode};
 use sinew_gltf::GltfAsset;
 use sinew_scene::hecs::World;
-use sinew_scene::{MeshBinding, SceneInstance};
+use sinew_scene::{MeshBinding, SceneInstance, SkinBinding};
 use sinew_skinning::SkinningSystem;
 use sinew_transform::TransformPropagation;
 
@@ -159,13 +159,11 @@ impl Counts {
             None => 0,
         };
         let vertices = world
-            .query::<&MeshBinding>()
+            .query::<(&MeshBinding, Option<&SkinBinding>)>()
             .iter()
-            .map(|binding| {
+            .map(|(binding, skin)| {
                 let mesh = &binding.mesh;
-                if mesh.morph_target_count() == 0
-                    && !mesh.primitives.iter().any(|p| p.is_skinnable())
-                {
+                if !mesh.is_deformed(skin.is_some()) {
                     return 0;
                 }
                 mesh.primitives

@@ -66,9 +66,7 @@ impl GpuCrowd {
         {
             let mesh = &binding.mesh;
             let joint_count = skin.map_or(0, |s| s.joints.len());
-            let deformable = mesh.morph_target_count() > 0
-                || (joint_count > 0 && mesh.primitives.iter().any(|p| p.is_skinnable()));
-            if !deformable {
+            if !mesh.is_deformed(skin.is_some()) {
                 continue;
             }
             let index = *by_mesh.entry(Arc::as_ptr(mesh)).or_insert_with(|| {

@@ -126,6 +126,15 @@ impl Mesh {
     pub fn morph_target_count(&self) -> usize {
         self.primitives.first().map_or(0, |p| p.targets.len())
     }
+
+    /// Whether skinning or morphing changes this mesh's vertices on a node that has a skin
+    /// (`skinned`) or not: it has morph targets (glTF 2.0 §3.7.2.2), or its node has a skin
+    /// and some primitive has JOINTS_n/WEIGHTS_n (§3.7.3). The one rule the CPU and GPU
+    /// skinning systems and the benchmarks' vertex counts share.
+    pub fn is_deformed(&self, skinned: bool) -> bool {
+        self.morph_target_count() > 0
+            || (skinned && self.primitives.iter().any(Primitive::is_skinnable))
+    }
 }
 
 /// Convenience alias: meshes are always shared.

@@ -351,7 +351,7 @@ impl SkinningSystem {
             let joints = skin
                 .map(|s| s.joints.len())
                 .filter(|_| mesh.primitives.iter().any(|p| p.is_skinnable()));
-            if joints.is_none() && mesh.morph_target_count() == 0 {
+            if !mesh.is_deformed(skin.is_some()) {
                 continue;
             }
             if let Some(c) = current {
