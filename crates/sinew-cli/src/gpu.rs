@@ -8,8 +8,8 @@ use std::sync::Arc;
 use sinew_scene::glam::Mat4;
 use sinew_scene::hecs::{Entity, World};
 use sinew_scene::{GlobalTransform, Mesh, MeshBinding, MorphWeights, SkinBinding};
-use sinew_skinning::compute_joint_matrices;
 use sinew_skinning::gpu::PackedMesh;
+use sinew_skinning::joint_matrices_in_world;
 
 /// The nodes that share one mesh, and the pose buffers they fill each frame.
 struct Group {
@@ -247,17 +247,11 @@ fn fill_pose(world: &World, group: &mut Group) -> Result<(), String> {
             let skin = world
                 .get::<&SkinBinding>(node)
                 .map_err(|e| format!("{node:?}: {e}"))?;
-            joint_globals.clear();
-            for &joint in &skin.joints {
-                let g = world
-                    .get::<&GlobalTransform>(joint)
-                    .map_err(|e| format!("joint {joint:?}: {e}"))?;
-                joint_globals.push(g.0);
-            }
-            compute_joint_matrices(
+            joint_matrices_in_world(
+                world,
+                &skin,
                 global,
-                &joint_globals,
-                &skin.skin.inverse_bind_matrices,
+                &mut joint_globals,
                 &mut group.joint_matrices[i * joints..(i + 1) * joints],
             )
             .map_err(|e| format!("{node:?}: {e}"))?;

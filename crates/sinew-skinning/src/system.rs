@@ -386,16 +386,43 @@ fn update_joint_matrices(
             expected: out.joint_globals.len(),
         });
     }
-    for (j, (g, &entity)) in out.joint_globals.iter_mut().zip(&skin.joints).enumerate() {
-        *g = world
+    joint_matrices_in_world(
+        world,
+        skin,
+        mesh_global,
+        &mut out.joint_globals,
+        &mut out.joint_matrices,
+    )
+}
+
+/// The joint matrices of `skin` for a mesh node whose global matrix is `mesh_global`
+/// ([`compute_joint_matrices`], glTF 2.0 §3.7.3.3), reading each joint's [`GlobalTransform`]
+/// from `world`; `joint_globals` is scratch (cleared and refilled). For callers that drive
+/// skinning themselves, e.g. a GPU back end fed from the ECS.
+///
+/// **Reads** `GlobalTransform` of every joint entity.
+///
+/// # Errors
+/// [`SkinningError::MissingJointTransform`] for the first joint without a `GlobalTransform`,
+/// and the errors of [`compute_joint_matrices`] (lengths).
+pub fn joint_matrices_in_world(
+    world: &World,
+    skin: &SkinBinding,
+    mesh_global: Mat4,
+    joint_globals: &mut Vec<Mat4>,
+    out: &mut [Mat4],
+) -> Result<(), SkinningError> {
+    joint_globals.clear();
+    for (j, &entity) in skin.joints.iter().enumerate() {
+        let global = world
             .get::<&GlobalTransform>(entity)
-            .map_err(|_| SkinningError::MissingJointTransform(j))?
-            .0;
+            .map_err(|_| SkinningError::MissingJointTransform(j))?;
+        joint_globals.push(global.0);
     }
     compute_joint_matrices(
         mesh_global,
-        &out.joint_globals,
+        joint_globals,
         &skin.skin.inverse_bind_matrices,
-        &mut out.joint_matrices,
+        out,
     )
 }
