@@ -204,6 +204,20 @@ pub fn sample_json(
         Selection::All => (0..asset.animations.len()).map(Some).collect(),
         Selection::One(i) => vec![Some(i)],
     };
+    // What does not change from sample to sample: the nodes in and out of the scene, and
+    // each primitive's range of summed skin weights (from the asset, not the pose).
+    let in_out: [Vec<usize>; 2] = [true, false].map(|in_scene| {
+        spawned
+            .iter()
+            .copied()
+            .filter(|&n| member[n] == in_scene)
+            .collect()
+    });
+    let weight_sums: Vec<Vec<(f32, f32)>> = asset
+        .meshes
+        .iter()
+        .map(|mesh| mesh.primitives.iter().map(weight_sum_range).collect())
+        .collect();
     let mut first = true;
     for anim in anims {
         let duration = anim.map_or(0.0, |a| asset.animations[a].duration);
@@ -258,11 +272,7 @@ pub fn sample_json(
             .expect("write");
             num(&mut out, time);
             let write_nodes = |out: &mut String, key: &str, in_scene: bool| {
-                let nodes: Vec<usize> = spawned
-                    .iter()
-                    .copied()
-                    .filter(|&n| member[n] == in_scene)
-                    .collect();
+                let nodes = &in_out[usize::from(!in_scene)];
                 if !in_scene && nodes.is_empty() {
                     return;
                 }
@@ -360,16 +370,7 @@ pub fn sample_json(
                         None => out.push_str("null"),
                     }
                     if skinned {
-                        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-                        for v in 0..prim.vertex_count {
-                            let sum: f32 = prim
-                                .weights
-                                .iter()
-                                .map(|set| set[v].iter().sum::<f32>())
-                                .sum();
-                            lo = lo.min(sum);
-                            hi = hi.max(sum);
-                        }
+                        let (lo, hi) = weight_sums[binding.mesh_index][pi];
                         out.push_str(",\"weightSum\":[");
                         num(&mut out, lo);
                         out.push(',');
@@ -413,6 +414,19 @@ pub fn run(
             Ok(())
         }
     }
+}
+
+/// The smallest and largest sum of a vertex's skin weights over all JOINTS_n/WEIGHTS_n sets
+/// (infinite bounds for a primitive without vertices).
+fn weight_sum_range(prim: &sinew_scene::Primitive) -> (f32, f32) {
+    (0..prim.vertex_count).fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| {
+        let sum: f32 = prim
+            .weights
+            .iter()
+            .map(|set| set[v].iter().sum::<f32>())
+            .sum();
+        (lo.min(sum), hi.max(sum))
+    })
 }
 
 #[cfg(test)]
