@@ -303,6 +303,41 @@ fn base_doc(bin: &[u8]) -> Value {
     })
 }
 
+/// Appends `bytes` to the buffer as a new bufferView and adds an accessor over it; returns
+/// the accessor's index.
+fn append_accessor(
+    d: &mut Value,
+    b: &mut Vec<u8>,
+    bytes: &[u8],
+    component_type: u32,
+    count: usize,
+    kind: &str,
+) -> usize {
+    let at = b.len();
+    b.extend_from_slice(bytes);
+    d["buffers"][0]["byteLength"] = b.len().into();
+    let views = d["bufferViews"].as_array_mut().unwrap();
+    views.push(json!({"buffer": 0, "byteOffset": at, "byteLength": bytes.len()}));
+    let view = views.len() - 1;
+    let accessors = d["accessors"].as_array_mut().unwrap();
+    accessors.push(
+        json!({"bufferView": view, "componentType": component_type, "count": count, "type": kind}),
+    );
+    accessors.len() - 1
+}
+
+/// Gives primitive 0 of mesh 0 (three vertices) JOINTS_0 (unsigned bytes) and WEIGHTS_0
+/// (floats), and node 0 skin 0.
+fn add_skin_attributes(d: &mut Value, b: &mut Vec<u8>, joints: [u8; 12], weights: [f32; 12]) {
+    let weights: Vec<u8> = weights.iter().flat_map(|w| w.to_le_bytes()).collect();
+    let joints = append_accessor(d, b, &joints, 5121, 3, "VEC4");
+    let weights = append_accessor(d, b, &weights, 5126, 3, "VEC4");
+    let attributes = &mut d["meshes"][0]["primitives"][0]["attributes"];
+    attributes["JOINTS_0"] = joints.into();
+    attributes["WEIGHTS_0"] = weights.into();
+    d["nodes"][0]["skin"] = 0.into();
+}
+
 fn load_case(mutate: impl Fn(&mut Value, &mut Vec<u8>)) -> Result<GltfAsset, Error> {
     let mut bin = base_bin();
     let mut doc = base_doc(&bin);
@@ -528,62 +563,19 @@ fn every_validation_rule_has_a_failing_file() {
             "joint index past skin",
             "meshes[0].primitives[0].attributes.JOINTS_0",
             |d, b| {
-                let at = b.len();
-                b.extend([0, 5, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0]); // vertex 0 uses joint 5
-                for w in [
-                    0.5f32, 0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0,
-                ] {
-                    b.extend(w.to_le_bytes());
-                }
-                d["buffers"][0]["byteLength"] = b.len().into();
-                d["bufferViews"]
-                    .as_array_mut()
-                    .unwrap()
-                    .push(json!({"buffer": 0, "byteOffset": at, "byteLength": 12}));
-                d["bufferViews"]
-                    .as_array_mut()
-                    .unwrap()
-                    .push(json!({"buffer": 0, "byteOffset": at + 12, "byteLength": 48}));
-                d["accessors"].as_array_mut().unwrap().push(
-                    json!({"bufferView": 4, "componentType": 5121, "count": 3, "type": "VEC4"}),
-                );
-                d["accessors"].as_array_mut().unwrap().push(
-                    json!({"bufferView": 5, "componentType": 5126, "count": 3, "type": "VEC4"}),
-                );
-                d["meshes"][0]["primitives"][0]["attributes"]["JOINTS_0"] = 4.into();
-                d["meshes"][0]["primitives"][0]["attributes"]["WEIGHTS_0"] = 5.into();
-                d["nodes"][0]["skin"] = 0.into();
+                // Vertex 0 uses joint 5.
+                let joints = [0, 5, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0];
+                let weights = [0.5, 0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+                add_skin_attributes(d, b, joints, weights);
             },
         ),
         (
             "negative weight",
             "meshes[0].primitives[0].attributes.WEIGHTS_0",
             |d, b| {
-                let at = b.len();
-                b.extend([0, 1, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0]);
-                for w in [
-                    1.5f32, -0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0,
-                ] {
-                    b.extend(w.to_le_bytes());
-                }
-                d["buffers"][0]["byteLength"] = b.len().into();
-                d["bufferViews"]
-                    .as_array_mut()
-                    .unwrap()
-                    .push(json!({"buffer": 0, "byteOffset": at, "byteLength": 12}));
-                d["bufferViews"]
-                    .as_array_mut()
-                    .unwrap()
-                    .push(json!({"buffer": 0, "byteOffset": at + 12, "byteLength": 48}));
-                d["accessors"].as_array_mut().unwrap().push(
-                    json!({"bufferView": 4, "componentType": 5121, "count": 3, "type": "VEC4"}),
-                );
-                d["accessors"].as_array_mut().unwrap().push(
-                    json!({"bufferView": 5, "componentType": 5126, "count": 3, "type": "VEC4"}),
-                );
-                d["meshes"][0]["primitives"][0]["attributes"]["JOINTS_0"] = 4.into();
-                d["meshes"][0]["primitives"][0]["attributes"]["WEIGHTS_0"] = 5.into();
-                d["nodes"][0]["skin"] = 0.into();
+                let joints = [0, 1, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0];
+                let weights = [1.5, -0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+                add_skin_attributes(d, b, joints, weights);
             },
         ),
         // Node graph: a forest.
@@ -605,18 +597,8 @@ fn every_validation_rule_has_a_failing_file() {
         }),
         // Skins.
         ("ibm count", "skins[0].inverseBindMatrices", |d, b| {
-            let at = b.len();
-            b.extend(std::iter::repeat_n(0u8, 64 * 3));
-            d["buffers"][0]["byteLength"] = b.len().into();
-            d["bufferViews"]
-                .as_array_mut()
-                .unwrap()
-                .push(json!({"buffer": 0, "byteOffset": at, "byteLength": 192}));
-            d["accessors"]
-                .as_array_mut()
-                .unwrap()
-                .push(json!({"bufferView": 4, "componentType": 5126, "count": 3, "type": "MAT4"}));
-            d["skins"][0]["inverseBindMatrices"] = 4.into();
+            let ibm = append_accessor(d, b, &[0; 64 * 3], 5126, 3, "MAT4");
+            d["skins"][0]["inverseBindMatrices"] = ibm.into();
         }),
         ("ibm type", "skins[0].inverseBindMatrices", |d, _| {
             d["skins"][0]["inverseBindMatrices"] = 3.into()
