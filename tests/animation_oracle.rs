@@ -5,9 +5,7 @@
 
 mod common;
 
-use sinew::animation::AnimationPlayer;
 use sinew::gltf::GltfAsset;
-use sinew::hecs::World;
 use sinew::scene::GlobalTransform;
 use sinew::transform::TransformPropagation;
 
@@ -23,12 +21,7 @@ fn every_animation_matches_the_oracle() {
         };
         let asset = GltfAsset::from_path(path).unwrap_or_else(|e| panic!("{rel}: {e}"));
         let tol = 1e-4 * common::oracle_diagonal(&oracle).max(1.0);
-        let mut world = World::new();
-        let instance = asset
-            .spawn(&mut world)
-            .unwrap_or_else(|e| panic!("{rel}: {e}"));
-        let player = AnimationPlayer::new(&instance).unwrap_or_else(|e| panic!("{rel}: {e}"));
-        let player = world.spawn((player,));
+        let (mut world, instance, player) = common::spawn_with_player(&asset, rel);
         let mut propagation = TransformPropagation::new();
         let mut worst = 0.0f32;
         for sample in oracle["samples"].as_array().expect("samples") {

@@ -7,7 +7,6 @@
 
 mod common;
 
-use sinew::animation::AnimationPlayer;
 use sinew::gltf::GltfAsset;
 use sinew::scene::GlobalTransform;
 use sinew::skinning::SkinningSystem;
@@ -22,9 +21,7 @@ fn animated_skinned_and_morphed_vertices_match_the_oracle() {
     let mut check = common::VertexCheck::default();
     for (rel, path) in common::all_models() {
         let asset = GltfAsset::from_path(&path).unwrap_or_else(|e| panic!("{rel}: {e}"));
-        let deformed =
-            !asset.skins.is_empty() || asset.meshes.iter().any(|m| m.morph_target_count() > 0);
-        if !deformed {
+        if !common::is_deformed(&asset) {
             continue;
         }
         assert!(
@@ -32,15 +29,10 @@ fn animated_skinned_and_morphed_vertices_match_the_oracle() {
             "{rel}: no oracle file"
         );
         let oracle = common::oracle_for(&rel).unwrap();
-        check.pos_tol = 1e-4 * common::oracle_diagonal(&oracle).max(0.1);
+        check.set_oracle(&oracle);
         models += 1;
 
-        let mut world = hecs::World::new();
-        let instance = asset
-            .spawn(&mut world)
-            .unwrap_or_else(|e| panic!("{rel}: {e}"));
-        let player = AnimationPlayer::new(&instance).unwrap_or_else(|e| panic!("{rel}: {e}"));
-        let player = world.spawn((player,));
+        let (mut world, instance, player) = common::spawn_with_player(&asset, &rel);
         let mut propagation = TransformPropagation::new();
         let mut skinning = SkinningSystem::new();
 

@@ -85,13 +85,11 @@ fn skinned_and_morphed_models_match_the_oracle() {
             continue;
         }
         let asset = GltfAsset::from_path(&path).unwrap_or_else(|e| panic!("{rel}: {e}"));
-        let deformed =
-            !asset.skins.is_empty() || asset.meshes.iter().any(|m| m.morph_target_count() > 0);
-        if !deformed {
+        if !common::is_deformed(&asset) {
             continue;
         }
         let oracle = common::oracle_for(&rel).unwrap();
-        check.pos_tol = 1e-4 * common::oracle_diagonal(&oracle).max(0.1);
+        check.set_oracle(&oracle);
         models += 1;
 
         let mut world = hecs::World::new();

@@ -165,6 +165,31 @@ pub fn pose_oracle_sample(
     (anim, time)
 }
 
+/// Whether `asset` has anything the vertex oracles check: a skin or morph targets.
+pub fn is_deformed(asset: &sinew::gltf::GltfAsset) -> bool {
+    !asset.skins.is_empty() || asset.meshes.iter().any(|m| m.morph_target_count() > 0)
+}
+
+/// One instance of `asset` in a new world, and an entity holding an `AnimationPlayer` bound
+/// to it (what [`pose_oracle_sample`] drives).
+pub fn spawn_with_player(
+    asset: &sinew::gltf::GltfAsset,
+    label: &str,
+) -> (
+    sinew::hecs::World,
+    sinew::scene::SceneInstance,
+    sinew::hecs::Entity,
+) {
+    let mut world = sinew::hecs::World::new();
+    let instance = asset
+        .spawn(&mut world)
+        .unwrap_or_else(|e| panic!("{label}: {e}"));
+    let player = sinew::animation::AnimationPlayer::new(&instance)
+        .unwrap_or_else(|e| panic!("{label}: {e}"));
+    let player = world.spawn((player,));
+    (world, instance, player)
+}
+
 /// Mismatches between sinew's vertices and the oracle's `primitives` entries, over a run.
 #[derive(Default)]
 pub struct VertexCheck {
@@ -180,6 +205,12 @@ pub struct VertexCheck {
 }
 
 impl VertexCheck {
+    /// Sets [`pos_tol`](Self::pos_tol) for the model of `oracle`: `1e-4 × max(0.1, d)`, `d`
+    /// its bounding-box diagonal (README "Tolerances").
+    pub fn set_oracle(&mut self, oracle: &serde_json::Value) {
+        self.pos_tol = 1e-4 * oracle_diagonal(oracle).max(0.1);
+    }
+
     fn fail(&mut self, message: String) {
         self.mismatches += 1;
         if self.failures.len() < 20 {
