@@ -68,9 +68,9 @@ pub enum TransformError {
 /// * the number of entities with `Transform` or `LocalMatrix` (a sum over archetypes, not
 ///   over entities) against the cached count — this catches spawns, and components added;
 /// * that every archetype holding nodes has its cached length, and that every cached row
-///   still holds the cached node — the same entity id, alive with the same generation (not
-///   despawned with its id reused in the same row) — with the same `Parent` as when the
-///   order was built: this catches despawns, components added or removed (the entity moves
+///   still holds the cached node — the same entity id and, for the nodes with children, alive
+///   with the same generation (not despawned with its id reused in the same row: a reused
+///   leaf gets the right matrix anyway) — with the same `Parent` as when the order was built: this catches despawns, components added or removed (the entity moves
 ///   to another archetype) and reparenting. These checks run in tight loops over the runs of
 ///   rows, block by block (so in parallel, each chunk over its own rows), before the block
 ///   writes anything.
@@ -139,8 +139,8 @@ pub enum TransformError {
 pub struct TransformPropagation {
     /// Nodes in parent-before-child order, each block (of whole trees) contiguous.
     entities: Vec<Entity>,
-    /// The `Parent` each node had when the order was built, as `Entity::to_bits` (never 0),
-    /// or 0 for none: bits, so that a frame compares a run of them in a vectorized loop.
+    /// The `Parent` each node had when the order was built, as [`parent_bits`] (never 0), or
+    /// 0 for none: bits, so that a frame compares a run of them in a vectorized loop.
     parent_bits: Vec<u64>,
     /// Parent index of each node relative to the start of its block, or `NO_PARENT`.
     parents: Vec<u32>,
@@ -203,6 +203,8 @@ struct Run {
     row: u32,
     /// Number of nodes (and rows).
     len: u32,
+    /// Whether some node of the run has children (see `Frame::block`).
+    watched: bool,
 }
 
 /// One archetype's columns, borrowed for a frame.
@@ -496,12 +498,17 @@ impl TransformPropagation {
                     new_slot[p as usize] - base as u32
                 });
                 // `last` is `None` at the start of each block, so runs never span blocks.
+                let watched = child_start[q + 1] > child_start[q];
                 match st.runs.last_mut() {
-                    Some(run) if last == Some((k, row.wrapping_sub(1))) => run.len += 1,
+                    Some(run) if last == Some((k, row.wrapping_sub(1))) => {
+                        run.len += 1;
+                        run.watched |= watched;
+                    }
                     _ => st.runs.push(Run {
                         archetype: k,
                         row,
                         len: 1,
+                        watched,
                     }),
                 }
                 last = Some((k, row));
@@ -900,7 +907,7 @@ impl Frame<'_, '_> {
                         return false;
                     };
                     for (p, &x) in column.iter().zip(expected) {
-                        changed |= p.0.to_bits().get() ^ x;
+                        changed |= parent_bits(Some(p.0)) ^ x;
                     }
                 }
                 None => {
@@ -909,16 +916,22 @@ impl Frame<'_, '_> {
                     }
                 }
             }
-            // Each row still holds the cached entity: same id, and alive with the cached
-            // generation (not despawned with its id reused in the same row).
+            // Each row still holds the cached entity id.
             let Some(ids) = c.ids.get(rows.clone()) else {
                 return false;
             };
+            let mut moved = 0;
+            for (&id, e) in ids.iter().zip(entities) {
+                moved |= id ^ e.id();
+            }
+            // And the same entity, alive with the cached generation? A node despawned with
+            // its id reused in the same row (same components, same `Parent`) gets the right
+            // matrix for the new entity anyway; only the cached children of the dead one would
+            // be wrong (their `Parent` is dead: they are roots now). So runs without children
+            // skip this check, the dearest of all (a lookup in hecs's entity table per node).
             if changed != 0
-                || !ids
-                    .iter()
-                    .zip(entities)
-                    .all(|(&id, &e)| id == e.id() && self.alive.contains(e))
+                || moved != 0
+                || (run.watched && !entities.iter().all(|&e| self.alive.contains(e)))
             {
                 return false;
             }
@@ -1024,7 +1037,12 @@ impl Run {
     }
 }
 
-/// `Entity::to_bits` of a `Parent` (never 0), or 0 for none.
+/// `Entity::to_bits` of a `Parent` (never 0), halves swapped, or 0 for none. Swapped: hecs
+/// stores an `Entity` as its id then its generation, which read as one little-endian `u64` is
+/// `to_bits` with its halves swapped, so comparing a column of parents with these is plain
+/// 256-bit loads and XORs; with `to_bits` itself the compiler splits and rebuilds every value.
+/// (Only the speed depends on hecs's layout; the comparison is exact either way.)
+#[inline(always)]
 fn parent_bits(parent: Option<Entity>) -> u64 {
-    parent.map_or(0, |p| p.to_bits().get())
+    parent.map_or(0, |p| p.to_bits().get().rotate_left(32))
 }

@@ -99,13 +99,14 @@ fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8]) -> [Mat4; 8] {
         *pair = avx._mm256_insertf128_ps::<1>(avx._mm256_castps128_ps256(low), high);
     }
     let [x, y, z, w] = transpose_halves(s, pairs);
-    let mut scales = [[0f32; 8]; 3];
-    for (axis, scale) in scales.iter_mut().enumerate() {
-        for (lane, t) in scale.iter_mut().zip(t) {
-            *lane = t.scale[axis];
-        }
+    // Scales the same way (a zero for w): eight scalar stores read back as one vector would
+    // each stall, the store not forwarding to the wider load.
+    for (i, pair) in pairs.iter_mut().enumerate() {
+        let low: __m128 = bytemuck::cast(t[i].scale.extend(0.0));
+        let high: __m128 = bytemuck::cast(t[i + 4].scale.extend(0.0));
+        *pair = avx._mm256_insertf128_ps::<1>(avx._mm256_castps128_ps256(low), high);
     }
-    let [sx, sy, sz]: [__m256; 3] = bytemuck::cast(scales);
+    let [sx, sy, sz, _] = transpose_halves(s, pairs);
 
     let (x2, y2, z2) = (
         avx._mm256_add_ps(x, x),

@@ -585,6 +585,59 @@ fn reused_entity_id_in_the_same_row_is_noticed() {
     );
 }
 
+/// The same with a leaf: its id reused in the same row by a new entity with the same
+/// components and Parent. The new entity's matrix is the right one without a rebuild (only
+/// the generation changed, and no cached node has the dead one for parent); giving it a child
+/// afterwards is noticed like any other spawn.
+#[test]
+fn reused_id_of_a_leaf_in_the_same_row_is_right() {
+    struct Marker;
+    let g = GlobalTransform::default;
+    across_an_edit(
+        |world| {
+            let root = world.spawn((at(1.0), g()));
+            world.spawn((at(2.0), g(), Parent(root)));
+            let leaf = world.spawn((at(3.0), g(), Parent(root)));
+            (root, leaf)
+        },
+        |world, &(root, leaf)| {
+            world.despawn(leaf).unwrap();
+            let again = world.spawn((at(5.0), g(), Parent(root)));
+            assert_eq!(again.id(), leaf.id());
+        },
+        |world, p, &(_, leaf)| {
+            assert_eq!(p.rebuild_count(), 1);
+            let again = world
+                .query::<(hecs::Entity, &Parent)>()
+                .iter()
+                .find(|(e, _)| e.id() == leaf.id())
+                .map(|(e, _)| e)
+                .unwrap();
+            assert_ne!(again, leaf);
+            assert_eq!(
+                world.get::<&GlobalTransform>(again).unwrap().0.w_axis.y,
+                6.0
+            );
+        },
+    );
+    // A child under the reused leaf: a spawn, so a rebuild, and the child is composed with it.
+    let mut world = World::new();
+    let root = world.spawn((at(1.0), g()));
+    let leaf = world.spawn((at(3.0), g(), Parent(root)));
+    let mut p = TransformPropagation::new();
+    p.run(&mut world).unwrap();
+    world.despawn(leaf).unwrap();
+    let again = world.spawn((at(5.0), g(), Parent(root)));
+    let child = world.spawn((at(7.0), g(), Parent(again), Marker));
+    p.run(&mut world).unwrap();
+    assert_eq!(p.rebuild_count(), 2);
+    assert_eq!(
+        world.get::<&GlobalTransform>(child).unwrap().0.w_axis.y,
+        13.0
+    );
+    assert_matches_reference(&world);
+}
+
 /// Two siblings trade archetypes (a component added to one, removed from the other): every
 /// archetype keeps its length and the node count is unchanged, every node is alive with the
 /// same `Parent`; only the rows' entity ids tell that the cached rows are stale — without
