@@ -68,9 +68,10 @@ pub enum TransformError {
 /// * the number of entities with `Transform` or `LocalMatrix` (a sum over archetypes, not
 ///   over entities) against the cached count — this catches spawns, and components added;
 /// * that every archetype holding nodes has its cached length, and that every cached row
-///   still holds the cached node — the same entity id and, for the nodes with children, alive
-///   with the same generation (not despawned with its id reused in the same row: a reused
-///   leaf gets the right matrix anyway) — with the same `Parent` as when the order was built: this catches despawns, components added or removed (the entity moves
+///   still holds the cached node — the same entity id and, for the nodes with children,
+///   alive with the same generation (not despawned with its id reused in the same row; a
+///   reused leaf gets the right matrix anyway) — with the same `Parent` as when the order
+///   was built: this catches despawns, components added or removed (the entity moves
 ///   to another archetype) and reparenting. These checks run in tight loops over the runs of
 ///   rows, block by block (so in parallel, each chunk over its own rows), before the block
 ///   writes anything.

@@ -558,25 +558,39 @@ fn at(y: f32) -> Transform {
     Transform::from_translation(Vec3::new(0.0, y, 0.0))
 }
 
+/// A root with two children, at heights 1, 2 and 3: the setting of the id-reuse tests.
+/// Returns the root and the second child.
+fn root_and_two_children(world: &mut World) -> (Entity, Entity) {
+    let g = GlobalTransform::default;
+    let root = world.spawn((at(1.0), g()));
+    world.spawn((at(2.0), g(), Parent(root)));
+    let second = world.spawn((at(3.0), g(), Parent(root)));
+    (root, second)
+}
+
+/// Despawns `victim` (the last row of its archetype) and spawns a node with the same
+/// components under `parent` at height `y`, which takes the victim's id and row.
+fn respawn(world: &mut World, victim: Entity, parent: Entity, y: f32) -> Entity {
+    world.despawn(victim).unwrap();
+    let again = world.spawn((at(y), GlobalTransform::default(), Parent(parent)));
+    assert_eq!(again.id(), victim.id());
+    again
+}
+
 /// A despawned node whose id is reused, at the same row of the same archetype, by a new
 /// entity with the same components and Parent: the dead node's children must become roots.
 #[test]
 fn reused_entity_id_in_the_same_row_is_noticed() {
     struct Marker;
-    let g = GlobalTransform::default;
     across_an_edit(
         |world| {
-            let root = world.spawn((at(1.0), g()));
-            world.spawn((at(2.0), g(), Parent(root)));
-            let c = world.spawn((at(3.0), g(), Parent(root)));
+            let (root, c) = root_and_two_children(world);
             // Another archetype, so that despawning `c` moves nothing.
-            let d = world.spawn((at(4.0), g(), Parent(c), Marker));
+            let d = world.spawn((at(4.0), GlobalTransform::default(), Parent(c), Marker));
             (root, c, d)
         },
         |world, &(root, c, _)| {
-            world.despawn(c).unwrap();
-            let c2 = world.spawn((at(3.0), g(), Parent(root)));
-            assert_eq!(c2.id(), c.id());
+            respawn(world, c, root, 3.0);
         },
         |world, _, &(_, _, d)| {
             let y = world.get::<&GlobalTransform>(d).unwrap().0.w_axis.y;
@@ -592,49 +606,35 @@ fn reused_entity_id_in_the_same_row_is_noticed() {
 #[test]
 fn reused_id_of_a_leaf_in_the_same_row_is_right() {
     struct Marker;
-    let g = GlobalTransform::default;
     across_an_edit(
-        |world| {
-            let root = world.spawn((at(1.0), g()));
-            world.spawn((at(2.0), g(), Parent(root)));
-            let leaf = world.spawn((at(3.0), g(), Parent(root)));
-            (root, leaf)
-        },
+        root_and_two_children,
         |world, &(root, leaf)| {
-            world.despawn(leaf).unwrap();
-            let again = world.spawn((at(5.0), g(), Parent(root)));
-            assert_eq!(again.id(), leaf.id());
+            respawn(world, leaf, root, 5.0);
         },
         |world, p, &(_, leaf)| {
             assert_eq!(p.rebuild_count(), 1);
             let again = world
-                .query::<(hecs::Entity, &Parent)>()
+                .query::<(Entity, &Parent)>()
                 .iter()
                 .find(|(e, _)| e.id() == leaf.id())
                 .map(|(e, _)| e)
                 .unwrap();
             assert_ne!(again, leaf);
-            assert_eq!(
-                world.get::<&GlobalTransform>(again).unwrap().0.w_axis.y,
-                6.0
-            );
+            let y = world.get::<&GlobalTransform>(again).unwrap().0.w_axis.y;
+            assert_eq!(y, 6.0);
         },
     );
     // A child under the reused leaf: a spawn, so a rebuild, and the child is composed with it.
     let mut world = World::new();
-    let root = world.spawn((at(1.0), g()));
-    let leaf = world.spawn((at(3.0), g(), Parent(root)));
+    let (root, leaf) = root_and_two_children(&mut world);
     let mut p = TransformPropagation::new();
     p.run(&mut world).unwrap();
-    world.despawn(leaf).unwrap();
-    let again = world.spawn((at(5.0), g(), Parent(root)));
-    let child = world.spawn((at(7.0), g(), Parent(again), Marker));
+    let again = respawn(&mut world, leaf, root, 5.0);
+    let child = world.spawn((at(7.0), GlobalTransform::default(), Parent(again), Marker));
     p.run(&mut world).unwrap();
     assert_eq!(p.rebuild_count(), 2);
-    assert_eq!(
-        world.get::<&GlobalTransform>(child).unwrap().0.w_axis.y,
-        13.0
-    );
+    let y = world.get::<&GlobalTransform>(child).unwrap().0.w_axis.y;
+    assert_eq!(y, 13.0);
     assert_matches_reference(&world);
 }
 
