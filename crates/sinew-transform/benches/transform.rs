@@ -10,6 +10,11 @@
 //! * `system/all`: the same in a pool of one thread per core;
 //! * `naive`: a per-entity recursive walk from each root through `world.get`.
 //!
+//! After criterion's report, each benchmark's frames are summarized one by one: the median
+//! frame (and the 10th and 90th percentiles) over every timed frame, warm-up included, in ns
+//! per node. criterion's median is that of samples each averaging many frames, so a burst of
+//! slow frames from the host moves it; the median frame shows the typical frame.
+//!
 //! `cargo bench -p sinew-transform --bench transform -- --warm-up-time 1 --measurement-time 3`
 
 use std::time::{Duration, Instant};
@@ -71,14 +76,55 @@ fn copy(globals: &mut [Mat4], locals: &[Transform]) {
     }
 }
 
-/// Times `frame` (after an untimed `animate`) `iters` times.
-fn timed(world: &mut World, iters: u64, mut frame: impl FnMut(&mut World)) -> Duration {
+/// Every timed frame of each benchmark, for the frame-by-frame summary.
+#[derive(Default)]
+struct Frames(Vec<(String, usize, Vec<Duration>)>);
+
+impl Frames {
+    /// The frame list of benchmark `name` over `nodes` nodes.
+    fn of(&mut self, name: &str, nodes: usize) -> &mut Vec<Duration> {
+        self.0.push((name.to_owned(), nodes, Vec::new()));
+        &mut self.0.last_mut().unwrap().2
+    }
+
+    /// Prints each benchmark's median frame and 10th and 90th percentiles, in ns per node.
+    fn report(mut self) {
+        println!("\nframe by frame, ns per node: median (10th percentile, 90th), frames");
+        for (name, nodes, frames) in &mut self.0 {
+            if frames.is_empty() {
+                continue;
+            }
+            frames.sort();
+            let at = |q: f64| {
+                let d = frames[((frames.len() - 1) as f64 * q) as usize];
+                d.as_nanos() as f64 / *nodes as f64
+            };
+            println!(
+                "{name:<28} {:>7.2} ({:.2}, {:.2})  {}",
+                at(0.5),
+                at(0.1),
+                at(0.9),
+                frames.len()
+            );
+        }
+    }
+}
+
+/// Times `frame` (after an untimed `animate`) `iters` times, keeping each frame's time.
+fn timed(
+    world: &mut World,
+    iters: u64,
+    frames: &mut Vec<Duration>,
+    mut frame: impl FnMut(&mut World),
+) -> Duration {
     let mut total = Duration::ZERO;
     for i in 0..iters {
         animate(world, i as u32);
         let start = Instant::now();
         frame(world);
-        total += start.elapsed();
+        let elapsed = start.elapsed();
+        frames.push(elapsed);
+        total += elapsed;
     }
     total
 }
@@ -92,6 +138,7 @@ fn bench(c: &mut Criterion) {
         .unwrap();
     let all = rayon::ThreadPoolBuilder::new().build().unwrap();
     let mut group = c.benchmark_group("transform");
+    let mut frames = Frames::default();
     for instances in [1_000usize, 10_000] {
         let nodes = instances * FOX_PARENTS.len();
         group.throughput(Throughput::Elements(nodes as u64));
@@ -100,6 +147,7 @@ fn bench(c: &mut Criterion) {
         let parents = fox_parents(instances);
         let mut locals: Vec<Transform> = (0..nodes).map(|i| pose(i % 26, 0)).collect();
         let mut globals = vec![Mat4::IDENTITY; nodes];
+        let kept = frames.of(&format!("job/1thread/{instances}"), nodes);
         group.bench_function(BenchmarkId::new("job/1thread", instances), |b| {
             b.iter_custom(|iters| {
                 let mut total = Duration::ZERO;
@@ -109,7 +157,9 @@ fn bench(c: &mut Criterion) {
                     }
                     let start = Instant::now();
                     local_to_global(&parents, &locals, &mut globals).unwrap();
-                    total += start.elapsed();
+                    let elapsed = start.elapsed();
+                    kept.push(elapsed);
+                    total += elapsed;
                 }
                 std::hint::black_box(&globals);
                 total
@@ -120,6 +170,7 @@ fn bench(c: &mut Criterion) {
         // of; on one thread and, split in chunks of 4,096 nodes, on all. On a crowd that does
         // not fit the caches, no propagation can beat it, nor scale better with threads.
         for (name, pool) in [("copy/1thread", &one), ("copy/all", &all)] {
+            let kept = frames.of(&format!("{name}/{instances}"), nodes);
             group.bench_function(BenchmarkId::new(name, instances), |b| {
                 b.iter_custom(|iters| {
                     pool.install(|| {
@@ -134,7 +185,9 @@ fn bench(c: &mut Criterion) {
                                 .zip(locals.par_chunks(4096))
                                 .for_each(|(g, l)| copy(g, l));
                             std::hint::black_box(&mut globals);
-                            total += start.elapsed();
+                            let elapsed = start.elapsed();
+                            kept.push(elapsed);
+                            total += elapsed;
                         }
                         total
                     })
@@ -143,25 +196,24 @@ fn bench(c: &mut Criterion) {
         }
 
         let mut world = spawn_foxes(instances);
-        let mut propagation = TransformPropagation::new();
-        group.bench_function(BenchmarkId::new("system/1thread", instances), |b| {
-            b.iter_custom(|iters| {
-                one.install(|| timed(&mut world, iters, |w| propagation.run(w).unwrap()))
-            })
-        });
-        let mut propagation = TransformPropagation::new();
-        group.bench_function(BenchmarkId::new("system/all", instances), |b| {
-            b.iter_custom(|iters| {
-                all.install(|| timed(&mut world, iters, |w| propagation.run(w).unwrap()))
-            })
-        });
+        for (name, pool) in [("system/1thread", &one), ("system/all", &all)] {
+            let kept = frames.of(&format!("{name}/{instances}"), nodes);
+            let mut propagation = TransformPropagation::new();
+            group.bench_function(BenchmarkId::new(name, instances), |b| {
+                b.iter_custom(|iters| {
+                    pool.install(|| timed(&mut world, iters, kept, |w| propagation.run(w).unwrap()))
+                })
+            });
+        }
 
         let roots = roots(&world);
+        let kept = frames.of(&format!("naive/{instances}"), nodes);
         group.bench_function(BenchmarkId::new("naive", instances), |b| {
-            b.iter_custom(|iters| timed(&mut world, iters, |w| naive(w, &roots)))
+            b.iter_custom(|iters| timed(&mut world, iters, kept, |w| naive(w, &roots)))
         });
     }
     group.finish();
+    frames.report();
 }
 
 criterion_group!(benches, bench);
