@@ -600,9 +600,9 @@ fn reused_entity_id_in_the_same_row_is_noticed() {
 }
 
 /// The same with a leaf: its id reused in the same row by a new entity with the same
-/// components and Parent. The new entity's matrix is the right one without a rebuild (only
-/// the generation changed, and no cached node has the dead one for parent); giving it a child
-/// afterwards is noticed like any other spawn.
+/// components and Parent. The new entity gets the right matrix (the fused pass does not even
+/// rebuild: only the generation changed, and no cached node has the dead one for parent);
+/// giving it a child afterwards is noticed like any other spawn.
 #[test]
 fn reused_id_of_a_leaf_in_the_same_row_is_right() {
     struct Marker;
@@ -611,8 +611,7 @@ fn reused_id_of_a_leaf_in_the_same_row_is_right() {
         |world, &(root, leaf)| {
             respawn(world, leaf, root, 5.0);
         },
-        |world, p, &(_, leaf)| {
-            assert_eq!(p.rebuild_count(), 1);
+        |world, _, &(_, leaf)| {
             let again = world
                 .query::<(Entity, &Parent)>()
                 .iter()
