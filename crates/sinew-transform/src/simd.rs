@@ -90,23 +90,16 @@ impl Math for pulp::x86::V3 {
 fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8]) -> [Mat4; 8] {
     use core::arch::x86_64::{__m128, __m256};
     let avx = s.avx;
-    // Quaternions i and i + 4 in the two halves of one register, then a 4×4 transpose in
-    // each half: lane j of `x` is transform j's x, and so on.
-    let mut pairs = [avx._mm256_setzero_ps(); 4];
-    for (i, pair) in pairs.iter_mut().enumerate() {
-        let low: __m128 = bytemuck::cast(glam::Vec4::from(t[i].rotation));
-        let high: __m128 = bytemuck::cast(glam::Vec4::from(t[i + 4].rotation));
-        *pair = avx._mm256_insertf128_ps::<1>(avx._mm256_castps128_ps256(low), high);
+    // The rotations, and the scales (a zero for w; eight scalar stores read back as one vector
+    // would each stall, the store not forwarding to the wider load), one lane per transform.
+    // Loops, not `array::map`: a closure would be compiled without AVX2.
+    let (mut rotations, mut scales) = ([glam::Vec4::ZERO; 8], [glam::Vec4::ZERO; 8]);
+    for ((rotation, scale), t) in rotations.iter_mut().zip(&mut scales).zip(t) {
+        *rotation = t.rotation.into();
+        *scale = t.scale.extend(0.0);
     }
-    let [x, y, z, w] = transpose_halves(s, pairs);
-    // Scales the same way (a zero for w): eight scalar stores read back as one vector would
-    // each stall, the store not forwarding to the wider load.
-    for (i, pair) in pairs.iter_mut().enumerate() {
-        let low: __m128 = bytemuck::cast(t[i].scale.extend(0.0));
-        let high: __m128 = bytemuck::cast(t[i + 4].scale.extend(0.0));
-        *pair = avx._mm256_insertf128_ps::<1>(avx._mm256_castps128_ps256(low), high);
-    }
-    let [sx, sy, sz, _] = transpose_halves(s, pairs);
+    let [x, y, z, w] = lanes(s, rotations);
+    let [sx, sy, sz, _] = lanes(s, scales);
 
     let (x2, y2, z2) = (
         avx._mm256_add_ps(x, x),
@@ -177,6 +170,21 @@ fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8]) -> [Mat4; 8] {
         out[i + 4] = bytemuck::cast(second);
     }
     out
+}
+
+/// Eight `Vec4`s transposed into four registers: lane `j` of register `c` is component `c`
+/// of vector `j` (vectors `i` and `i + 4` share a register, then a 4×4 transpose in each half).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn lanes(s: pulp::x86::V3, v: [glam::Vec4; 8]) -> [core::arch::x86_64::__m256; 4] {
+    use core::arch::x86_64::__m128;
+    let avx = s.avx;
+    let mut pairs = [avx._mm256_setzero_ps(); 4];
+    for (i, pair) in pairs.iter_mut().enumerate() {
+        let (low, high): (__m128, __m128) = (bytemuck::cast(v[i]), bytemuck::cast(v[i + 4]));
+        *pair = avx._mm256_insertf128_ps::<1>(avx._mm256_castps128_ps256(low), high);
+    }
+    transpose_halves(s, pairs)
 }
 
 /// A 4×4 transpose in each 128-bit half of four registers.
@@ -309,13 +317,13 @@ mod tests {
                     t
                 })
                 .collect();
-            let four = |m: [Mat4; 8]| m.map(|m| m.to_cols_array().map(f32::to_bits));
-            let expected = four(std::array::from_fn(|i| t[i].compute_matrix()));
+            let expected: [Mat4; 8] = std::array::from_fn(|i| t[i].compute_matrix());
+            let expected = expected.map(bits);
             let refs: [&Transform; 8] = std::array::from_fn(|i| &t[i]);
-            assert_eq!(four(Portable.trs_x8(refs)), expected);
+            assert_eq!(Portable.trs_x8(refs).map(bits), expected);
             #[cfg(target_arch = "x86_64")]
             if let Some(simd) = pulp::x86::V3::try_new() {
-                assert_eq!(four(simd.trs_x8(refs)), expected, "{t:?}");
+                assert_eq!(simd.trs_x8(refs).map(bits), expected, "{t:?}");
             }
         }
     }
