@@ -169,9 +169,8 @@ pub struct TransformPropagation {
     min_chunk_nodes: Option<usize>,
     /// Where each node's components are stored.
     storage: Storage,
-    /// Per parallel chunk (one when single-threaded): the globals of its current block, kept
-    /// between frames so that a frame does not allocate and fill them anew (a 100,000-node
-    /// chain is one 6 MiB block); emptied at each rebuild.
+    /// Per chunk: room for the globals of its largest block, allocated at each rebuild so that
+    /// a frame does not allocate and fill them anew (a 100,000-node chain is one 6 MiB block).
     buffers: Vec<Vec<Mat4>>,
 }
 
@@ -191,8 +190,6 @@ struct Storage {
     runs: Vec<Run>,
     /// Per block: its range of `runs`.
     block_runs: Vec<Range<u32>>,
-    /// Most nodes in one block: the size of the per-task buffer.
-    max_block: usize,
 }
 
 /// Consecutive nodes of the cached order that lie in consecutive rows of one archetype.
@@ -541,8 +538,12 @@ impl TransformPropagation {
             self.slot_of[e.id() as usize] = s as u32;
         }
         self.globals.clear();
-        st.max_block = self.blocks.iter().map(|b| b.len()).max().unwrap_or(0);
-        self.buffers.clear();
+        let largest = |c: &Range<usize>| c.clone().map(|b| self.blocks[b].len()).max();
+        self.buffers = self
+            .chunk_blocks
+            .iter()
+            .map(|c| vec![Mat4::IDENTITY; largest(c).unwrap_or(0)])
+            .collect();
 
         // Whether every chunk's rows are disjoint from and after the previous chunk's in every
         // archetype (true when trees were spawned one after another, as a glTF scene is),
@@ -653,30 +654,21 @@ impl TransformPropagation {
                     offset = r.end;
                 }
             }
-            let buffers = &mut self.buffers;
-            buffers.resize_with(chunks, Vec::new);
-            let (blocks, chunk_blocks) = (&self.blocks, &self.chunk_blocks);
+            let chunk_blocks = &self.chunk_blocks;
             pieces
                 .into_par_iter()
-                .zip(buffers.par_iter_mut())
+                .zip(self.buffers.par_iter_mut())
                 .enumerate()
                 .all(|(c, (mut piece, buffer))| {
                     let first = &st.rows[c * kinds..(c + 1) * kinds];
-                    let mine = chunk_blocks[c].clone();
-                    let largest = mine.clone().map(|b| blocks[b].len()).max().unwrap_or(0);
-                    if buffer.len() < largest {
-                        buffer.resize(largest, Mat4::IDENTITY);
-                    }
-                    run_blocks(&frame, mine, &mut piece, first, buffer)
+                    run_blocks(&frame, chunk_blocks[c].clone(), &mut piece, first, buffer)
                 })
         } else {
+            // Every block in one go, in the largest chunk's buffer (one buffer stays in L1).
             let whole = vec![0..0; kinds];
-            let buffers = &mut self.buffers;
-            buffers.resize_with(buffers.len().max(1), Vec::new);
-            let buffer = &mut buffers[0];
-            if buffer.len() < st.max_block {
-                buffer.resize(st.max_block, Mat4::IDENTITY);
-            }
+            let Some(buffer) = self.buffers.iter_mut().max_by_key(|b| b.len()) else {
+                return Pass::Done; // no chunk: no node
+            };
             run_blocks(&frame, 0..self.blocks.len(), &mut outputs, &whole, buffer)
         };
         if ok {
@@ -857,8 +849,9 @@ struct Frame<'a, 'w> {
 
 impl Frame<'_, '_> {
     /// Propagates block `b` (whole trees) in three steps, each a tight loop over runs of
-    /// consecutive rows: check that every row still holds the cached node, alive, with the
-    /// cached `Parent`; gather the local matrices into `buffer`, four `T·R·S` at a time;
+    /// consecutive rows: check that every row still holds the cached node (alive, in runs that
+    /// hold a parent) with the cached `Parent`; gather the local matrices into `buffer`, eight
+    /// `T·R·S` at a time;
     /// compose parent before child in `buffer`, which stays in L1, writing each global to its
     /// `GlobalTransform` row as soon as it is known, so that the stores (mostly cache misses
     /// on a crowd) overlap the arithmetic of the next nodes. `outputs[k]` holds the rows of
@@ -900,7 +893,9 @@ impl Frame<'_, '_> {
                 return false;
             };
             // `Parent`s as bits, OR-ed together: one test per run, and a loop the compiler
-            // vectorizes. (`Entity::to_bits` is never 0, the bits of "no parent".)
+            // vectorizes. (`Entity::to_bits` is never 0, the bits of "no parent". An archetype
+            // never gains or loses `Parent`, so rows without the column can only have cached
+            // parents if this is another `World` whose archetype at the same index differs.)
             let mut changed = 0;
             match c.parent {
                 Some(column) => {
