@@ -57,6 +57,22 @@ fn spawn_foxes(instances: usize) -> World {
     world
 }
 
+/// The same "animation" for the slice benchmarks' locals.
+fn pose_locals(locals: &mut [Transform], frame: u32) {
+    for (k, l) in locals.iter_mut().enumerate() {
+        l.rotation = pose(k % 26, frame).rotation;
+    }
+}
+
+/// Times one frame and keeps its time.
+fn clock(kept: &mut Vec<Duration>, frame: impl FnOnce()) -> Duration {
+    let start = Instant::now();
+    frame();
+    let elapsed = start.elapsed();
+    kept.push(elapsed);
+    elapsed
+}
+
 /// "Animation": every Transform changes.
 fn animate(world: &mut World, frame: u32) {
     for (n, t) in world.query_mut::<(&GltfNode, &mut Transform)>() {
@@ -120,11 +136,7 @@ fn timed(
     let mut total = Duration::ZERO;
     for i in 0..iters {
         animate(world, i as u32);
-        let start = Instant::now();
-        frame(world);
-        let elapsed = start.elapsed();
-        frames.push(elapsed);
-        total += elapsed;
+        total += clock(frames, || frame(world));
     }
     total
 }
@@ -152,14 +164,10 @@ fn bench(c: &mut Criterion) {
             b.iter_custom(|iters| {
                 let mut total = Duration::ZERO;
                 for i in 0..iters {
-                    for (k, l) in locals.iter_mut().enumerate() {
-                        l.rotation = pose(k % 26, i as u32).rotation;
-                    }
-                    let start = Instant::now();
-                    local_to_global(&parents, &locals, &mut globals).unwrap();
-                    let elapsed = start.elapsed();
-                    kept.push(elapsed);
-                    total += elapsed;
+                    pose_locals(&mut locals, i as u32);
+                    total += clock(kept, || {
+                        local_to_global(&parents, &locals, &mut globals).unwrap();
+                    });
                 }
                 std::hint::black_box(&globals);
                 total
@@ -176,18 +184,14 @@ fn bench(c: &mut Criterion) {
                     pool.install(|| {
                         let mut total = Duration::ZERO;
                         for i in 0..iters {
-                            for (k, l) in locals.iter_mut().enumerate() {
-                                l.rotation = pose(k % 26, i as u32).rotation;
-                            }
-                            let start = Instant::now();
-                            globals
-                                .par_chunks_mut(4096)
-                                .zip(locals.par_chunks(4096))
-                                .for_each(|(g, l)| copy(g, l));
-                            std::hint::black_box(&mut globals);
-                            let elapsed = start.elapsed();
-                            kept.push(elapsed);
-                            total += elapsed;
+                            pose_locals(&mut locals, i as u32);
+                            total += clock(kept, || {
+                                globals
+                                    .par_chunks_mut(4096)
+                                    .zip(locals.par_chunks(4096))
+                                    .for_each(|(g, l)| copy(g, l));
+                                std::hint::black_box(&mut globals);
+                            });
                         }
                         total
                     })

@@ -613,10 +613,9 @@ fn reused_id_of_a_leaf_in_the_same_row_is_right() {
         },
         |world, _, &(_, leaf)| {
             let again = world
-                .query::<(Entity, &Parent)>()
+                .query::<Entity>()
                 .iter()
-                .find(|(e, _)| e.id() == leaf.id())
-                .map(|(e, _)| e)
+                .find(|e| e.id() == leaf.id())
                 .unwrap();
             assert_ne!(again, leaf);
             let y = world.get::<&GlobalTransform>(again).unwrap().0.w_axis.y;
