@@ -203,6 +203,8 @@ struct Run {
     len: u32,
     /// Whether some node of the run has children (see `Frame::block`).
     watched: bool,
+    /// Whether some node of the run is a root (the others' products need no test for it).
+    roots: bool,
 }
 
 /// One archetype's columns, borrowed for a frame.
@@ -497,16 +499,19 @@ impl TransformPropagation {
                 });
                 // `last` is `None` at the start of each block, so runs never span blocks.
                 let watched = child_start[q + 1] > child_start[q];
+                let root = p == NO_PARENT;
                 match st.runs.last_mut() {
                     Some(run) if last == Some((k, row.wrapping_sub(1))) => {
                         run.len += 1;
                         run.watched |= watched;
+                        run.roots |= root;
                     }
                     _ => st.runs.push(Run {
                         archetype: k,
                         row,
                         len: 1,
                         watched,
+                        roots: root,
                     }),
                 }
                 last = Some((k, row));
@@ -1012,11 +1017,31 @@ impl Frame<'_, '_> {
             let Some(parents) = parents.get(here.clone()) else {
                 return false;
             };
-            for ((i, &p), out) in here.zip(parents).zip(out) {
-                // Parents come before their children in the same block (by construction).
-                let global = math.compose(buffer, p, &buffer[i]);
-                buffer[i] = global;
-                out.0 = global;
+            // Indexed loops over slices cut to the run: the compiler then drops the bounds
+            // tests of `buffer[i]`, `parents[j]` and `out[j]` (zipped iterators kept a test of
+            // `i` and spilled a pointer; 5 instructions a node of ~85, callgrind).
+            let Some(buffer) = buffer.get_mut(..here.end) else {
+                return false;
+            };
+            let len = parents.len().min(out.len()); // both `here.len()`
+            let (parents, out) = (&parents[..len], &mut out[..len]);
+            if run.roots {
+                for j in 0..len {
+                    let i = here.start + j;
+                    // Parents come before their children in the same block (by construction).
+                    let global = math.compose(buffer, parents[j], &buffer[i]);
+                    buffer[i] = global;
+                    out[j].0 = global;
+                }
+            } else {
+                // No root in the run (the usual case: roots lack `Parent`, so they have
+                // archetypes of their own): no test for one.
+                for j in 0..len {
+                    let i = here.start + j;
+                    let global = math.product(&buffer[parents[j] as usize], &buffer[i]);
+                    buffer[i] = global;
+                    out[j].0 = global;
+                }
             }
         }
         true

@@ -17,7 +17,17 @@ use crate::job::{trs_x4, NO_PARENT};
 pub(crate) trait Math: Copy {
     /// `globals[p] · local` (glTF 2.0 §3.5.3: a node's global matrix is its parent's times
     /// its local one), or `local` when `p` is [`NO_PARENT`].
-    fn compose(self, globals: &[Mat4], p: u32, local: &Mat4) -> Mat4;
+    #[inline(always)]
+    fn compose(self, globals: &[Mat4], p: u32, local: &Mat4) -> Mat4 {
+        if p == NO_PARENT {
+            *local
+        } else {
+            self.product(&globals[p as usize], local)
+        }
+    }
+
+    /// `parent · local`, glam's `Mat4::mul_mat4`, bit for bit.
+    fn product(self, parent: &Mat4, local: &Mat4) -> Mat4;
 
     /// Asks for the cache line holding `*p` in L2, for a store soon; never reads or writes
     /// through `p` (a hint: any address is fine). A no-op where there is no safe way to say it.
@@ -49,24 +59,16 @@ pub(crate) struct Portable;
 
 impl Math for Portable {
     #[inline(always)]
-    fn compose(self, globals: &[Mat4], p: u32, local: &Mat4) -> Mat4 {
-        if p == NO_PARENT {
-            *local
-        } else {
-            globals[p as usize].mul_mat4(local)
-        }
+    fn product(self, parent: &Mat4, local: &Mat4) -> Mat4 {
+        parent.mul_mat4(local)
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 impl Math for pulp::x86::V3 {
     #[inline(always)]
-    fn compose(self, globals: &[Mat4], p: u32, local: &Mat4) -> Mat4 {
-        if p == NO_PARENT {
-            *local
-        } else {
-            mul_mat4_avx(self, &globals[p as usize], local)
-        }
+    fn product(self, parent: &Mat4, local: &Mat4) -> Mat4 {
+        mul_mat4_avx(self, parent, local)
     }
 
     #[inline(always)]
@@ -88,18 +90,27 @@ impl Math for pulp::x86::V3 {
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8]) -> [Mat4; 8] {
-    use core::arch::x86_64::{__m128, __m256};
+    use core::arch::x86_64::__m256;
     let avx = s.avx;
-    // The rotations, and the scales (a zero for w; eight scalar stores read back as one vector
-    // would each stall, the store not forwarding to the wider load), one lane per transform.
-    // Loops, not `array::map`: a closure would be compiled without AVX2.
-    let (mut rotations, mut scales) = ([glam::Vec4::ZERO; 8], [glam::Vec4::ZERO; 8]);
-    for ((rotation, scale), t) in rotations.iter_mut().zip(&mut scales).zip(t) {
+    // The rotations, one lane per transform. Loops, not `array::map`: a closure would be
+    // compiled without AVX2.
+    let mut rotations = [glam::Vec4::ZERO; 8];
+    for (rotation, t) in rotations.iter_mut().zip(&t) {
         *rotation = t.rotation.into();
-        *scale = t.scale.extend(0.0);
     }
     let [x, y, z, w] = lanes(s, rotations);
-    let [sx, sy, sz, _] = lanes(s, scales);
+    // The scales likewise, transforms i and i + 4 in one register, put together from loads
+    // and blends: a `Vec3` made into a vector costs the compiler two shuffles, and these fewer
+    // instructions made the frame ~2 % faster (BENCHMARKS.md, session 4). Lanes 3 and 7 (a
+    // zero and whatever) only reach the fourth transposed register, which is not used.
+    let mut pairs = [avx._mm256_setzero_ps(); 4];
+    for (i, pair) in pairs.iter_mut().enumerate() {
+        let low =
+            avx._mm256_castps128_ps256(s.sse2._mm_castpd_ps(s.sse2._mm_set_sd(xy(&t[i].scale))));
+        let low = avx._mm256_blend_ps::<0b0000_0100>(low, avx._mm256_broadcast_ss(&t[i].scale.z));
+        *pair = with_high_vec3(s, low, &t[i + 4].scale);
+    }
+    let [sx, sy, sz, _] = transpose_halves(s, pairs);
 
     let (x2, y2, z2) = (
         avx._mm256_add_ps(x, x),
@@ -151,25 +162,49 @@ fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8]) -> [Mat4; 8] {
         transpose_halves(s, c1),
         transpose_halves(s, c2),
     );
+    // Column 3 is the translation with w = 1, blended in like the scales (the halves of
+    // `k2[i]` swapped for transform i + 4).
+    let one = avx._mm256_set1_ps(1.0);
     let mut out = [Mat4::IDENTITY; 8];
     for i in 0..4 {
-        let low: __m128 = bytemuck::cast(t[i].translation.extend(1.0));
-        let high: __m128 = bytemuck::cast(t[i + 4].translation.extend(1.0));
+        let (high, swapped) = (k2[i], avx._mm256_permute2f128_ps::<0x01>(k2[i], k2[i]));
         let first: [__m256; 2] = [
             avx._mm256_permute2f128_ps::<0x20>(k0[i], k1[i]),
-            avx._mm256_insertf128_ps::<1>(k2[i], low),
+            avx._mm256_blend_ps::<0b1000_0000>(with_high_vec3(s, high, &t[i].translation), one),
         ];
         let second: [__m256; 2] = [
             avx._mm256_permute2f128_ps::<0x31>(k0[i], k1[i]),
-            avx._mm256_insertf128_ps::<1>(
-                avx._mm256_castps128_ps256(avx._mm256_extractf128_ps::<1>(k2[i])),
-                high,
+            avx._mm256_blend_ps::<0b1000_0000>(
+                with_high_vec3(s, swapped, &t[i + 4].translation),
+                one,
             ),
         ];
         out[i] = bytemuck::cast(first);
         out[i + 4] = bytemuck::cast(second);
     }
     out
+}
+
+/// `v.x` and `v.y` as one `f64`, which loads as one 8-byte move.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn xy(v: &glam::Vec3) -> f64 {
+    f64::from_bits(bytemuck::cast([v.x, v.y]))
+}
+
+/// `into` with `v` in lanes 4, 5 and 6: broadcast loads and blends, which run on more ports
+/// than the shuffles of inserting a `Vec3`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn with_high_vec3(
+    s: pulp::x86::V3,
+    into: core::arch::x86_64::__m256,
+    v: &glam::Vec3,
+) -> core::arch::x86_64::__m256 {
+    let avx = s.avx;
+    let xy = avx._mm256_castpd_ps(avx._mm256_broadcast_sd(&xy(v)));
+    let into = avx._mm256_blend_ps::<0b0011_0000>(into, xy);
+    avx._mm256_blend_ps::<0b0100_0000>(into, avx._mm256_broadcast_ss(&v.z))
 }
 
 /// Eight `Vec4`s transposed into four registers: lane `j` of register `c` is component `c`

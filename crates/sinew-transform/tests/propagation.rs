@@ -663,3 +663,29 @@ fn siblings_trading_archetypes_are_noticed() {
         },
     );
 }
+
+/// Roots and children in consecutive rows of one archetype (a `Parent` that is not a node
+/// makes a root, with the same components as its neighbours): one run of rows holds both, and
+/// its products test for roots, unlike the runs without one. Bit for bit against the
+/// reference, on one thread and on several.
+#[test]
+fn runs_mixing_roots_and_children_are_right() {
+    let mut world = World::new();
+    let bare = world.spawn(());
+    let top = world.spawn((at(1.0), GlobalTransform::default()));
+    let mut previous = top;
+    for i in 0..40 {
+        let parent = if i % 3 == 0 { bare } else { previous };
+        let t = Transform {
+            translation: Vec3::new(i as f32, 0.5, -1.0),
+            rotation: Quat::from_rotation_z(0.1 * i as f32),
+            scale: Vec3::new(1.0, -2.0, 0.5),
+        };
+        previous = world.spawn((t, GlobalTransform::default(), Parent(parent)));
+    }
+    for threads in [1, 2] {
+        let p = run_with_threads(&mut world, threads);
+        assert_eq!(p.root_count(), 1 + 14);
+        assert_matches_reference(&world);
+    }
+}
