@@ -167,10 +167,10 @@ fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8]) -> [Mat4; 8] {
     let one = avx._mm256_set1_ps(1.0);
     let mut out = [Mat4::IDENTITY; 8];
     for i in 0..4 {
-        let (high, swapped) = (k2[i], avx._mm256_permute2f128_ps::<0x01>(k2[i], k2[i]));
+        let (column2, swapped) = (k2[i], avx._mm256_permute2f128_ps::<0x01>(k2[i], k2[i]));
         let first: [__m256; 2] = [
             avx._mm256_permute2f128_ps::<0x20>(k0[i], k1[i]),
-            avx._mm256_blend_ps::<0b1000_0000>(with_high_vec3(s, high, &t[i].translation), one),
+            avx._mm256_blend_ps::<0b1000_0000>(with_high_vec3(s, column2, &t[i].translation), one),
         ];
         let second: [__m256; 2] = [
             avx._mm256_permute2f128_ps::<0x31>(k0[i], k1[i]),
@@ -202,8 +202,8 @@ fn with_high_vec3(
     v: &glam::Vec3,
 ) -> core::arch::x86_64::__m256 {
     let avx = s.avx;
-    let xy = avx._mm256_castpd_ps(avx._mm256_broadcast_sd(&xy(v)));
-    let into = avx._mm256_blend_ps::<0b0011_0000>(into, xy);
+    let both = avx._mm256_castpd_ps(avx._mm256_broadcast_sd(&xy(v)));
+    let into = avx._mm256_blend_ps::<0b0011_0000>(into, both);
     avx._mm256_blend_ps::<0b0100_0000>(into, avx._mm256_broadcast_ss(&v.z))
 }
 
