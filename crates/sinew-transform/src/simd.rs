@@ -100,9 +100,9 @@ fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8]) -> [Mat4; 8] {
     }
     let [x, y, z, w] = lanes(s, rotations);
     // The scales likewise, transforms i and i + 4 in one register, put together from loads
-    // and blends: a `Vec3` made into a vector costs the compiler two shuffles, and these fewer
-    // instructions made the frame ~2 % faster (BENCHMARKS.md, session 4). Lanes 3 and 7 (a
-    // zero and whatever) only reach the fourth transposed register, which is not used.
+    // and blends: a `Vec3` made into a vector costs the compiler two shuffles, and the frame
+    // follows its instruction count (BENCHMARKS.md, session 4). Lanes 3 and 7 (a zero and
+    // whatever) only reach the fourth transposed register, which is not used.
     let mut pairs = [avx._mm256_setzero_ps(); 4];
     for (i, pair) in pairs.iter_mut().enumerate() {
         let low =
