@@ -1017,34 +1017,47 @@ impl Frame<'_, '_> {
             let Some(parents) = parents.get(here.clone()) else {
                 return false;
             };
-            // Indexed loops over slices cut to the run: the compiler then drops the bounds
-            // tests of `buffer[i]`, `parents[j]` and `out[j]` (zipped iterators kept a test of
-            // `i` and spilled a pointer; 5 instructions a node of ~85, callgrind).
             let Some(buffer) = buffer.get_mut(..here.end) else {
                 return false;
             };
-            let len = parents.len().min(out.len()); // both `here.len()`
-            let (parents, out) = (&parents[..len], &mut out[..len]);
+            // Runs without a root (the usual case: roots lack `Parent`, so they have
+            // archetypes of their own) need no test for one.
             if run.roots {
-                for j in 0..len {
-                    let i = here.start + j;
-                    // Parents come before their children in the same block (by construction).
-                    let global = math.compose(buffer, parents[j], &buffer[i]);
-                    buffer[i] = global;
-                    out[j].0 = global;
-                }
+                compose_run::<M, true>(math, buffer, here.start, parents, out);
             } else {
-                // No root in the run (the usual case: roots lack `Parent`, so they have
-                // archetypes of their own): no test for one.
-                for j in 0..len {
-                    let i = here.start + j;
-                    let global = math.product(&buffer[parents[j] as usize], &buffer[i]);
-                    buffer[i] = global;
-                    out[j].0 = global;
-                }
+                compose_run::<M, false>(math, buffer, here.start, parents, out);
             }
         }
         true
+    }
+}
+
+/// Composes one run, parents before children: node `start + j` of `buffer` becomes
+/// `buffer[parents[j]] · buffer[start + j]` (or stays, for a root, when `ROOTS`), also written
+/// to `out[j]`. Parents come before their children in the same block (by construction).
+///
+/// Indexed over slices cut to the run, so that the compiler drops the bounds tests of
+/// `buffer[i]`, `parents[j]` and `out[j]` (zipped iterators kept a test of `i` and spilled a
+/// pointer: 5 instructions a node of ~85, callgrind).
+#[inline(always)]
+fn compose_run<M: Math, const ROOTS: bool>(
+    math: M,
+    buffer: &mut [Mat4],
+    start: usize,
+    parents: &[u32],
+    out: &mut [GlobalTransform],
+) {
+    let len = parents.len().min(out.len()); // both the run's length
+    let (parents, out) = (&parents[..len], &mut out[..len]);
+    for j in 0..len {
+        let i = start + j;
+        let global = if ROOTS {
+            math.compose(buffer, parents[j], &buffer[i])
+        } else {
+            math.product(&buffer[parents[j] as usize], &buffer[i])
+        };
+        buffer[i] = global;
+        out[j].0 = global;
     }
 }
 
