@@ -27,7 +27,7 @@ use sinew_scene::{GltfNode, Transform};
 use sinew_transform::{local_to_global, TransformPropagation};
 
 mod fox;
-use fox::{fox_parents, naive, pose, roots, spawn_fox_shaped, FOX_PARENTS};
+use fox::{fox_parents, naive, pose, roots, rotations, spawn_fox_shaped, FOX_PARENTS};
 
 /// Fox.glb from `SINEW_ASSETS` (or `../shared/assets`), if present.
 fn fox_asset() -> Option<sinew_gltf::GltfAsset> {
@@ -59,8 +59,9 @@ fn spawn_foxes(instances: usize) -> World {
 
 /// The same "animation" for the slice benchmarks' locals.
 fn pose_locals(locals: &mut [Transform], frame: u32) {
+    let rotations = rotations(frame);
     for (k, l) in locals.iter_mut().enumerate() {
-        l.rotation = pose(k % 26, frame).rotation;
+        l.rotation = rotations[k % 26];
     }
 }
 
@@ -75,8 +76,9 @@ fn clock(kept: &mut Vec<Duration>, frame: impl FnOnce()) -> Duration {
 
 /// "Animation": every Transform changes.
 fn animate(world: &mut World, frame: u32) {
+    let rotations = rotations(frame);
     for (n, t) in world.query_mut::<(&GltfNode, &mut Transform)>() {
-        t.rotation = pose(n.0, frame).rotation;
+        t.rotation = rotations[n.0 % 26];
     }
 }
 

@@ -16,14 +16,14 @@
 
 use std::time::{Duration, Instant};
 
-use glam::{Mat4, Quat};
+use glam::Mat4;
 use hecs::World;
 use sinew_scene::Transform;
 use sinew_transform::{local_to_global, TransformPropagation};
 
 #[path = "../benches/fox/mod.rs"]
 mod fox;
-use fox::{fox_parents, naive, pose, roots, spawn_fox_shaped, FOX_PARENTS};
+use fox::{fox_parents, naive, roots, rotations, spawn_fox_shaped, FOX_PARENTS};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -64,7 +64,7 @@ fn main() {
     pool.install(|| {
         for frame in 0..frames {
             // The same "animation" in every mode, so that mode `animate` measures it alone.
-            let rotations: [Quat; 26] = std::array::from_fn(|n| pose(n, frame).rotation);
+            let rotations = rotations(frame);
             for (k, l) in locals.iter_mut().enumerate() {
                 l.rotation = rotations[k % 26];
             }

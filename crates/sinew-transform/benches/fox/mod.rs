@@ -23,6 +23,12 @@ pub fn pose(i: usize, frame: u32) -> Transform {
     }
 }
 
+/// Every Fox node's pose rotation at `frame` (`pose(n, frame).rotation` for node `n`): what
+/// the "animation" writes, computed once a frame rather than once per node of the crowd.
+pub fn rotations(frame: u32) -> [Quat; 26] {
+    std::array::from_fn(|n| pose(n, frame).rotation)
+}
+
 /// `instances` hand-built Fox-shaped hierarchies, spawned one after another as a glTF loader
 /// spawns scenes, with Fox.glb's components but the mesh/skin bindings.
 pub fn spawn_fox_shaped(world: &mut World, instances: usize) {
