@@ -979,7 +979,10 @@ impl Frame<'_, '_> {
                         }
                         let t: [&Transform; 8] =
                             [&t[0], &t[1], &t[2], &t[3], &t[4], &t[5], &t[6], &t[7]];
-                        out.copy_from_slice(&math.trs_x8(t));
+                        // Always eight: `chunks_exact_mut(8)`.
+                        if let Ok(out) = <&mut [Mat4; 8]>::try_from(out) {
+                            math.trs_x8(t, out);
+                        }
                     }
                     let (t, out) = (eights.remainder(), outs.into_remainder());
                     let mut fours = t.chunks_exact(4);

@@ -42,14 +42,17 @@ pub(crate) trait Math: Copy {
         trs_x4(t)
     }
 
-    /// `T · R · S` of eight transforms, the same bits as [`trs_x4`](Self::trs_x4).
+    /// `T · R · S` of eight transforms into `out`, the same bits as
+    /// [`trs_x4`](Self::trs_x4). Written in place rather than returned: returned, the eight
+    /// matrices went through a copy on the stack when the crate was built as one codegen unit
+    /// (BENCHMARKS.md, session 5).
     #[inline(always)]
-    fn trs_x8(self, t: [&Transform; 8]) -> [Mat4; 8] {
+    fn trs_x8(self, t: [&Transform; 8], out: &mut [Mat4; 8]) {
         let [a, b] = [
             self.trs_x4([t[0], t[1], t[2], t[3]]),
             self.trs_x4([t[4], t[5], t[6], t[7]]),
         ];
-        [a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3]]
+        *out = [a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3]];
     }
 }
 
@@ -72,8 +75,8 @@ impl Math for pulp::x86::V3 {
     }
 
     #[inline(always)]
-    fn trs_x8(self, t: [&Transform; 8]) -> [Mat4; 8] {
-        trs_x8_avx(self, t)
+    fn trs_x8(self, t: [&Transform; 8], out: &mut [Mat4; 8]) {
+        trs_x8_avx(self, t, out)
     }
 
     #[inline(always)]
@@ -89,7 +92,7 @@ impl Math for pulp::x86::V3 {
 /// [`mul_mat4_avx`]).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8]) -> [Mat4; 8] {
+fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8], out: &mut [Mat4; 8]) {
     use core::arch::x86_64::__m256;
     let avx = s.avx;
     // The rotations, one lane per transform. Loops, not `array::map`: a closure would be
@@ -165,7 +168,6 @@ fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8]) -> [Mat4; 8] {
     // Column 3 is the translation with w = 1, blended in like the scales (the halves of
     // `k2[i]` swapped for transform i + 4).
     let one = avx._mm256_set1_ps(1.0);
-    let mut out = [Mat4::IDENTITY; 8];
     for i in 0..4 {
         let (column2, swapped) = (k2[i], avx._mm256_permute2f128_ps::<0x01>(k2[i], k2[i]));
         let first: [__m256; 2] = [
@@ -182,7 +184,6 @@ fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8]) -> [Mat4; 8] {
         out[i] = bytemuck::cast(first);
         out[i + 4] = bytemuck::cast(second);
     }
-    out
 }
 
 /// `v.x` and `v.y` as one `f64`, which loads as one 8-byte move.
@@ -355,10 +356,14 @@ mod tests {
             let expected: [Mat4; 8] = std::array::from_fn(|i| t[i].compute_matrix());
             let expected = expected.map(bits);
             let refs: [&Transform; 8] = std::array::from_fn(|i| &t[i]);
-            assert_eq!(Portable.trs_x8(refs).map(bits), expected);
+            let mut got = [Mat4::NAN; 8];
+            Portable.trs_x8(refs, &mut got);
+            assert_eq!(got.map(bits), expected);
             #[cfg(target_arch = "x86_64")]
             if let Some(simd) = pulp::x86::V3::try_new() {
-                assert_eq!(simd.trs_x8(refs).map(bits), expected, "{t:?}");
+                let mut got = [Mat4::NAN; 8];
+                simd.trs_x8(refs, &mut got);
+                assert_eq!(got.map(bits), expected, "{t:?}");
             }
         }
     }
