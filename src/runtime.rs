@@ -2,7 +2,7 @@
 
 use sinew_scene::hecs::World;
 use sinew_skinning::{SkinningReport, SkinningSystem};
-use sinew_transform::{TransformError, TransformPropagation};
+use sinew_transform::{Prefetch, TransformError, TransformPropagation};
 
 /// Runs sinew's per-frame systems on a world, in data-flow order:
 ///
@@ -39,12 +39,23 @@ use sinew_transform::{TransformError, TransformPropagation};
 /// assert_eq!(skinned.primitives[0].positions.len(), asset.meshes[0].primitives[0].vertex_count);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Runtime {
-    /// The transform propagation system and its cached order.
+    /// The transform propagation system and its cached order. It prefetches the rows it
+    /// writes ([`Prefetch::Always`]): skinning has streamed through the caches since the last
+    /// frame's propagation.
     pub propagation: TransformPropagation,
     /// The CPU skinning system and its prepared-mesh cache.
     pub skinning: SkinningSystem,
+}
+
+impl Default for Runtime {
+    fn default() -> Self {
+        Self {
+            propagation: TransformPropagation::new().with_prefetch(Prefetch::Always),
+            skinning: SkinningSystem::new(),
+        }
+    }
 }
 
 impl Runtime {

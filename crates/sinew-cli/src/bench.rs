@@ -17,7 +17,7 @@ use sinew_gltf::GltfAsset;
 use sinew_scene::hecs::World;
 use sinew_scene::{MeshBinding, SceneInstance, SkinBinding};
 use sinew_skinning::SkinningSystem;
-use sinew_transform::TransformPropagation;
+use sinew_transform::{Prefetch, TransformPropagation};
 
 /// Settings of one `sinew bench` run.
 pub struct Settings<'a> {
@@ -83,7 +83,8 @@ fn run_in_pool(settings: &Settings<'_>, threads: usize) -> Result<(), String> {
     }
     let counts = Counts::of(&world, &asset, &instances);
 
-    let mut propagation = TransformPropagation::new();
+    // Skinning streams through the caches between two propagations: prefetch the rows.
+    let mut propagation = TransformPropagation::new().with_prefetch(Prefetch::Always);
     let mut backend = Backend::new(settings.backend, &mut world)?;
     let mut timings = Timings::default();
     // Frame 0 is a warm-up: it binds the players, builds the propagation order and prepares

@@ -19,7 +19,7 @@ use sinew_scene::glam::{Mat3, Vec3};
 use sinew_scene::hecs::World;
 use sinew_scene::{GlobalTransform, MeshBinding, SkinBinding};
 use sinew_skinning::{SkinnedMesh, SkinningSystem};
-use sinew_transform::TransformPropagation;
+use sinew_transform::{Prefetch, TransformPropagation};
 
 /// Which animations `--anim` selects.
 #[derive(Debug, PartialEq)]
@@ -159,7 +159,8 @@ pub fn sample_json(
     let instance = asset.spawn(&mut world).map_err(|e| e.to_string())?;
     let player = AnimationPlayer::new(&instance).map_err(|e| e.to_string())?;
     let player = world.spawn((player,));
-    let mut propagation = TransformPropagation::new();
+    // Skinning runs between two propagations: prefetch the rows (see `Prefetch`).
+    let mut propagation = TransformPropagation::new().with_prefetch(Prefetch::Always);
     let mut skinning = SkinningSystem::new();
     // Built once: the GPU back end uploads the meshes once and skins every sample from them.
     let mut gpu = if vertices && backend != "cpu" {

@@ -60,4 +60,4 @@ pub use hierarchy::{despawn_recursive, remove_parent, set_parent, HierarchyError
 pub use job::{
     local_to_global, validate_parents, JobError, Local, LocalToGlobalJob, ToLocalMatrix, NO_PARENT,
 };
-pub use propagation::{TransformError, TransformPropagation};
+pub use propagation::{Prefetch, TransformError, TransformPropagation};

@@ -38,6 +38,32 @@ pub enum TransformError {
     Cycle(Vec<Entity>),
 }
 
+/// Whether [`TransformPropagation`] asks the CPU for the `GlobalTransform` rows it is about
+/// to write while it computes them (a hint to the cache: results never depend on it).
+///
+/// Writing a row that is not in the cache first waits for memory to send it. When
+/// propagation runs frame after frame with nothing else in between (a propagation-only
+/// benchmark), a crowd whose rows fit in a core's L2 cache finds them still there, and asking
+/// again only costs time; when skinning, rendering or anything else has streamed through the
+/// caches since the last frame, as in an engine's frame, asking a few hundred nodes ahead
+/// saves a good part of the time. Measured on a 2-vCPU Xeon VM (BENCHMARKS.md): 1,000 Foxes
+/// alone, about 0.5 ns a node more with the hints; the built-in demo crowd in `sinew bench`'s
+/// whole frame (animation, propagation, skinning), 16–18 ns a node with them against 20–22
+/// without.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Prefetch {
+    /// Only when the nodes' `GlobalTransform`s take more than 2 MiB (a core's L2 cache on the
+    /// benchmark machine), which no cache holds from one frame to the next anyway: right for
+    /// propagation run on its own.
+    #[default]
+    Auto,
+    /// Always: right when other systems run between two propagations, as in a whole frame
+    /// (what the `sinew` crate's `Runtime` and `sinew bench` use).
+    Always,
+    /// Never (or on CPUs without AVX2, where the hints are not given anyway).
+    Never,
+}
+
 /// Transform propagation for a `hecs::World`: computes every node's [`GlobalTransform`].
 ///
 /// **Reads** [`Transform`] and [`LocalMatrix`] (which, when present, takes precedence: a glTF
@@ -167,6 +193,8 @@ pub struct TransformPropagation {
     rebuilds: u64,
     /// Smallest chunk for the parallel pass; `None`: `DEFAULT_MIN_CHUNK_NODES`.
     min_chunk_nodes: Option<usize>,
+    /// When to prefetch the `GlobalTransform` rows.
+    prefetch: Prefetch,
     /// Where each node's components are stored.
     storage: Storage,
     /// Per chunk: room for the globals of its largest block, allocated at each rebuild so that
@@ -220,10 +248,11 @@ struct Columns<'w> {
 /// stay in L1 between computing the locals and composing them.
 const BLOCK_NODES: usize = 256;
 
-/// Above this many bytes of `GlobalTransform` the rows to be written are prefetched. Rows
-/// that fit in a core's L2 (2 MiB on the benchmark machine) are usually still cached from the
-/// previous frame, and the prefetches then only cost time (about 0.5 ns per node measured
-/// on 1,000 Foxes, 1.6 MiB); larger crowds never are, and gain a quarter of their time.
+/// With [`Prefetch::Auto`], above this many bytes of `GlobalTransform` the rows to be written
+/// are prefetched. Rows that fit in a core's L2 (2 MiB on the benchmark machine) are still
+/// cached from the previous frame when nothing else ran in between, and the prefetches then
+/// only cost time (about 0.5 ns per node measured on 1,000 Foxes, 1.6 MiB); larger crowds
+/// never are, and gain a quarter of their time.
 const PREFETCH_BYTES: usize = 2 << 20;
 
 /// Default smallest number of nodes per parallel chunk.
@@ -241,6 +270,24 @@ impl TransformPropagation {
     pub fn with_min_chunk_nodes(mut self, nodes: usize) -> Self {
         self.min_chunk_nodes = Some(nodes.max(1));
         self.dirty = true;
+        self
+    }
+
+    /// Sets when the `GlobalTransform` rows are prefetched (default [`Prefetch::Auto`]; use
+    /// [`Prefetch::Always`] when other systems run between two propagations). Results do not
+    /// depend on it.
+    ///
+    /// ```
+    /// use sinew_transform::{Prefetch, TransformPropagation};
+    ///
+    /// // In an engine's frame, skinning and rendering run between two propagations.
+    /// let mut propagation = TransformPropagation::new().with_prefetch(Prefetch::Always);
+    /// let mut world = hecs::World::new();
+    /// propagation.run(&mut world)?;
+    /// # Ok::<(), sinew_transform::TransformError>(())
+    /// ```
+    pub fn with_prefetch(mut self, prefetch: Prefetch) -> Self {
+        self.prefetch = prefetch;
         self
     }
 
@@ -635,7 +682,13 @@ impl TransformPropagation {
             blocks: &self.blocks,
             block_runs: &st.block_runs,
             runs: &st.runs,
-            prefetch: self.entities.len() * std::mem::size_of::<GlobalTransform>() > PREFETCH_BYTES,
+            prefetch: match self.prefetch {
+                Prefetch::Auto => {
+                    self.entities.len() * std::mem::size_of::<GlobalTransform>() > PREFETCH_BYTES
+                }
+                Prefetch::Always => true,
+                Prefetch::Never => false,
+            },
         };
         let ok = if parallel {
             // Cut every archetype's `GlobalTransform` column into one piece per chunk.
@@ -848,7 +901,7 @@ struct Frame<'a, 'w> {
     blocks: &'a [Range<usize>],
     block_runs: &'a [Range<u32>],
     runs: &'a [Run],
-    /// Whether to prefetch the `GlobalTransform` rows (see `PREFETCH_BYTES`).
+    /// Whether to prefetch the `GlobalTransform` rows (see [`Prefetch`]).
     prefetch: bool,
 }
 

@@ -8,7 +8,7 @@ use hecs::{Entity, World};
 use proptest::prelude::*;
 use sinew_scene::{Children, GlobalTransform, LocalMatrix, Parent, Transform};
 use sinew_transform::{
-    despawn_recursive, local_to_global, remove_parent, set_parent, Local, TransformError,
+    despawn_recursive, local_to_global, remove_parent, set_parent, Local, Prefetch, TransformError,
     TransformPropagation, NO_PARENT,
 };
 
@@ -518,12 +518,24 @@ fn parallel_layouts_are_bit_identical_to_single_threaded() {
         TransformPropagation::new()
             .run_single_threaded(&mut one)
             .unwrap();
-        let mut parallel = TransformPropagation::new().with_min_chunk_nodes(1);
-        for _ in 0..2 {
-            pool.install(|| parallel.run(&mut many)).unwrap();
+        let expected = bits(&one, &e1);
+        // The prefetch hints (given on CPUs with AVX2) never change a bit, on either path.
+        for prefetch in [Prefetch::Auto, Prefetch::Always, Prefetch::Never] {
+            let mut hinted = TransformPropagation::new().with_prefetch(prefetch);
+            hinted.run_single_threaded(&mut one).unwrap();
+            assert_eq!(bits(&one, &e1), expected, "{prefetch:?}");
+            let mut parallel = TransformPropagation::new()
+                .with_min_chunk_nodes(1)
+                .with_prefetch(prefetch);
+            for g in many.query_mut::<&mut GlobalTransform>() {
+                *g = GlobalTransform::default();
+            }
+            for _ in 0..2 {
+                pool.install(|| parallel.run(&mut many)).unwrap();
+            }
+            assert_eq!(parallel.rebuild_count(), 1);
+            assert_eq!(bits(&many, &e4), expected, "{prefetch:?}");
         }
-        assert_eq!(parallel.rebuild_count(), 1);
-        assert_eq!(bits(&one, &e1), bits(&many, &e4));
         assert_matches_reference(&many);
     }
 }
