@@ -9,7 +9,8 @@
 //! With `SINEW_FOX=path/to/Fox.glb` the instances are real Fox.glb scenes spawned by
 //! `sinew-gltf` instead of hand-built ones of the same shape.
 //!
-//! Arguments: mode (`job`, `system`, `naive`, `animate`), instances, frames, threads. Every
+//! Arguments: mode (`job`, `system`, `naive`, `animate`), instances, frames, threads, and for
+//! `system` optionally the prefetch setting (`auto`, the default, `always`, `never`). Every
 //! frame first gives every `Transform` a new rotation (the only thing mode `animate` does, so
 //! that its CPU time, and the set-up's, can be subtracted), then propagates. Prints the wall
 //! time per node of the propagation step alone: mean, median and best frame.
@@ -19,7 +20,7 @@ use std::time::{Duration, Instant};
 use glam::Mat4;
 use hecs::World;
 use sinew_scene::Transform;
-use sinew_transform::{local_to_global, TransformPropagation};
+use sinew_transform::{local_to_global, Prefetch, TransformPropagation};
 
 #[path = "../benches/fox/mod.rs"]
 mod fox;
@@ -31,6 +32,12 @@ fn main() {
     let instances: usize = args.get(2).map_or(1000, |a| a.parse().unwrap());
     let frames: u32 = args.get(3).map_or(1000, |a| a.parse().unwrap());
     let threads: usize = args.get(4).map_or(1, |a| a.parse().unwrap());
+    let prefetch = match args.get(5).map_or("auto", String::as_str) {
+        "auto" => Prefetch::Auto,
+        "always" => Prefetch::Always,
+        "never" => Prefetch::Never,
+        other => panic!("unknown prefetch setting {other}"),
+    };
     // The frames run inside the pool, as an engine's systems would: a parallel section then
     // wakes the other workers only, not also the calling thread.
     let pool = rayon::ThreadPoolBuilder::new()
@@ -58,7 +65,7 @@ fn main() {
         .collect();
     locals.truncate(nodes);
     let mut globals = vec![Mat4::IDENTITY; nodes];
-    let mut propagation = TransformPropagation::new();
+    let mut propagation = TransformPropagation::new().with_prefetch(prefetch);
 
     let mut times: Vec<Duration> = Vec::with_capacity(frames as usize);
     pool.install(|| {
