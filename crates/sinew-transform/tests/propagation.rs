@@ -521,15 +521,18 @@ fn parallel_layouts_are_bit_identical_to_single_threaded() {
         let expected = bits(&one, &e1);
         // The prefetch hints (given on CPUs with AVX2) never change a bit, on either path.
         for prefetch in [Prefetch::Auto, Prefetch::Always, Prefetch::Never] {
+            // Cleared first, so that each run has to write every matrix again.
+            for w in [&mut one, &mut many] {
+                for g in w.query_mut::<&mut GlobalTransform>() {
+                    *g = GlobalTransform::default();
+                }
+            }
             let mut hinted = TransformPropagation::new().with_prefetch(prefetch);
             hinted.run_single_threaded(&mut one).unwrap();
             assert_eq!(bits(&one, &e1), expected, "{prefetch:?}");
             let mut parallel = TransformPropagation::new()
                 .with_min_chunk_nodes(1)
                 .with_prefetch(prefetch);
-            for g in many.query_mut::<&mut GlobalTransform>() {
-                *g = GlobalTransform::default();
-            }
             for _ in 0..2 {
                 pool.install(|| parallel.run(&mut many)).unwrap();
             }
