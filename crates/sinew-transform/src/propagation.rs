@@ -138,6 +138,10 @@ pub enum Prefetch {
 /// outside the pool blocks that thread and wakes every worker (measured: about 80 µs more
 /// per call on the 2-vCPU benchmark VM, a third of a 1,000-Fox propagation).
 ///
+/// In an engine's frame, where skinning or rendering run between two propagations, build it
+/// with [`with_prefetch`](Self::with_prefetch)`(`[`Prefetch::Always`]`)`: the rows it writes
+/// have left the caches by then (see [`Prefetch`] for the measured difference).
+///
 /// On the first run after nodes were spawned without a `GlobalTransform`, the component is
 /// inserted (moving them to another archetype, hence one rebuild), so that every pass can
 /// write in place.
