@@ -23,11 +23,11 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use glam::Mat4;
 use hecs::World;
 use rayon::prelude::*;
-use sinew_scene::{GltfNode, Transform};
+use sinew_scene::Transform;
 use sinew_transform::{local_to_global, TransformPropagation};
 
 mod fox;
-use fox::{fox_parents, naive, pose, roots, rotations, spawn_fox_shaped, FOX_PARENTS};
+use fox::{animate, fox_parents, naive, pose, pose_locals, roots, spawn_fox_shaped, FOX_PARENTS};
 
 /// Fox.glb from `SINEW_ASSETS` (or `../shared/assets`), if present.
 fn fox_asset() -> Option<sinew_gltf::GltfAsset> {
@@ -57,14 +57,6 @@ fn spawn_foxes(instances: usize) -> World {
     world
 }
 
-/// The same "animation" for the slice benchmarks' locals.
-fn pose_locals(locals: &mut [Transform], frame: u32) {
-    let rotations = rotations(frame);
-    for (k, l) in locals.iter_mut().enumerate() {
-        l.rotation = rotations[k % 26];
-    }
-}
-
 /// Times one frame and keeps its time.
 fn clock(kept: &mut Vec<Duration>, frame: impl FnOnce()) -> Duration {
     let start = Instant::now();
@@ -72,14 +64,6 @@ fn clock(kept: &mut Vec<Duration>, frame: impl FnOnce()) -> Duration {
     let elapsed = start.elapsed();
     kept.push(elapsed);
     elapsed
-}
-
-/// "Animation": every Transform changes.
-fn animate(world: &mut World, frame: u32) {
-    let rotations = rotations(frame);
-    for (n, t) in world.query_mut::<(&GltfNode, &mut Transform)>() {
-        t.rotation = rotations[n.0 % 26];
-    }
 }
 
 /// The copy baseline: each local's fields moved into a matrix, no product.

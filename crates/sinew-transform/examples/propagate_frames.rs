@@ -24,7 +24,7 @@ use sinew_transform::{local_to_global, Prefetch, TransformPropagation};
 
 #[path = "../benches/fox/mod.rs"]
 mod fox;
-use fox::{fox_parents, naive, roots, rotations, spawn_fox_shaped, FOX_PARENTS};
+use fox::{animate, fox_parents, naive, pose_locals, roots, spawn_fox_shaped, FOX_PARENTS};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -71,13 +71,8 @@ fn main() {
     pool.install(|| {
         for frame in 0..frames {
             // The same "animation" in every mode, so that mode `animate` measures it alone.
-            let rotations = rotations(frame);
-            for (k, l) in locals.iter_mut().enumerate() {
-                l.rotation = rotations[k % 26];
-            }
-            for (k, t) in world.query_mut::<&mut Transform>().into_iter().enumerate() {
-                t.rotation = rotations[k % 26];
-            }
+            pose_locals(&mut locals, frame);
+            animate(&mut world, frame);
             let start = Instant::now();
             match mode.as_str() {
                 "job" => local_to_global(&parents, &locals, &mut globals).unwrap(),

@@ -29,6 +29,22 @@ pub fn rotations(frame: u32) -> [Quat; 26] {
     std::array::from_fn(|n| pose(n, frame).rotation)
 }
 
+/// The "animation" of the slice benchmarks: local `k` is node `k % 26` of a Fox.
+pub fn pose_locals(locals: &mut [Transform], frame: u32) {
+    let rotations = rotations(frame);
+    for (k, l) in locals.iter_mut().enumerate() {
+        l.rotation = rotations[k % 26];
+    }
+}
+
+/// The "animation" of the ECS benchmarks: every `Transform` changes, by its glTF node.
+pub fn animate(world: &mut World, frame: u32) {
+    let rotations = rotations(frame);
+    for (n, t) in world.query_mut::<(&GltfNode, &mut Transform)>() {
+        t.rotation = rotations[n.0 % 26];
+    }
+}
+
 /// `instances` hand-built Fox-shaped hierarchies, spawned one after another as a glTF loader
 /// spawns scenes, with Fox.glb's components but the mesh/skin bindings.
 pub fn spawn_fox_shaped(world: &mut World, instances: usize) {
