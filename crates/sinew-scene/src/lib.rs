@@ -32,6 +32,7 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod affine;
 pub mod animation;
 pub mod camera;
 pub mod components;
@@ -40,6 +41,7 @@ pub mod material;
 pub mod mesh;
 pub mod skin;
 
+pub use affine::Affine3x4;
 pub use animation::{AnimationClip, Channel, Interpolation, TargetPath};
 pub use camera::{Camera, Projection};
 pub use components::{
