@@ -38,6 +38,7 @@ fn every_animation_matches_the_oracle() {
                         .get::<&GlobalTransform>(entity)
                         .unwrap()
                         .0
+                        .to_mat4()
                         .to_cols_array();
                     let err = want
                         .iter()

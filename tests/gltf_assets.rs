@@ -621,6 +621,7 @@ fn rest_pose_world_matrices_match_the_oracle() {
                         .get::<&GlobalTransform>(entity)
                         .unwrap()
                         .0
+                        .to_mat4()
                         .to_cols_array();
                     for k in 0..16 {
                         assert!(

@@ -155,7 +155,12 @@ fn gen_py_large_cases_do_not_overflow_the_stack() {
     assert_eq!(instance.entities().count(), n);
     let leaf = instance.entity(n - 1).unwrap();
     assert_eq!(
-        world.get::<&GlobalTransform>(leaf).unwrap().0.w_axis.y,
+        world
+            .get::<&GlobalTransform>(leaf)
+            .unwrap()
+            .0
+            .translation()
+            .y,
         n as f32
     );
     assert_eq!(instance.despawn(&mut world), n);

@@ -45,7 +45,7 @@ fn animated_skinned_and_morphed_vertices_match_the_oracle() {
             // Skinned output is in mesh-node space, drawn with the node's global transform.
             let global = |node| {
                 let entity = instance.entity(node).unwrap();
-                world.get::<&GlobalTransform>(entity).unwrap().0
+                world.get::<&GlobalTransform>(entity).unwrap().0.to_mat4()
             };
             let label = format!("{rel} anim {anim:?} t {time}");
             for prim in sample["primitives"].as_array().unwrap() {

@@ -115,7 +115,7 @@ fn skinned_and_morphed_models_match_the_oracle() {
                     let m = mat(&node["world"]);
                     worlds.insert(index, m);
                     if let Some(e) = instance.entity(index) {
-                        world.insert_one(e, GlobalTransform(m)).unwrap();
+                        world.insert_one(e, GlobalTransform::from_mat4(m)).unwrap();
                     }
                 }
             }

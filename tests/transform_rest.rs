@@ -7,7 +7,7 @@ mod common;
 
 use sinew::glam::Mat4;
 use sinew::gltf::GltfAsset;
-use sinew::scene::GlobalTransform;
+use sinew::scene::{Affine3x4, GlobalTransform};
 use sinew::transform::TransformPropagation;
 
 fn assert_close(what: &str, got: Mat4, want: &[f32]) {
@@ -28,7 +28,7 @@ fn rest_pose_globals_match_reference_and_oracle() {
         let instance = asset.spawn(&mut world).unwrap();
         // The loader already wrote rest globals; erase them so only propagation writes.
         for g in world.query_mut::<&mut GlobalTransform>() {
-            g.0 = Mat4::NAN;
+            g.0 = Affine3x4::NAN;
         }
         let mut propagation = TransformPropagation::new();
         propagation.run(&mut world).unwrap();
@@ -51,7 +51,11 @@ fn rest_pose_globals_match_reference_and_oracle() {
                 .rev()
                 .fold(Mat4::IDENTITY, |g, &n| g * local(n));
             let got = world.get::<&GlobalTransform>(entity).unwrap().0;
-            assert_close(&format!("{rel} node {i}"), got, &want.to_cols_array());
+            assert_close(
+                &format!("{rel} node {i}"),
+                got.to_mat4(),
+                &want.to_cols_array(),
+            );
         }
 
         // (b) the oracle's rest-pose world matrices.
@@ -70,7 +74,7 @@ fn rest_pose_globals_match_reference_and_oracle() {
                         .unwrap_or_else(|| panic!("{rel}: node {index} not spawned"));
                     let got = world.get::<&GlobalTransform>(entity).unwrap().0;
                     let want = common::f32_array(&node["world"]);
-                    assert_close(&format!("{rel} oracle node {index}"), got, &want);
+                    assert_close(&format!("{rel} oracle node {index}"), got.to_mat4(), &want);
                     oracle_nodes += 1;
                 }
             }

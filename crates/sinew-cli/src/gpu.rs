@@ -242,7 +242,8 @@ fn fill_pose(world: &World, group: &mut Group) -> Result<(), String> {
         let global = world
             .get::<&GlobalTransform>(node)
             .map_err(|e| format!("{node:?}: {e}"))?
-            .0;
+            .0
+            .to_mat4();
         if joints > 0 {
             let skin = world
                 .get::<&SkinBinding>(node)

@@ -243,7 +243,7 @@ pub fn sample_json(
             let worlds: Vec<Option<Mat4>> = (0..asset.nodes.len())
                 .map(|n| {
                     let e = instance.entity(n)?;
-                    world.get::<&GlobalTransform>(e).ok().map(|g| g.0)
+                    world.get::<&GlobalTransform>(e).ok().map(|g| g.0.to_mat4())
                 })
                 .collect();
             // The GPU back end, when asked for, skins every deformed primitive; else the CPU one.

@@ -27,7 +27,7 @@
 //! let instance = asset.spawn(&mut world)?;
 //! let entity = instance.entity(0).unwrap();
 //! assert_eq!(world.get::<&Name>(entity)?.0, "tri");
-//! assert_eq!(world.get::<&GlobalTransform>(entity)?.0.w_axis.y, 2.0);
+//! assert_eq!(world.get::<&GlobalTransform>(entity)?.0.translation().y, 2.0);
 //! assert!(world.get::<&MeshBinding>(entity).is_ok());
 //!
 //! // The built-in demo asset loads the same way.

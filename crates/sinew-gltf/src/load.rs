@@ -963,6 +963,16 @@ fn parse_nodes(
         let s = json::opt_f32_n::<3>(o, "scale", &path)?;
         let transform = match matrix {
             Some(m) => {
+                let last_row = m.row(3);
+                if last_row != glam::Vec4::W {
+                    // Propagation keeps the three rows above it (`Affine3x4`).
+                    warnings.push(format!(
+                        "{path}.matrix: last row is {:?}, not [0, 0, 0, 1] (glTF 2.0 §3.5.3: a \
+                         node matrix must be decomposable into translation, rotation and \
+                         scale); it is taken as [0, 0, 0, 1]",
+                        last_row.to_array()
+                    ));
+                }
                 if t.is_some() || r.is_some() || s.is_some() {
                     warnings.push(format!(
                         "{path}: has both matrix and translation/rotation/scale; the matrix is used"
@@ -1488,7 +1498,42 @@ mod tests {
         assert_eq!(world.get::<&Parent>(child).unwrap().0, root);
         assert_eq!(world.get::<&Name>(child).unwrap().0, "child");
         let want = m * Mat4::from_translation(Vec3::X);
-        assert_eq!(world.get::<&GlobalTransform>(child).unwrap().0, want);
+        assert_eq!(
+            world.get::<&GlobalTransform>(child).unwrap().0.to_mat4(),
+            want
+        );
+    }
+
+    /// A projective node matrix (not allowed by the spec) loads with a warning, and its
+    /// globals use the affine part, the only part an `Affine3x4` holds.
+    #[test]
+    fn matrix_with_a_projective_last_row_warns() {
+        let mut m = Mat4::from_translation(Vec3::new(1.0, 2.0, 3.0));
+        m.x_axis.w = 0.5;
+        let bytes = doc(
+            &[],
+            &[],
+            json!({
+                "nodes": [{"matrix": m.to_cols_array()}, {"matrix": Mat4::IDENTITY.to_cols_array()}],
+                "scenes": [{"nodes": [0, 1]}]
+            }),
+        );
+        let asset = load(&bytes);
+        let warned: Vec<&String> = asset
+            .warnings
+            .iter()
+            .filter(|w| w.contains(".matrix: last row is [0.5, 0.0, 0.0, 1.0]"))
+            .collect();
+        assert_eq!(warned.len(), 1, "{:?}", asset.warnings);
+        assert!(warned[0].starts_with("nodes[0].matrix"), "{warned:?}");
+        let mut world = hecs::World::new();
+        let inst = asset.spawn(&mut world).unwrap();
+        let global = world
+            .get::<&GlobalTransform>(inst.entity(0).unwrap())
+            .unwrap()
+            .0;
+        assert_eq!(global.translation(), Vec3::new(1.0, 2.0, 3.0));
+        assert_eq!(global.to_mat4().row(3), glam::Vec4::W);
     }
 
     #[test]

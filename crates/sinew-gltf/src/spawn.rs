@@ -6,11 +6,10 @@
 
 use std::sync::Arc;
 
-use glam::Mat4;
 use hecs::{Entity, EntityBuilder, World};
 use sinew_scene::{
-    Children, GlobalTransform, GltfNode, LocalMatrix, MeshBinding, MorphWeights, Name, Parent,
-    SceneInstance, Skin, SkinBinding,
+    Affine3x4, Children, GlobalTransform, GltfNode, LocalMatrix, MeshBinding, MorphWeights, Name,
+    Parent, SceneInstance, Skin, SkinBinding,
 };
 
 use crate::error::{Error, Result};
@@ -26,7 +25,7 @@ pub(crate) struct Plan {
     /// Children slots of each slot, in glTF order.
     children: Vec<Vec<u32>>,
     /// Rest-pose world matrix of each slot.
-    global: Vec<Mat4>,
+    global: Vec<Affine3x4>,
     /// Root slots: the scene's roots, then roots spawned only for out-of-scene joints.
     roots: Vec<u32>,
 }
@@ -117,13 +116,14 @@ impl Plan {
     fn push(&mut self, nodes: &[NodeDesc], n: usize, parent: Option<u32>) -> u32 {
         let slot = self.nodes.len() as u32;
         let node = &nodes[n];
-        let local = node
-            .matrix
-            .unwrap_or_else(|| node.transform.compute_matrix());
+        let local = Affine3x4::from_mat4(
+            node.matrix
+                .unwrap_or_else(|| node.transform.compute_matrix()),
+        );
         let global = match parent {
             Some(p) => {
                 self.children[p as usize].push(slot);
-                self.global[p as usize] * local
+                self.global[p as usize].mul_affine(&local)
             }
             None => local,
         };

@@ -16,7 +16,7 @@ use std::sync::Arc;
 use glam::{Mat4, Quat, Vec3};
 use hecs::Entity;
 
-use crate::{AnimationClip, Mesh, Skin};
+use crate::{Affine3x4, AnimationClip, Mesh, Skin};
 
 /// The glTF `name` of a node (or an engine-chosen name).
 #[derive(Clone, Debug, Default, PartialEq, Eq, Hash)]
@@ -93,14 +93,22 @@ impl Default for Transform {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LocalMatrix(pub Mat4);
 
-/// A node's world matrix: the product of all local matrices from its root down
-/// (`global = parent global · local`). Written by transform propagation.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct GlobalTransform(pub Mat4);
+/// A node's world transform: the product of all local matrices from its root down
+/// (`global = parent global · local`, glTF 2.0 §3.5.3). Written by transform propagation.
+///
+/// An [`Affine3x4`] (the three rows of the matrix that are not `(0, 0, 0, 1)`), not a `Mat4`:
+/// propagation writes one per node every frame and skinning reads them, and on a crowd the
+/// time goes with the bytes. `.0.to_mat4()` gives the `Mat4`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GlobalTransform(pub Affine3x4);
 
-impl Default for GlobalTransform {
-    fn default() -> Self {
-        Self(Mat4::IDENTITY)
+impl GlobalTransform {
+    /// The identity transform.
+    pub const IDENTITY: Self = Self(Affine3x4::IDENTITY);
+
+    /// The global transform with matrix `m`, whose last row is assumed to be `(0, 0, 0, 1)`.
+    pub fn from_mat4(m: Mat4) -> Self {
+        Self(Affine3x4::from_mat4(m))
     }
 }
 

@@ -4,7 +4,7 @@
 //!
 //! * **Components** ([`components`]) that sinew puts on `hecs` entities: one entity per
 //!   glTF node, with its [`Name`], local [`Transform`] (or exact [`LocalMatrix`]),
-//!   [`GlobalTransform`], hierarchy ([`Parent`], [`Children`]), the glTF node index
+//!   [`GlobalTransform`] (an [`Affine3x4`]), hierarchy ([`Parent`], [`Children`]), the glTF node index
 //!   ([`GltfNode`]), [`MorphWeights`], and bindings to meshes ([`MeshBinding`]), skins
 //!   ([`SkinBinding`]), cameras ([`Camera`]) and lights ([`Light`]).
 //! * **Assets**: immutable data decoded once from a glTF file and shared through
@@ -13,7 +13,8 @@
 //!   [`Image`].
 //!
 //! Conventions (the glTF 2.0 ones, see spec §3.4 "Coordinate system and units"): right-handed,
-//! +Y up, metres, radians; matrices are column-major `glam::Mat4` applied to column vectors;
+//! +Y up, metres, radians; matrices are column-major `glam::Mat4` applied to column vectors
+//! (global transforms are [`Affine3x4`]: the three rows above a `Mat4`'s `(0, 0, 0, 1)`);
 //! quaternions are `glam::Quat` in (x, y, z, w) order.
 //!
 //! ```
@@ -26,7 +27,7 @@
 //!     scale: Vec3::splat(2.0),
 //! };
 //! // M = T · R · S (glTF 2.0 §3.5.3 "Transformations").
-//! let global = GlobalTransform(local.compute_matrix());
+//! let global = GlobalTransform::from_mat4(local.compute_matrix());
 //! assert!(global.0.transform_point3(Vec3::X).abs_diff_eq(Vec3::new(1.0, 2.0, 1.0), 1e-6));
 //! ```
 #![forbid(unsafe_code)]

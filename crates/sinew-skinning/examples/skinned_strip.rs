@@ -47,12 +47,12 @@ fn main() {
     // Transform propagation would write these; here they are set by hand: joint 1 bent 90°
     // about z, and the mesh node moved 10 units along x (skinned vertices come out in its
     // space, so the engine draws them with its GlobalTransform).
-    let root = world.spawn((GlobalTransform(Mat4::IDENTITY),));
+    let root = world.spawn((GlobalTransform::IDENTITY,));
     let bent = Mat4::from_rotation_translation(
         Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
         Vec3::Y,
     );
-    let upper = world.spawn((GlobalTransform(bent),));
+    let upper = world.spawn((GlobalTransform::from_mat4(bent),));
     let mesh_node = world.spawn((
         MeshBinding {
             mesh,
@@ -65,7 +65,7 @@ fn main() {
             joints: vec![root, upper],
             skeleton: Some(root),
         },
-        GlobalTransform(Mat4::from_translation(Vec3::X * 10.0)),
+        GlobalTransform::from_mat4(Mat4::from_translation(Vec3::X * 10.0)),
     ));
 
     let mut skinning = SkinningSystem::new();

@@ -315,7 +315,7 @@ impl SkinningSystem {
         let mut work = Vec::new();
         for (entity, binding, skin, weights, global, out) in query.iter() {
             if let Some(skin) = skin.filter(|_| out.prepared.joint_count > 0) {
-                if let Err(e) = update_joint_matrices(world, skin, global.0, out) {
+                if let Err(e) = update_joint_matrices(world, skin, global.0.to_mat4(), out) {
                     report.errors.push((entity, e));
                     continue;
                 }
@@ -417,7 +417,7 @@ pub fn joint_matrices_in_world(
         let global = world
             .get::<&GlobalTransform>(entity)
             .map_err(|_| SkinningError::MissingJointTransform(j))?;
-        joint_globals.push(global.0);
+        joint_globals.push(global.0.to_mat4());
     }
     compute_joint_matrices(
         mesh_global,

@@ -413,7 +413,7 @@ fn system_with_transformed_mesh_node_and_foreign_joints() {
     let mut world = hecs::World::new();
     let joints: Vec<_> = joint_worlds
         .iter()
-        .map(|m| world.spawn((GlobalTransform(*m),)))
+        .map(|m| world.spawn((GlobalTransform::from_mat4(*m),)))
         .collect();
     let node = world.spawn((
         MeshBinding {
@@ -428,7 +428,7 @@ fn system_with_transformed_mesh_node_and_foreign_joints() {
             skeleton: None,
         },
         MorphWeights(vec![0.3]),
-        GlobalTransform(mesh_world),
+        GlobalTransform::from_mat4(mesh_world),
     ));
     let static_node = world.spawn((
         MeshBinding {
@@ -525,7 +525,7 @@ fn demo_asset_non_identity_mesh_node() {
     let mut world = hecs::World::new();
     let instance = asset.spawn(&mut world).unwrap();
     let body = instance.entity(1).unwrap();
-    let g = world.get::<&GlobalTransform>(body).unwrap().0;
+    let g = world.get::<&GlobalTransform>(body).unwrap().0.to_mat4();
     assert!(
         !g.abs_diff_eq(Mat4::IDENTITY, 1e-3),
         "the demo's mesh node is transformed"
@@ -548,8 +548,10 @@ fn demo_asset_non_identity_mesh_node() {
     // Bend the skeleton (every joint's global rotated differently) and breathe.
     let mut rng = Rng(31);
     for &j in &skin.joints {
-        let m = world.get::<&GlobalTransform>(j).unwrap().0;
-        world.insert_one(j, GlobalTransform(rng.mat() * m)).unwrap();
+        let m = world.get::<&GlobalTransform>(j).unwrap().0.to_mat4();
+        world
+            .insert_one(j, GlobalTransform::from_mat4(rng.mat() * m))
+            .unwrap();
     }
     world.insert_one(body, MorphWeights(vec![0.7])).unwrap();
     let report = system.run(&mut world);
@@ -558,7 +560,7 @@ fn demo_asset_non_identity_mesh_node() {
         .joints
         .iter()
         .zip(&skin.skin.inverse_bind_matrices)
-        .map(|(&j, ibm)| world.get::<&GlobalTransform>(j).unwrap().0 * *ibm)
+        .map(|(&j, ibm)| world.get::<&GlobalTransform>(j).unwrap().0.to_mat4() * *ibm)
         .collect();
     let r = reference_of(prim, &world_mats, &[0.7]);
     let out = world.get::<&SkinnedMesh>(body).unwrap();

@@ -20,10 +20,9 @@
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use glam::Mat4;
 use hecs::World;
 use rayon::prelude::*;
-use sinew_scene::Transform;
+use sinew_scene::{Affine3x4, Transform};
 use sinew_transform::{local_to_global, TransformPropagation};
 
 mod fox;
@@ -67,14 +66,13 @@ fn clock(kept: &mut Vec<Duration>, frame: impl FnOnce()) -> Duration {
 }
 
 /// The copy baseline: each local's fields moved into a matrix, no product.
-fn copy(globals: &mut [Mat4], locals: &[Transform]) {
+fn copy(globals: &mut [Affine3x4], locals: &[Transform]) {
     for (g, l) in globals.iter_mut().zip(locals) {
-        *g = Mat4::from_cols(
+        g.rows = [
             l.translation.extend(1.0),
             l.rotation.into(),
             l.scale.extend(0.0),
-            glam::Vec4::W,
-        );
+        ];
     }
 }
 
@@ -144,7 +142,7 @@ fn bench(c: &mut Criterion) {
         // The slice kernel alone.
         let parents = fox_parents(instances);
         let mut locals: Vec<Transform> = (0..nodes).map(|i| pose(i % 26, 0)).collect();
-        let mut globals = vec![Mat4::IDENTITY; nodes];
+        let mut globals = vec![Affine3x4::IDENTITY; nodes];
         let kept = frames.of(&format!("job/1thread/{instances}"), nodes);
         group.bench_function(BenchmarkId::new("job/1thread", instances), |b| {
             b.iter_custom(|iters| {

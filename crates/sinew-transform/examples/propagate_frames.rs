@@ -17,9 +17,8 @@
 
 use std::time::{Duration, Instant};
 
-use glam::Mat4;
 use hecs::World;
-use sinew_scene::Transform;
+use sinew_scene::{Affine3x4, Transform};
 use sinew_transform::{local_to_global, Prefetch, TransformPropagation};
 
 #[path = "../benches/fox/mod.rs"]
@@ -64,7 +63,7 @@ fn main() {
         .copied()
         .collect();
     locals.truncate(nodes);
-    let mut globals = vec![Mat4::IDENTITY; nodes];
+    let mut globals = vec![Affine3x4::IDENTITY; nodes];
     let mut propagation = TransformPropagation::new().with_prefetch(prefetch);
 
     let mut times: Vec<Duration> = Vec::with_capacity(frames as usize);

@@ -5,10 +5,11 @@
 //! ([`NO_PARENT`] for roots) and its local transform, and gets each node's global matrix back:
 //! `global[i] = global[parents[i]] · local[i]` (glTF 2.0 §3.5.3 "Transformations": "the
 //! transformation matrix of a node is the product of the matrices of its ancestors and its
-//! own"). One forward pass, no recursion, no allocation.
+//! own"). One forward pass, no recursion, no allocation. Matrices are [`Affine3x4`]s (the
+//! rows of a `Mat4` above its `(0, 0, 0, 1)`), as in [`GlobalTransform`](sinew_scene::GlobalTransform).
 
 use glam::{Mat4, Vec4};
-use sinew_scene::{LocalMatrix, Transform};
+use sinew_scene::{Affine3x4, LocalMatrix, Transform};
 
 use crate::simd::{dispatch, Math, Portable, WithMath};
 
@@ -49,38 +50,40 @@ pub enum JobError {
 
 /// Anything that yields a node's local matrix.
 ///
-/// Implemented for [`Transform`] (`T · R · S`), [`LocalMatrix`] and [`Mat4`] (used as is) and
-/// [`Local`] (either).
+/// Implemented for [`Transform`] (`T · R · S`), [`LocalMatrix`], [`Mat4`] and [`Affine3x4`]
+/// (used as is; a `Mat4`'s last row is taken to be `(0, 0, 0, 1)`, as glTF requires of a
+/// node's `matrix`) and [`Local`] (either).
 pub trait ToLocalMatrix {
     /// The local matrix relative to the parent (glTF 2.0 §3.5.3).
-    fn local_matrix(&self) -> Mat4;
+    fn local_matrix(&self) -> Affine3x4;
 
     /// Four local matrices at once, bit for bit `local_matrix` of each; implementations may
     /// use SIMD across the four (the default just calls `local_matrix`).
     #[inline(always)]
-    fn local_matrices_x4(four: [&Self; 4]) -> [Mat4; 4] {
+    fn local_matrices_x4(four: [&Self; 4]) -> [Affine3x4; 4] {
         four.map(Self::local_matrix)
     }
 }
 
 impl ToLocalMatrix for Transform {
     #[inline(always)]
-    fn local_matrix(&self) -> Mat4 {
-        Mat4::from_scale_rotation_translation(self.scale, self.rotation, self.translation)
+    fn local_matrix(&self) -> Affine3x4 {
+        Affine3x4::from_scale_rotation_translation(self.scale, self.rotation, self.translation)
     }
 
     #[inline(always)]
-    fn local_matrices_x4(four: [&Self; 4]) -> [Mat4; 4] {
+    fn local_matrices_x4(four: [&Self; 4]) -> [Affine3x4; 4] {
         trs_x4(four)
     }
 }
 
 /// `T · R · S` of four transforms with one SIMD lane per transform (structure of arrays, as
-/// ozz-animation does), bit-identical to `Mat4::from_scale_rotation_translation` of each:
-/// every lane performs exactly glam's scalar operations, in the same order (quaternion to
-/// rotation matrix as in glam's `quat_to_axes`, then each axis times its scale).
+/// ozz-animation does), bit-identical to the rows of `Mat4::from_scale_rotation_translation`
+/// of each: every lane performs exactly glam's scalar operations, in the same order
+/// (quaternion to rotation matrix as in glam's `quat_to_axes`, then each axis times its
+/// scale).
 #[inline(always)]
-pub(crate) fn trs_x4(t: [&Transform; 4]) -> [Mat4; 4] {
+pub(crate) fn trs_x4(t: [&Transform; 4]) -> [Affine3x4; 4] {
     // Transposing four quaternions gives x, y, z, w across the four transforms.
     let q = Mat4::from_cols(
         Vec4::from(t[0].rotation),
@@ -104,69 +107,64 @@ pub(crate) fn trs_x4(t: [&Transform; 4]) -> [Mat4; 4] {
         )
     };
     let (sx, sy, sz) = (scale(0), scale(1), scale(2));
-    // Row r of `axis_j` holds element r of column j for the four transforms; the w row is
-    // glam's `0.0 * scale` (which keeps the sign of a negative scale on the zero).
-    let zero = Vec4::ZERO;
-    let c0 = Mat4::from_cols(
+    let translation = |axis: usize| {
+        Vec4::new(
+            t[0].translation[axis],
+            t[1].translation[axis],
+            t[2].translation[axis],
+            t[3].translation[axis],
+        )
+    };
+    // Row r of the matrix across the four transforms (the entries of rotation·scale column
+    // j are glam's `quat_to_axes` axis j times scale j), transposed to one row per transform.
+    let row0 = Mat4::from_cols(
         (one - (yy + zz)) * sx,
-        (xy + wz) * sx,
-        (xz - wy) * sx,
-        zero * sx,
-    )
-    .transpose();
-    let c1 = Mat4::from_cols(
         (xy - wz) * sy,
-        (one - (xx + zz)) * sy,
-        (yz + wx) * sy,
-        zero * sy,
+        (xz + wy) * sz,
+        translation(0),
     )
     .transpose();
-    let c2 = Mat4::from_cols(
-        (xz + wy) * sz,
+    let row1 = Mat4::from_cols(
+        (xy + wz) * sx,
+        (one - (xx + zz)) * sy,
         (yz - wx) * sz,
+        translation(1),
+    )
+    .transpose();
+    let row2 = Mat4::from_cols(
+        (xz - wy) * sx,
+        (yz + wx) * sy,
         (one - (xx + yy)) * sz,
-        zero * sz,
+        translation(2),
     )
     .transpose();
     [
-        Mat4::from_cols(
-            c0.x_axis,
-            c1.x_axis,
-            c2.x_axis,
-            t[0].translation.extend(1.0),
-        ),
-        Mat4::from_cols(
-            c0.y_axis,
-            c1.y_axis,
-            c2.y_axis,
-            t[1].translation.extend(1.0),
-        ),
-        Mat4::from_cols(
-            c0.z_axis,
-            c1.z_axis,
-            c2.z_axis,
-            t[2].translation.extend(1.0),
-        ),
-        Mat4::from_cols(
-            c0.w_axis,
-            c1.w_axis,
-            c2.w_axis,
-            t[3].translation.extend(1.0),
-        ),
+        [row0.x_axis, row1.x_axis, row2.x_axis],
+        [row0.y_axis, row1.y_axis, row2.y_axis],
+        [row0.z_axis, row1.z_axis, row2.z_axis],
+        [row0.w_axis, row1.w_axis, row2.w_axis],
     ]
+    .map(|rows| Affine3x4 { rows })
+}
+
+impl ToLocalMatrix for Affine3x4 {
+    #[inline(always)]
+    fn local_matrix(&self) -> Affine3x4 {
+        *self
+    }
 }
 
 impl ToLocalMatrix for Mat4 {
     #[inline(always)]
-    fn local_matrix(&self) -> Mat4 {
-        *self
+    fn local_matrix(&self) -> Affine3x4 {
+        Affine3x4::from_mat4(*self)
     }
 }
 
 impl ToLocalMatrix for LocalMatrix {
     #[inline(always)]
-    fn local_matrix(&self) -> Mat4 {
-        self.0
+    fn local_matrix(&self) -> Affine3x4 {
+        Affine3x4::from_mat4(self.0)
     }
 }
 
@@ -181,15 +179,15 @@ pub enum Local {
 
 impl ToLocalMatrix for Local {
     #[inline(always)]
-    fn local_matrix(&self) -> Mat4 {
+    fn local_matrix(&self) -> Affine3x4 {
         match self {
             Local::Trs(t) => t.local_matrix(),
-            Local::Matrix(m) => *m,
+            Local::Matrix(m) => Affine3x4::from_mat4(*m),
         }
     }
 
     #[inline(always)]
-    fn local_matrices_x4(four: [&Self; 4]) -> [Mat4; 4] {
+    fn local_matrices_x4(four: [&Self; 4]) -> [Affine3x4; 4] {
         match four {
             [Local::Trs(a), Local::Trs(b), Local::Trs(c), Local::Trs(d)] => trs_x4([a, b, c, d]),
             _ => four.map(Self::local_matrix),
@@ -218,14 +216,14 @@ impl From<Mat4> for Local {
 ///
 /// ```
 /// use sinew_transform::{LocalToGlobalJob, NO_PARENT};
-/// use sinew_scene::Transform;
-/// use glam::{Mat4, Vec3};
+/// use sinew_scene::{Affine3x4, Transform};
+/// use glam::Vec3;
 ///
 /// let parents = [NO_PARENT, 0, 1];
 /// let locals = [Transform::from_translation(Vec3::X); 3];
-/// let mut globals = [Mat4::IDENTITY; 3];
+/// let mut globals = [Affine3x4::IDENTITY; 3];
 /// LocalToGlobalJob { parents: &parents, locals: &locals, globals: &mut globals }.run()?;
-/// assert_eq!(globals[2].w_axis.truncate(), Vec3::new(3.0, 0.0, 0.0));
+/// assert_eq!(globals[2].translation(), Vec3::new(3.0, 0.0, 0.0));
 /// # Ok::<(), sinew_transform::JobError>(())
 /// ```
 #[derive(Debug)]
@@ -235,7 +233,7 @@ pub struct LocalToGlobalJob<'a, L> {
     /// Local transform of every node.
     pub locals: &'a [L],
     /// Receives the global matrix of every node.
-    pub globals: &'a mut [Mat4],
+    pub globals: &'a mut [Affine3x4],
 }
 
 impl<L: ToLocalMatrix> LocalToGlobalJob<'_, L> {
@@ -263,7 +261,7 @@ impl<L: ToLocalMatrix> LocalToGlobalJob<'_, L> {
         struct Run<'a, L> {
             parents: &'a [u32],
             locals: &'a [L],
-            globals: &'a mut [Mat4],
+            globals: &'a mut [Affine3x4],
         }
         impl<L: ToLocalMatrix> WithMath for Run<'_, L> {
             type Output = ();
@@ -309,7 +307,7 @@ impl<L: ToLocalMatrix> LocalToGlobalJob<'_, L> {
 pub fn local_to_global<L: ToLocalMatrix>(
     parents: &[u32],
     locals: &[L],
-    globals: &mut [Mat4],
+    globals: &mut [Affine3x4],
 ) -> Result<(), JobError> {
     LocalToGlobalJob {
         parents,
@@ -342,8 +340,8 @@ pub fn validate_parents(parents: &[u32]) -> Result<(), JobError> {
 #[inline(always)]
 pub(crate) fn propagate_with(
     parents: &[u32],
-    globals: &mut [Mat4],
-    mut local: impl FnMut(usize) -> Mat4,
+    globals: &mut [Affine3x4],
+    mut local: impl FnMut(usize) -> Affine3x4,
 ) {
     let globals = &mut globals[..parents.len()];
     for (i, &p) in parents.iter().enumerate() {
@@ -374,11 +372,12 @@ mod tests {
             Local::Matrix(b.compute_matrix()),
             Local::Trs(b),
         ];
-        let mut globals = [Mat4::ZERO; 3];
+        let mut globals = [Affine3x4::NAN; 3];
         local_to_global(&[NO_PARENT, 0, NO_PARENT], &locals, &mut globals).unwrap();
-        assert_eq!(globals[0], a.compute_matrix());
-        assert_eq!(globals[1], a.compute_matrix() * b.compute_matrix());
-        assert_eq!(globals[2], b.compute_matrix());
+        let affine = |m: Mat4| Affine3x4::from_mat4(m);
+        assert_eq!(globals[0], affine(a.compute_matrix()));
+        assert_eq!(globals[1], affine(a.compute_matrix() * b.compute_matrix()));
+        assert_eq!(globals[2], affine(b.compute_matrix()));
     }
 
     #[test]
@@ -387,14 +386,14 @@ mod tests {
         let shear = Mat4::from_cols_array(&[
             1.0, 0.5, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
         ]);
-        let mut globals = [Mat4::ZERO];
+        let mut globals = [Affine3x4::NAN];
         local_to_global(&[NO_PARENT], &[LocalMatrix(shear)], &mut globals).unwrap();
-        assert_eq!(globals[0], shear);
+        assert_eq!(globals[0].to_mat4(), shear);
     }
 
     #[test]
     fn rejects_parent_after_child_and_self_parent() {
-        let mut g = [Mat4::IDENTITY; 2];
+        let mut g = [Affine3x4::IDENTITY; 2];
         let locals = [Mat4::IDENTITY; 2];
         assert_eq!(
             local_to_global(&[1, NO_PARENT], &locals, &mut g),
@@ -408,7 +407,7 @@ mod tests {
 
     #[test]
     fn rejects_length_mismatch() {
-        let mut g = [Mat4::IDENTITY; 2];
+        let mut g = [Affine3x4::IDENTITY; 2];
         assert_eq!(
             local_to_global(&[NO_PARENT, 0], &[Mat4::IDENTITY], &mut g),
             Err(JobError::LocalsLength {
@@ -416,7 +415,7 @@ mod tests {
                 locals: 1
             })
         );
-        let mut g1 = [Mat4::IDENTITY; 1];
+        let mut g1 = [Affine3x4::IDENTITY; 1];
         assert_eq!(
             local_to_global(&[NO_PARENT, 0], &[Mat4::IDENTITY; 2], &mut g1),
             Err(JobError::GlobalsLength {
@@ -449,8 +448,10 @@ mod tests {
             let got = trs_x4([&four[0], &four[1], &four[2], &four[3]]);
             for (g, t) in got.iter().zip(four) {
                 assert_eq!(
-                    g.to_cols_array().map(f32::to_bits),
-                    t.local_matrix().to_cols_array().map(f32::to_bits)
+                    g.to_rows_array().map(f32::to_bits),
+                    Affine3x4::from_mat4(t.compute_matrix())
+                        .to_rows_array()
+                        .map(f32::to_bits)
                 );
             }
         }
@@ -458,6 +459,6 @@ mod tests {
 
     #[test]
     fn empty_input_is_fine() {
-        local_to_global::<Mat4>(&[], &[], &mut []).unwrap();
+        local_to_global::<Transform>(&[], &[], &mut []).unwrap();
     }
 }

@@ -39,7 +39,7 @@
 //!
 //! // head: (0,1,0) + (0,0.5,0) + rotate_z(90°)·(1,0,0) = (0, 2.5, 0)
 //! let head_global = world.get::<&GlobalTransform>(head)?.0;
-//! assert!(head_global.w_axis.truncate().abs_diff_eq(Vec3::new(0.0, 2.5, 0.0), 1e-6));
+//! assert!(head_global.translation().abs_diff_eq(Vec3::new(0.0, 2.5, 0.0), 1e-6));
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!

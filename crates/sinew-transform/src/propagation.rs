@@ -5,10 +5,9 @@ use std::collections::BTreeMap;
 use std::ops::Range;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use glam::Mat4;
 use hecs::{Entity, Or, World};
 use rayon::prelude::*;
-use sinew_scene::{GlobalTransform, LocalMatrix, Parent, Transform};
+use sinew_scene::{Affine3x4, GlobalTransform, LocalMatrix, Parent, Transform};
 
 use crate::job::{propagate_with, ToLocalMatrix, NO_PARENT};
 use crate::simd::{dispatch, Math, WithMath};
@@ -116,7 +115,7 @@ pub enum Prefetch {
 ///
 /// `hecs` keeps no change ticks, so skipping unchanged nodes would mean comparing every
 /// `Transform` against a stored copy: a 48-byte load and compare per node, plus a flag per
-/// subtree, against the ~30 SIMD multiply-adds (T·R·S and one 4×4 product) it would save. With
+/// subtree, against the ~30 SIMD multiply-adds (T·R·S and one affine product) it would save. With
 /// animation every joint moves every frame, where that check is pure overhead; so every node
 /// is recomputed every frame.
 ///
@@ -125,7 +124,7 @@ pub enum Prefetch {
 /// Results are bit-identical however many threads run it: each node's matrix is computed by
 /// the same operations in the same order, only different trees go to different threads.
 /// (On x86-64 CPUs with AVX2 the loops run with 256-bit registers; the operations, hence
-/// the bits, are the same as glam's `Mat4` product.)
+/// the bits, are the same as the portable product, [`Affine3x4::mul_affine`].)
 /// When trees were spawned one after another (as `sinew-gltf` spawns scenes), each chunk's
 /// rows are disjoint from the other chunks' in every archetype, so each parallel task is
 /// handed its own pieces of the `GlobalTransform` columns and writes them in place: one
@@ -161,7 +160,7 @@ pub enum Prefetch {
 /// propagation.run(&mut world)?;
 /// // then skinning and rendering read GlobalTransform.
 /// let global = world.get::<&GlobalTransform>(child)?.0;
-/// assert_eq!(global.w_axis.truncate(), Vec3::new(1.0, 1.0, 0.0));
+/// assert_eq!(global.translation(), Vec3::new(1.0, 1.0, 0.0));
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 ///
@@ -186,7 +185,7 @@ pub struct TransformPropagation {
     /// `Entity::id()` → slot in `entities`, or `NO_SLOT`.
     slot_of: Vec<u32>,
     /// Global matrix of each node, in `entities` order.
-    globals: Vec<Mat4>,
+    globals: Vec<Affine3x4>,
     /// `entities.len() + cyclic.len()`: the node count at build time.
     node_count: usize,
     /// Rebuild on the next run.
@@ -203,7 +202,7 @@ pub struct TransformPropagation {
     storage: Storage,
     /// Per chunk: room for the globals of its largest block, allocated at each rebuild so that
     /// a frame does not allocate and fill them anew (a 100,000-node chain is one 6 MiB block).
-    buffers: Vec<Vec<Mat4>>,
+    buffers: Vec<Vec<Affine3x4>>,
 }
 
 /// Where the cached nodes' components lie in the world's archetype tables, so that a frame
@@ -248,7 +247,7 @@ struct Columns<'w> {
     parent: Option<&'w [Parent]>,
 }
 
-/// Nodes per block (whole trees, so a block may be larger): 256 matrices are 16 KiB, which
+/// Nodes per block (whole trees, so a block may be larger): 256 matrices are 12 KiB, which
 /// stay in L1 between computing the locals and composing them.
 const BLOCK_NODES: usize = 256;
 
@@ -598,7 +597,7 @@ impl TransformPropagation {
         self.buffers = self
             .chunk_blocks
             .iter()
-            .map(|c| vec![Mat4::IDENTITY; largest(c).unwrap_or(0)])
+            .map(|c| vec![Affine3x4::IDENTITY; largest(c).unwrap_or(0)])
             .collect();
 
         // Whether every chunk's rows are disjoint from and after the previous chunk's in every
@@ -757,7 +756,8 @@ impl TransformPropagation {
         }
         let view = world.view_mut::<(Option<&Transform>, Option<&LocalMatrix>, Option<&Parent>)>();
         let stale = AtomicBool::new(false);
-        self.globals.resize(self.entities.len(), Mat4::IDENTITY);
+        self.globals
+            .resize(self.entities.len(), Affine3x4::IDENTITY);
 
         let mut parts = Vec::with_capacity(self.blocks.len());
         let mut rest = &mut self.globals[..];
@@ -776,16 +776,16 @@ impl TransformPropagation {
                 match view.get(entities[i]) {
                     Some((t, m, p)) if parent_bits(p.map(|p| p.0)) == expected[i] => match (m, t) {
                         // A glTF `matrix` wins over TRS and is used exactly.
-                        (Some(m), _) => m.0,
+                        (Some(m), _) => m.local_matrix(),
                         (None, Some(t)) => t.local_matrix(),
                         (None, None) => {
                             ok = false;
-                            Mat4::IDENTITY
+                            Affine3x4::IDENTITY
                         }
                     },
                     _ => {
                         ok = false;
-                        Mat4::IDENTITY
+                        Affine3x4::IDENTITY
                     }
                 }
             });
@@ -857,14 +857,14 @@ fn run_blocks(
     blocks: Range<usize>,
     outputs: &mut [&mut [GlobalTransform]],
     first: &[Range<u32>],
-    buffer: &mut [Mat4],
+    buffer: &mut [Affine3x4],
 ) -> bool {
     struct Run<'a, 'b, 'c, 'w> {
         frame: &'a Frame<'b, 'w>,
         blocks: Range<usize>,
         outputs: &'a mut [&'c mut [GlobalTransform]],
         first: &'a [Range<u32>],
-        buffer: &'a mut [Mat4],
+        buffer: &'a mut [Affine3x4],
     }
     impl WithMath for Run<'_, '_, '_, '_> {
         type Output = bool;
@@ -928,7 +928,7 @@ impl Frame<'_, '_> {
         b: usize,
         outputs: &mut [&mut [GlobalTransform]],
         first: &[Range<u32>],
-        buffer: &mut [Mat4],
+        buffer: &mut [Affine3x4],
     ) -> bool {
         // Padding for the lanes of a last, partial group of four.
         const PAD: Transform = Transform::IDENTITY;
@@ -1019,7 +1019,7 @@ impl Frame<'_, '_> {
                         return false;
                     };
                     for (out, m) in out.iter_mut().zip(m) {
-                        *out = m.0;
+                        *out = m.local_matrix();
                     }
                 }
                 (None, Some(t)) => {
@@ -1037,7 +1037,7 @@ impl Frame<'_, '_> {
                         let t: [&Transform; 8] =
                             [&t[0], &t[1], &t[2], &t[3], &t[4], &t[5], &t[6], &t[7]];
                         // Always eight: `chunks_exact_mut(8)`.
-                        if let Ok(out) = <&mut [Mat4; 8]>::try_from(out) {
+                        if let Ok(out) = <&mut [Affine3x4; 8]>::try_from(out) {
                             math.trs_x8(t, out);
                         }
                     }
@@ -1102,7 +1102,7 @@ impl Frame<'_, '_> {
 #[inline(always)]
 fn compose_run<M: Math, const ROOTS: bool>(
     math: M,
-    buffer: &mut [Mat4],
+    buffer: &mut [Affine3x4],
     start: usize,
     parents: &[u32],
     out: &mut [GlobalTransform],
@@ -1116,7 +1116,7 @@ fn compose_run<M: Math, const ROOTS: bool>(
         } else {
             math.product(&buffer[parents[j] as usize], &buffer[i])
         };
-        buffer[i] = global;
+        math.store(&mut buffer[i], &global);
         out[j].0 = global;
     }
 }

@@ -1,15 +1,16 @@
 //! The two operations of the hot loops — `T · R · S` of four transforms and the parent
 //! product — behind one trait, so that each loop is written once and compiled twice: for any
 //! CPU ([`Portable`], glam's SSE2 or scalar code) and, on x86-64 CPUs with AVX2
-//! (x86-64-v3, detected at run time by `pulp`), with 256-bit registers.
+//! (x86-64-v3, detected at run time by `pulp`), with 256-bit registers. Both work on
+//! [`Affine3x4`]s, the three rows of a matrix that are not `(0, 0, 0, 1)`.
 //!
 //! Both give the same bits: the AVX2 product performs, lane by lane, exactly the
-//! multiplications and additions of glam's `Mat4::mul_mat4`, in the same order, and nothing
-//! is fused into a multiply-add (Rust never contracts `a * b + c`). (Only which NaN comes
-//! out of a NaN input is unspecified, as everywhere in Rust.)
+//! multiplications and additions of [`Affine3x4::mul_affine`] (which are glam's
+//! `Mat4::mul_mat4`'s), in the same order, and nothing is fused into a multiply-add (Rust
+//! never contracts `a * b + c`). (Only which NaN comes out of a NaN input is unspecified, as
+//! everywhere in Rust.)
 
-use glam::Mat4;
-use sinew_scene::Transform;
+use sinew_scene::{Affine3x4, Transform};
 
 use crate::job::{trs_x4, NO_PARENT};
 
@@ -18,7 +19,7 @@ pub(crate) trait Math: Copy {
     /// `globals[p] · local` (glTF 2.0 §3.5.3: a node's global matrix is its parent's times
     /// its local one), or `local` when `p` is [`NO_PARENT`].
     #[inline(always)]
-    fn compose(self, globals: &[Mat4], p: u32, local: &Mat4) -> Mat4 {
+    fn compose(self, globals: &[Affine3x4], p: u32, local: &Affine3x4) -> Affine3x4 {
         if p == NO_PARENT {
             *local
         } else {
@@ -26,8 +27,15 @@ pub(crate) trait Math: Copy {
         }
     }
 
-    /// `parent · local`, glam's `Mat4::mul_mat4`, bit for bit.
-    fn product(self, parent: &Mat4, local: &Mat4) -> Mat4;
+    /// `parent · local`, [`Affine3x4::mul_affine`] bit for bit.
+    fn product(self, parent: &Affine3x4, local: &Affine3x4) -> Affine3x4;
+
+    /// `*to = value`, for a matrix that a later [`product`](Self::product) may read as a
+    /// parent soon after.
+    #[inline(always)]
+    fn store(self, to: &mut Affine3x4, value: &Affine3x4) {
+        *to = *value;
+    }
 
     /// Asks for the cache line holding `*p` in L2, for a store soon; never reads or writes
     /// through `p` (a hint: any address is fine). A no-op where there is no safe way to say it.
@@ -36,9 +44,10 @@ pub(crate) trait Math: Copy {
         let _ = p;
     }
 
-    /// `T · R · S` of four transforms, bit for bit `Mat4::from_scale_rotation_translation`.
+    /// `T · R · S` of four transforms, bit for bit the rows of
+    /// `Mat4::from_scale_rotation_translation`.
     #[inline(always)]
-    fn trs_x4(self, t: [&Transform; 4]) -> [Mat4; 4] {
+    fn trs_x4(self, t: [&Transform; 4]) -> [Affine3x4; 4] {
         trs_x4(t)
     }
 
@@ -47,7 +56,7 @@ pub(crate) trait Math: Copy {
     /// matrices went through a copy on the stack when the crate was built as one codegen unit
     /// (BENCHMARKS.md, session 5).
     #[inline(always)]
-    fn trs_x8(self, t: [&Transform; 8], out: &mut [Mat4; 8]) {
+    fn trs_x8(self, t: [&Transform; 8], out: &mut [Affine3x4; 8]) {
         let [a, b] = [
             self.trs_x4([t[0], t[1], t[2], t[3]]),
             self.trs_x4([t[4], t[5], t[6], t[7]]),
@@ -62,21 +71,30 @@ pub(crate) struct Portable;
 
 impl Math for Portable {
     #[inline(always)]
-    fn product(self, parent: &Mat4, local: &Mat4) -> Mat4 {
-        parent.mul_mat4(local)
+    fn product(self, parent: &Affine3x4, local: &Affine3x4) -> Affine3x4 {
+        parent.mul_affine(local)
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 impl Math for pulp::x86::V3 {
     #[inline(always)]
-    fn product(self, parent: &Mat4, local: &Mat4) -> Mat4 {
-        mul_mat4_avx(self, parent, local)
+    fn product(self, parent: &Affine3x4, local: &Affine3x4) -> Affine3x4 {
+        mul_affine_avx(self, parent, local)
     }
 
     #[inline(always)]
-    fn trs_x8(self, t: [&Transform; 8], out: &mut [Mat4; 8]) {
+    fn trs_x8(self, t: [&Transform; 8], out: &mut [Affine3x4; 8]) {
         trs_x8_avx(self, t, out)
+    }
+
+    #[inline(always)]
+    fn store(self, to: &mut Affine3x4, value: &Affine3x4) {
+        let [r0, r1, r2]: [core::arch::x86_64::__m128; 3] = bytemuck::cast(value.rows);
+        let top = self
+            .avx
+            ._mm256_insertf128_ps::<1>(self.avx._mm256_castps128_ps256(r0), r1);
+        store_rows(to, top, r2);
     }
 
     #[inline(always)]
@@ -89,11 +107,10 @@ impl Math for pulp::x86::V3 {
 
 /// `T · R · S` of eight transforms with one 256-bit lane each: the lane-wise operations of
 /// [`trs_x4`] (which are glam's scalar ones), so the same bits. No closures (see
-/// [`mul_mat4_avx`]).
+/// [`mul_affine_avx`]).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8], out: &mut [Mat4; 8]) {
-    use core::arch::x86_64::__m256;
+fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8], out: &mut [Affine3x4; 8]) {
     let avx = s.avx;
     // The rotations, one lane per transform. Loops, not `array::map`: a closure would be
     // compiled without AVX2.
@@ -102,18 +119,14 @@ fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8], out: &mut [Mat4; 8]) {
         *rotation = t.rotation.into();
     }
     let [x, y, z, w] = lanes(s, rotations);
-    // The scales likewise, transforms i and i + 4 in one register, put together from loads
-    // and blends: a `Vec3` made into a vector costs the compiler two shuffles, and the frame
-    // follows its instruction count (BENCHMARKS.md, session 4). Lanes 3 and 7 (a zero and
-    // whatever) only reach the fourth transposed register, which is not used.
-    let mut pairs = [avx._mm256_setzero_ps(); 4];
-    for (i, pair) in pairs.iter_mut().enumerate() {
-        let low =
-            avx._mm256_castps128_ps256(s.sse2._mm_castpd_ps(s.sse2._mm_set_sd(xy(&t[i].scale))));
-        let low = avx._mm256_blend_ps::<0b0000_0100>(low, avx._mm256_broadcast_ss(&t[i].scale.z));
-        *pair = with_high_vec3(s, low, &t[i + 4].scale);
+    let mut scales = [&t[0].scale; 8];
+    let mut translations = [&t[0].translation; 8];
+    for i in 0..8 {
+        scales[i] = &t[i].scale;
+        translations[i] = &t[i].translation;
     }
-    let [sx, sy, sz, _] = transpose_halves(s, pairs);
+    let [sx, sy, sz] = vec3_lanes(s, scales);
+    let [tx, ty, tz] = vec3_lanes(s, translations);
 
     let (x2, y2, z2) = (
         avx._mm256_add_ps(x, x),
@@ -136,54 +149,85 @@ fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8], out: &mut [Mat4; 8]) {
         avx._mm256_mul_ps(w, z2),
     );
     let one = avx._mm256_set1_ps(1.0);
-    let zero = avx._mm256_setzero_ps();
-    // Rows 0..4 of rotation·scale column c, across the eight transforms (glam's
-    // `quat_to_axes`, each axis times its scale; row 3 is `0 · scale`, which keeps the sign
-    // of a negative scale on the zero).
-    let c0 = [
+    // Row r of the matrix, across the eight transforms: rotation·scale columns 0, 1, 2
+    // (glam's `quat_to_axes`, each axis times its scale), then the translation.
+    let row0 = [
         avx._mm256_mul_ps(avx._mm256_sub_ps(one, avx._mm256_add_ps(yy, zz)), sx),
-        avx._mm256_mul_ps(avx._mm256_add_ps(xy, wz), sx),
-        avx._mm256_mul_ps(avx._mm256_sub_ps(xz, wy), sx),
-        avx._mm256_mul_ps(zero, sx),
-    ];
-    let c1 = [
         avx._mm256_mul_ps(avx._mm256_sub_ps(xy, wz), sy),
-        avx._mm256_mul_ps(avx._mm256_sub_ps(one, avx._mm256_add_ps(xx, zz)), sy),
-        avx._mm256_mul_ps(avx._mm256_add_ps(yz, wx), sy),
-        avx._mm256_mul_ps(zero, sy),
-    ];
-    let c2 = [
         avx._mm256_mul_ps(avx._mm256_add_ps(xz, wy), sz),
-        avx._mm256_mul_ps(avx._mm256_sub_ps(yz, wx), sz),
-        avx._mm256_mul_ps(avx._mm256_sub_ps(one, avx._mm256_add_ps(xx, yy)), sz),
-        avx._mm256_mul_ps(zero, sz),
+        tx,
     ];
-    // Back to one column per transform: `k0[i]` holds column 0 of transforms i (low half)
-    // and i + 4 (high half).
-    let (k0, k1, k2) = (
-        transpose_halves(s, c0),
-        transpose_halves(s, c1),
-        transpose_halves(s, c2),
+    let row1 = [
+        avx._mm256_mul_ps(avx._mm256_add_ps(xy, wz), sx),
+        avx._mm256_mul_ps(avx._mm256_sub_ps(one, avx._mm256_add_ps(xx, zz)), sy),
+        avx._mm256_mul_ps(avx._mm256_sub_ps(yz, wx), sz),
+        ty,
+    ];
+    let row2 = [
+        avx._mm256_mul_ps(avx._mm256_sub_ps(xz, wy), sx),
+        avx._mm256_mul_ps(avx._mm256_add_ps(yz, wx), sy),
+        avx._mm256_mul_ps(avx._mm256_sub_ps(one, avx._mm256_add_ps(xx, yy)), sz),
+        tz,
+    ];
+    // Back to one row per transform: `r0[i]` holds row 0 of transforms i (low half) and
+    // i + 4 (high half).
+    let (r0, r1, r2) = (
+        transpose_halves(s, row0),
+        transpose_halves(s, row1),
+        transpose_halves(s, row2),
     );
-    // Column 3 is the translation with w = 1, blended in like the scales (the halves of
-    // `k2[i]` swapped for transform i + 4).
-    let one = avx._mm256_set1_ps(1.0);
     for i in 0..4 {
-        let (column2, swapped) = (k2[i], avx._mm256_permute2f128_ps::<0x01>(k2[i], k2[i]));
-        let first: [__m256; 2] = [
-            avx._mm256_permute2f128_ps::<0x20>(k0[i], k1[i]),
-            avx._mm256_blend_ps::<0b1000_0000>(with_high_vec3(s, column2, &t[i].translation), one),
-        ];
-        let second: [__m256; 2] = [
-            avx._mm256_permute2f128_ps::<0x31>(k0[i], k1[i]),
-            avx._mm256_blend_ps::<0b1000_0000>(
-                with_high_vec3(s, swapped, &t[i + 4].translation),
-                one,
-            ),
-        ];
-        out[i] = bytemuck::cast(first);
-        out[i + 4] = bytemuck::cast(second);
+        let first = avx._mm256_permute2f128_ps::<0x20>(r0[i], r1[i]);
+        let second = avx._mm256_permute2f128_ps::<0x31>(r0[i], r1[i]);
+        let (low, high) = (
+            avx._mm256_castps256_ps128(r2[i]),
+            avx._mm256_extractf128_ps::<1>(r2[i]),
+        );
+        store_rows(&mut out[i], first, low);
+        store_rows(&mut out[i + 4], second, high);
     }
+}
+
+/// Writes rows 0 and 1 with one 32-byte store and row 2 with a 16-byte one. Written as two
+/// 16-byte stores (what the compiler does with three `Vec4`s), rows 0 and 1 could not be
+/// forwarded to the 32-byte load of [`mul_affine_avx`] when a child follows its parent
+/// closely: the load would wait for both stores to reach the cache (measured: 9.0 instead of
+/// 7.1 ns a node on 1,000 Foxes).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn store_rows(
+    to: &mut Affine3x4,
+    top: core::arch::x86_64::__m256,
+    bottom: core::arch::x86_64::__m128,
+) {
+    let to: &mut [f32; 12] = bytemuck::cast_mut(&mut to.rows);
+    let (first, last) = to.split_at_mut(8);
+    if let (Ok(first), Ok(last)) = (
+        <&mut [f32; 8]>::try_from(first),
+        <&mut [f32; 4]>::try_from(last),
+    ) {
+        *first = bytemuck::cast(top);
+        *last = bytemuck::cast(bottom);
+    }
+}
+
+/// Eight `Vec3`s as three registers, lane `j` of register `c` holding component `c` of vector
+/// `j`: vectors `i` and `i + 4` put together in one register from loads and blends (a `Vec3`
+/// made into a vector costs the compiler two shuffles, and the frame follows its instruction
+/// count: BENCHMARKS.md, session 4), then a 4×4 transpose in each half. Lanes 3 and 7 (a
+/// zero and whatever) only reach the fourth transposed register, which is dropped.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn vec3_lanes(s: pulp::x86::V3, v: [&glam::Vec3; 8]) -> [core::arch::x86_64::__m256; 3] {
+    let avx = s.avx;
+    let mut pairs = [avx._mm256_setzero_ps(); 4];
+    for (i, pair) in pairs.iter_mut().enumerate() {
+        let low = avx._mm256_castps128_ps256(s.sse2._mm_castpd_ps(s.sse2._mm_set_sd(xy(v[i]))));
+        let low = avx._mm256_blend_ps::<0b0000_0100>(low, avx._mm256_broadcast_ss(&v[i].z));
+        *pair = with_high_vec3(s, low, v[i + 4]);
+    }
+    let [a, b, c, _] = transpose_halves(s, pairs);
+    [a, b, c]
 }
 
 /// `v.x` and `v.y` as one `f64`, which loads as one 8-byte move.
@@ -247,42 +291,47 @@ fn transpose_halves(
     ]
 }
 
-/// `parent · local` two columns at a time: each parent column broadcast to both halves of a
-/// 256-bit register, each element of two local columns spread across its half, then
-/// `((p0·x + p1·y) + p2·z) + p3·w` per result column, as glam's `Mat4::mul_vec4` computes it.
+/// `parent · local` ([`Affine3x4::mul_affine`]): rows 0 and 1 of the result together in a
+/// 256-bit register (each local row broadcast to both halves, each entry of the two parent
+/// rows spread across its half), row 2 in a 128-bit one (its parent entries broadcast straight
+/// from memory, which costs loads rather than shuffles); per row
+/// `((p0·l0 + p1·l1) + p2·l2) + p3·(0, 0, 0, 1)`.
 ///
 /// No closures here or in the loops that call it: a closure is a function of its own,
 /// compiled without the caller's target features, so the intrinsics would not inline.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn mul_mat4_avx(s: pulp::x86::V3, parent: &Mat4, local: &Mat4) -> Mat4 {
+fn mul_affine_avx(s: pulp::x86::V3, parent: &Affine3x4, local: &Affine3x4) -> Affine3x4 {
     use core::arch::x86_64::{__m128, __m256};
-    let p: &[__m128; 4] = bytemuck::cast_ref(parent);
-    let l: [__m256; 2] = bytemuck::cast(*local);
-    let avx = s.avx;
-    let p = [
-        avx._mm256_broadcast_ps(&p[0]),
-        avx._mm256_broadcast_ps(&p[1]),
-        avx._mm256_broadcast_ps(&p[2]),
-        avx._mm256_broadcast_ps(&p[3]),
+    let (avx, sse) = (s.avx, s.sse);
+    let l: &[__m128; 3] = bytemuck::cast_ref(&local.rows);
+    // Rows 0 and 1 in one load (see `store_rows` for why the parent was stored that way).
+    let top: &[f32; 12] = bytemuck::cast_ref(&parent.rows);
+    let top: __m256 = match <&[f32; 8]>::try_from(&top[..8]) {
+        Ok(top) => bytemuck::cast(*top),
+        Err(_) => avx._mm256_setzero_ps(), // never: 8 of 12
+    };
+    let both = [
+        avx._mm256_broadcast_ps(&l[0]),
+        avx._mm256_broadcast_ps(&l[1]),
+        avx._mm256_broadcast_ps(&l[2]),
     ];
-    bytemuck::cast([two_columns(s, &p, l[0]), two_columns(s, &p, l[1])])
-}
-
-/// Two result columns of [`mul_mat4_avx`]: `v` holds two local columns.
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-fn two_columns(
-    s: pulp::x86::V3,
-    p: &[core::arch::x86_64::__m256; 4],
-    v: core::arch::x86_64::__m256,
-) -> core::arch::x86_64::__m256 {
-    let avx = s.avx;
-    let x = avx._mm256_mul_ps(p[0], avx._mm256_permute_ps::<0b00_00_00_00>(v));
-    let y = avx._mm256_mul_ps(p[1], avx._mm256_permute_ps::<0b01_01_01_01>(v));
-    let z = avx._mm256_mul_ps(p[2], avx._mm256_permute_ps::<0b10_10_10_10>(v));
-    let w = avx._mm256_mul_ps(p[3], avx._mm256_permute_ps::<0b11_11_11_11>(v));
-    avx._mm256_add_ps(avx._mm256_add_ps(avx._mm256_add_ps(x, y), z), w)
+    let w = avx._mm256_setr_ps(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+    let x = avx._mm256_mul_ps(avx._mm256_permute_ps::<0b00_00_00_00>(top), both[0]);
+    let y = avx._mm256_mul_ps(avx._mm256_permute_ps::<0b01_01_01_01>(top), both[1]);
+    let z = avx._mm256_mul_ps(avx._mm256_permute_ps::<0b10_10_10_10>(top), both[2]);
+    let t = avx._mm256_mul_ps(avx._mm256_permute_ps::<0b11_11_11_11>(top), w);
+    let top: [__m128; 2] =
+        bytemuck::cast(avx._mm256_add_ps(avx._mm256_add_ps(avx._mm256_add_ps(x, y), z), t));
+    let p = &parent.rows[2];
+    let x = sse._mm_mul_ps(avx._mm_broadcast_ss(&p.x), l[0]);
+    let y = sse._mm_mul_ps(avx._mm_broadcast_ss(&p.y), l[1]);
+    let z = sse._mm_mul_ps(avx._mm_broadcast_ss(&p.z), l[2]);
+    let t = sse._mm_mul_ps(avx._mm_broadcast_ss(&p.w), avx._mm256_castps256_ps128(w));
+    let bottom = sse._mm_add_ps(sse._mm_add_ps(sse._mm_add_ps(x, y), z), t);
+    Affine3x4 {
+        rows: bytemuck::cast([top[0], top[1], bottom]),
+    }
 }
 
 /// A loop to run with the best [`Math`] this CPU has.
@@ -315,12 +364,12 @@ pub(crate) fn dispatch<F: WithMath>(f: F) -> F::Output {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::{Quat, Vec3};
+    use glam::{Quat, Vec3, Vec4};
 
     /// Bits of a matrix, every NaN the same: which NaN a product yields is unspecified
     /// (Rust's float semantics; the compiler may commute operands), only that it is NaN.
-    fn bits(m: Mat4) -> [u32; 16] {
-        m.to_cols_array().map(|x| {
+    fn bits(m: Affine3x4) -> [u32; 12] {
+        m.to_rows_array().map(|x| {
             if x.is_nan() {
                 f32::NAN.to_bits()
             } else {
@@ -353,23 +402,24 @@ mod tests {
                     t
                 })
                 .collect();
-            let expected: [Mat4; 8] = std::array::from_fn(|i| t[i].compute_matrix());
+            let expected: [Affine3x4; 8] =
+                std::array::from_fn(|i| Affine3x4::from_mat4(t[i].compute_matrix()));
             let expected = expected.map(bits);
             let refs: [&Transform; 8] = std::array::from_fn(|i| &t[i]);
-            let mut got = [Mat4::NAN; 8];
+            let mut got = [Affine3x4::NAN; 8];
             Portable.trs_x8(refs, &mut got);
             assert_eq!(got.map(bits), expected);
             #[cfg(target_arch = "x86_64")]
             if let Some(simd) = pulp::x86::V3::try_new() {
-                let mut got = [Mat4::NAN; 8];
+                let mut got = [Affine3x4::NAN; 8];
                 simd.trs_x8(refs, &mut got);
                 assert_eq!(got.map(bits), expected, "{t:?}");
             }
         }
     }
 
-    /// The AVX2 product and glam's agree bit for bit, signed zeros, infinities and
-    /// subnormals included (and NaN where glam gives NaN).
+    /// The AVX2 product and the portable one (glam's `Mat4` product's bits) agree bit for
+    /// bit, signed zeros, infinities and subnormals included (and NaN where glam gives NaN).
     #[test]
     fn avx_product_is_bit_identical_to_glam() {
         #[cfg(target_arch = "x86_64")]
@@ -391,10 +441,16 @@ mod tests {
                         (r as f32 / u32::MAX as f32 - 0.5) * 8.0
                     }
                 };
-                let a = Mat4::from_cols_array(&std::array::from_fn(|_| value()));
-                let b = Mat4::from_cols_array(&std::array::from_fn(|_| value()));
-                let expected = bits(a.mul_mat4(&b));
-                let got = bits(mul_mat4_avx(simd, &a, &b));
+                let mut affine = || Affine3x4 {
+                    rows: [(); 3].map(|_| Vec4::new(value(), value(), value(), value())),
+                };
+                let (a, b) = (affine(), affine());
+                let expected = bits(a.mul_affine(&b));
+                assert_eq!(
+                    expected,
+                    bits(Affine3x4::from_mat4(a.to_mat4() * b.to_mat4()))
+                );
+                let got = bits(mul_affine_avx(simd, &a, &b));
                 assert_eq!(got, expected, "{a:?} · {b:?}");
                 let globals = [a];
                 let got = bits(simd.compose(&globals, 0, &b));
@@ -405,7 +461,7 @@ mod tests {
                 rotation: Quat::from_rotation_y(0.3),
                 scale: Vec3::new(-1.0, 2.0, 1.0),
             };
-            let local = t.compute_matrix();
+            let local = Affine3x4::from_mat4(t.compute_matrix());
             assert_eq!(simd.compose(&[], NO_PARENT, &local), local);
             assert_eq!(Portable.compose(&[], NO_PARENT, &local), local);
         }

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use glam::{Mat4, Quat, Vec3};
 use hecs::{Entity, World};
 use proptest::prelude::*;
-use sinew_scene::{Children, GlobalTransform, LocalMatrix, Parent, Transform};
+use sinew_scene::{Affine3x4, Children, GlobalTransform, LocalMatrix, Parent, Transform};
 use sinew_transform::{
     despawn_recursive, local_to_global, remove_parent, set_parent, Local, Prefetch, TransformError,
     TransformPropagation, NO_PARENT,
@@ -57,11 +57,9 @@ fn assert_matches_reference(world: &World) {
             .get::<&GlobalTransform>(e)
             .unwrap_or_else(|_| panic!("{e:?} has no GlobalTransform"))
             .0;
-        assert_eq!(
-            got.to_cols_array().map(f32::to_bits),
-            g.to_cols_array().map(f32::to_bits),
-            "{e:?}: {got} != {g}"
-        );
+        // Equal values: the affine product gives the rows of the `Mat4` product bit for bit,
+        // except that a zero may differ in sign (the reference's last rows hold `0 · scale`).
+        assert_eq!(got, Affine3x4::from_mat4(g), "{e:?}: {got:?} != {g}");
     }
 }
 
@@ -180,14 +178,14 @@ proptest! {
         // The nodes are already parent-before-child by construction.
         let idx: Vec<u32> = parents.iter().map(|p| p.map_or(NO_PARENT, |p| p as u32)).collect();
         let locals: Vec<Local> = locals.iter().map(|&(t, m)| if m { Local::Matrix(t.compute_matrix()) } else { Local::Trs(t) }).collect();
-        let mut globals = vec![Mat4::ZERO; idx.len()];
+        let mut globals = vec![Affine3x4::NAN; idx.len()];
         local_to_global(&idx, &locals, &mut globals).unwrap();
         fn r(i: usize, parents: &[Option<usize>], locals: &[Local]) -> Mat4 {
             let l = match locals[i] { Local::Trs(t) => t.compute_matrix(), Local::Matrix(m) => m };
             match parents[i] { Some(p) => r(p, parents, locals) * l, None => l }
         }
         for (i, g) in globals.iter().enumerate() {
-            prop_assert_eq!(*g, r(i, &parents, &locals));
+            prop_assert_eq!(*g, Affine3x4::from_mat4(r(i, &parents, &locals)));
         }
     }
 
@@ -204,13 +202,13 @@ proptest! {
         TransformPropagation::new().run_single_threaded(&mut c).unwrap();
         for (x, z) in ea.iter().zip(&ec) {
             prop_assert_eq!(
-                a.get::<&GlobalTransform>(*x).unwrap().0.to_cols_array().map(f32::to_bits),
-                c.get::<&GlobalTransform>(*z).unwrap().0.to_cols_array().map(f32::to_bits)
+                a.get::<&GlobalTransform>(*x).unwrap().0.to_mat4().to_cols_array().map(f32::to_bits),
+                c.get::<&GlobalTransform>(*z).unwrap().0.to_mat4().to_cols_array().map(f32::to_bits)
             );
         }
         for (x, y) in ea.iter().zip(&eb) {
-            let gx = a.get::<&GlobalTransform>(*x).unwrap().0.to_cols_array().map(f32::to_bits);
-            let gy = b.get::<&GlobalTransform>(*y).unwrap().0.to_cols_array().map(f32::to_bits);
+            let gx = a.get::<&GlobalTransform>(*x).unwrap().0.to_mat4().to_cols_array().map(f32::to_bits);
+            let gy = b.get::<&GlobalTransform>(*y).unwrap().0.to_mat4().to_cols_array().map(f32::to_bits);
             prop_assert_eq!(gx, gy);
         }
     }
@@ -341,7 +339,11 @@ fn hundred_thousand_node_chain() {
         } else {
             g * step.compute_matrix()
         };
-        assert_eq!(world.get::<&GlobalTransform>(e).unwrap().0, g, "node {i}");
+        assert_eq!(
+            world.get::<&GlobalTransform>(e).unwrap().0,
+            Affine3x4::from_mat4(g),
+            "node {i}"
+        );
     }
 }
 
@@ -359,12 +361,7 @@ fn wide_fan_out() {
         .collect();
     TransformPropagation::new().run(&mut world).unwrap();
     for (i, &k) in kids.iter().enumerate() {
-        let p = world
-            .get::<&GlobalTransform>(k)
-            .unwrap()
-            .0
-            .w_axis
-            .truncate();
+        let p = world.get::<&GlobalTransform>(k).unwrap().0.translation();
         assert_eq!(p, Vec3::new(1.0, i as f32, 0.0));
     }
 }
@@ -384,12 +381,7 @@ fn no_rebuild_without_changes_and_rebuild_on_mark() {
     p.run(&mut world).unwrap();
     assert_eq!(p.rebuild_count(), 1);
     assert_eq!(
-        world
-            .get::<&GlobalTransform>(b)
-            .unwrap()
-            .0
-            .w_axis
-            .truncate(),
+        world.get::<&GlobalTransform>(b).unwrap().0.translation(),
         Vec3::Z
     );
     // Unrelated entities do not trigger rebuilds either.
@@ -412,7 +404,7 @@ fn parent_without_transform_makes_a_root() {
     assert_eq!(p.root_count(), 1);
     assert_eq!(
         world.get::<&GlobalTransform>(child).unwrap().0,
-        Mat4::from_translation(Vec3::X)
+        Affine3x4::from_mat4(Mat4::from_translation(Vec3::X))
     );
     // The parent becomes a node later: detected (count changed).
     world
@@ -424,8 +416,7 @@ fn parent_without_transform_makes_a_root() {
             .get::<&GlobalTransform>(child)
             .unwrap()
             .0
-            .w_axis
-            .truncate(),
+            .translation(),
         Vec3::new(1.0, 1.0, 0.0)
     );
 }
@@ -489,6 +480,7 @@ fn parallel_layouts_are_bit_identical_to_single_threaded() {
                     .get::<&GlobalTransform>(e)
                     .unwrap()
                     .0
+                    .to_mat4()
                     .to_cols_array()
                     .map(f32::to_bits)
             })
@@ -608,7 +600,7 @@ fn reused_entity_id_in_the_same_row_is_noticed() {
             respawn(world, c, root, 3.0);
         },
         |world, _, &(_, _, d)| {
-            let y = world.get::<&GlobalTransform>(d).unwrap().0.w_axis.y;
+            let y = world.get::<&GlobalTransform>(d).unwrap().0.translation().y;
             assert_eq!(y, 4.0, "d's parent is dead: d is a root");
         },
     );
@@ -633,7 +625,12 @@ fn reused_id_of_a_leaf_in_the_same_row_is_right() {
                 .find(|e| e.id() == leaf.id())
                 .unwrap();
             assert_ne!(again, leaf);
-            let y = world.get::<&GlobalTransform>(again).unwrap().0.w_axis.y;
+            let y = world
+                .get::<&GlobalTransform>(again)
+                .unwrap()
+                .0
+                .translation()
+                .y;
             assert_eq!(y, 6.0);
         },
     );
@@ -646,7 +643,12 @@ fn reused_id_of_a_leaf_in_the_same_row_is_right() {
     let child = world.spawn((at(7.0), GlobalTransform::default(), Parent(again), Marker));
     p.run(&mut world).unwrap();
     assert_eq!(p.rebuild_count(), 2);
-    let y = world.get::<&GlobalTransform>(child).unwrap().0.w_axis.y;
+    let y = world
+        .get::<&GlobalTransform>(child)
+        .unwrap()
+        .0
+        .translation()
+        .y;
     assert_eq!(y, 13.0);
     assert_matches_reference(&world);
 }
@@ -674,7 +676,10 @@ fn siblings_trading_archetypes_are_noticed() {
         },
         |world, p, &(_, _, c)| {
             assert_eq!(p.rebuild_count(), 2);
-            assert_eq!(world.get::<&GlobalTransform>(c).unwrap().0.w_axis.y, 7.0);
+            assert_eq!(
+                world.get::<&GlobalTransform>(c).unwrap().0.translation().y,
+                7.0
+            );
         },
     );
 }

@@ -3,9 +3,9 @@
 //! hand-built instances for when the asset is absent, the slice kernel's parent array and the
 //! naive `world.get` baseline.
 
-use glam::{Mat4, Quat, Vec3};
+use glam::{Quat, Vec3};
 use hecs::{Entity, World};
-use sinew_scene::{Children, GlobalTransform, GltfNode, Name, Parent, Transform};
+use sinew_scene::{Affine3x4, Children, GlobalTransform, GltfNode, Name, Parent, Transform};
 use sinew_transform::NO_PARENT;
 
 /// Fox.glb's node hierarchy: parent of node i (-1: root). Node 1 is the mesh node.
@@ -102,9 +102,9 @@ pub fn roots(world: &World) -> Vec<Entity> {
 
 /// The naive baseline: recursive descent from each root, every access a `world.get`.
 pub fn naive(world: &World, roots: &[Entity]) {
-    fn visit(world: &World, e: Entity, parent: Mat4) {
-        let local = world.get::<&Transform>(e).unwrap().compute_matrix();
-        let global = parent * local;
+    fn visit(world: &World, e: Entity, parent: Affine3x4) {
+        let local = Affine3x4::from_mat4(world.get::<&Transform>(e).unwrap().compute_matrix());
+        let global = parent.mul_affine(&local);
         world.get::<&mut GlobalTransform>(e).unwrap().0 = global;
         if let Ok(children) = world.get::<&Children>(e) {
             for &c in &children.0 {
@@ -113,6 +113,6 @@ pub fn naive(world: &World, roots: &[Entity]) {
         }
     }
     for &r in roots {
-        visit(world, r, Mat4::IDENTITY);
+        visit(world, r, Affine3x4::IDENTITY);
     }
 }
