@@ -286,11 +286,11 @@ impl<L: ToLocalMatrix> LocalToGlobalJob<'_, L> {
                     let local = L::local_matrices_x4([&block[0], &block[1], &block[2], &block[3]]);
                     for (j, (l, &p)) in local.iter().zip(parents4).enumerate() {
                         let i = b * 4 + j;
-                        globals[i] = math.compose(globals, p, l);
+                        math.compose_into(globals, i, p, l);
                     }
                 }
                 for (i, l) in (split..).zip(rest) {
-                    globals[i] = math.compose(globals, parents[i], &l.local_matrix());
+                    math.compose_into(globals, i, parents[i], &l.local_matrix());
                 }
             }
         }

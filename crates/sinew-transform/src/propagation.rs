@@ -1111,13 +1111,14 @@ fn compose_run<M: Math, const ROOTS: bool>(
     let (parents, out) = (&parents[..len], &mut out[..len]);
     for j in 0..len {
         let i = start + j;
-        let global = if ROOTS {
-            math.compose(buffer, parents[j], &buffer[i])
+        let local = buffer[i];
+        out[j].0 = if ROOTS && parents[j] == NO_PARENT {
+            local // a root's global, already in `buffer[i]`
         } else {
-            math.product(&buffer[parents[j] as usize], &buffer[i])
+            let global = math.product(&buffer[parents[j] as usize], &local);
+            math.store(&mut buffer[i], &global);
+            global
         };
-        math.store(&mut buffer[i], &global);
-        out[j].0 = global;
     }
 }
 

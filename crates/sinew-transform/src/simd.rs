@@ -27,6 +27,28 @@ pub(crate) trait Math: Copy {
         }
     }
 
+    /// [`compose`](Self::compose) into `globals[i]` (`p < i`), through
+    /// [`store`](Self::store); returns the matrix too. The store is made on each branch, so
+    /// that a product's rows reach it as they are computed (through the `if`, the compiler
+    /// would merge the two results into three 16-byte values and store those).
+    #[inline(always)]
+    fn compose_into(
+        self,
+        globals: &mut [Affine3x4],
+        i: usize,
+        p: u32,
+        local: &Affine3x4,
+    ) -> Affine3x4 {
+        if p == NO_PARENT {
+            globals[i] = *local;
+            *local
+        } else {
+            let global = self.product(&globals[p as usize], local);
+            self.store(&mut globals[i], &global);
+            global
+        }
+    }
+
     /// `parent · local`, [`Affine3x4::mul_affine`] bit for bit.
     fn product(self, parent: &Affine3x4, local: &Affine3x4) -> Affine3x4;
 
