@@ -213,8 +213,8 @@ fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8], out: &mut [Affine3x4; 8]) {
 /// Writes rows 0 and 1 with one 32-byte store and row 2 with a 16-byte one. Written as two
 /// 16-byte stores (what the compiler does with three `Vec4`s), rows 0 and 1 could not be
 /// forwarded to the 32-byte load of [`mul_affine_avx`] when a child follows its parent
-/// closely: the load would wait for both stores to reach the cache (measured: 9.0 instead of
-/// 7.1 ns a node on 1,000 Foxes).
+/// closely: the load would wait for both stores to reach the cache (measured on 1,000 Foxes:
+/// 9.0 ns a node with two stores, 6.4 with one; BENCHMARKS.md, session 6).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn store_rows(
