@@ -98,23 +98,19 @@ pub(crate) fn trs_x4(t: [&Transform; 4]) -> [Affine3x4; 4] {
     let (yy, yz, zz) = (y * y2, y * z2, z * z2);
     let (wx, wy, wz) = (w * x2, w * y2, w * z2);
     let one = Vec4::ONE;
-    let scale = |axis: usize| {
-        Vec4::new(
-            t[0].scale[axis],
-            t[1].scale[axis],
-            t[2].scale[axis],
-            t[3].scale[axis],
-        )
+    // Component `axis` of four vectors, one transform per lane.
+    let across = |v: [&glam::Vec3; 4], axis: usize| {
+        Vec4::new(v[0][axis], v[1][axis], v[2][axis], v[3][axis])
     };
-    let (sx, sy, sz) = (scale(0), scale(1), scale(2));
-    let translation = |axis: usize| {
-        Vec4::new(
-            t[0].translation[axis],
-            t[1].translation[axis],
-            t[2].translation[axis],
-            t[3].translation[axis],
-        )
-    };
+    let scales = [&t[0].scale, &t[1].scale, &t[2].scale, &t[3].scale];
+    let (sx, sy, sz) = (across(scales, 0), across(scales, 1), across(scales, 2));
+    let translations = [
+        &t[0].translation,
+        &t[1].translation,
+        &t[2].translation,
+        &t[3].translation,
+    ];
+    let translation = |axis: usize| across(translations, axis);
     // Row r of the matrix across the four transforms (the entries of rotation·scale column
     // j are glam's `quat_to_axes` axis j times scale j), transposed to one row per transform.
     let row0 = Mat4::from_cols(
