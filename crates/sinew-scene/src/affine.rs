@@ -112,23 +112,20 @@ impl Affine3x4 {
     /// `M · (p, 1)`: a point, translated.
     #[inline]
     pub fn transform_point3(&self, p: Vec3) -> Vec3 {
-        let p = p.extend(1.0);
-        Vec3::new(
-            self.rows[0].dot(p),
-            self.rows[1].dot(p),
-            self.rows[2].dot(p),
-        )
+        self.mul_vec4(p.extend(1.0))
     }
 
     /// `M · (v, 0)`: a direction, not translated.
     #[inline]
     pub fn transform_vector3(&self, v: Vec3) -> Vec3 {
-        let v = v.extend(0.0);
-        Vec3::new(
-            self.rows[0].dot(v),
-            self.rows[1].dot(v),
-            self.rows[2].dot(v),
-        )
+        self.mul_vec4(v.extend(0.0))
+    }
+
+    /// The first three entries of `M · v`.
+    #[inline]
+    fn mul_vec4(&self, v: Vec4) -> Vec3 {
+        let [r0, r1, r2] = &self.rows;
+        Vec3::new(r0.dot(v), r1.dot(v), r2.dot(v))
     }
 
     /// `self · rhs`, the rows of `self.to_mat4() * rhs.to_mat4()` bit for bit: each entry is
