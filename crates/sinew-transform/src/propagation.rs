@@ -1141,3 +1141,94 @@ impl Run {
 fn parent_bits(parent: Option<Entity>) -> u64 {
     parent.map_or(0, |p| p.to_bits().get().rotate_left(32))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::job::local_to_global;
+    use crate::simd::PORTABLE_ONLY;
+    use glam::{Mat4, Quat, Vec3};
+
+    /// Every matrix's bits, NaN never expected (the inputs are finite).
+    fn bits(world: &World, nodes: &[Entity]) -> Vec<[u32; 12]> {
+        nodes
+            .iter()
+            .map(|&e| {
+                let g = world.get::<&GlobalTransform>(e).unwrap().0;
+                g.to_rows_array().map(f32::to_bits)
+            })
+            .collect()
+    }
+
+    /// The fused pass and the slice job give the same bits with the portable arithmetic as
+    /// with AVX2 (where the CPU has it; elsewhere both runs are portable): trees of many
+    /// sizes (so every group of eight, four and the rest of `T·R·S`), a glTF `matrix` here
+    /// and there, negative scales and signed zeros.
+    #[test]
+    fn portable_and_avx2_passes_give_the_same_bits() {
+        let mut state = 0x2545_f491u32;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            (state >> 8) as f32 / (1u32 << 24) as f32 * 2.0 - 1.0
+        };
+        let mut world = World::new();
+        let (mut nodes, mut parents, mut locals) = (Vec::new(), Vec::new(), Vec::new());
+        for tree in 0..40 {
+            let start = nodes.len();
+            for i in 0..(tree % 13) + 1 {
+                let t = Transform {
+                    translation: Vec3::new(next(), next(), -0.0),
+                    rotation: Quat::from_xyzw(next(), next(), next(), next() + 1.5).normalize(),
+                    scale: Vec3::new(next() + 1.5, if i % 3 == 0 { -1.0 } else { 0.5 }, 1.0),
+                };
+                let parent = (i > 0).then(|| start + (i - 1) / 2);
+                let e = match (parent, i % 5 == 4) {
+                    (None, _) => world.spawn((t,)),
+                    (Some(p), false) => world.spawn((t, Parent(nodes[p]))),
+                    (Some(p), true) => {
+                        world.spawn((t, LocalMatrix(t.compute_matrix()), Parent(nodes[p])))
+                    }
+                };
+                nodes.push(e);
+                parents.push(parent.map_or(NO_PARENT, |p| p as u32));
+                locals.push(t);
+            }
+        }
+        let mut runs = Vec::new();
+        let mut jobs = Vec::new();
+        for portable in [false, true] {
+            PORTABLE_ONLY.with(|p| p.set(portable));
+            for g in world.query_mut::<&mut GlobalTransform>() {
+                g.0 = Affine3x4::NAN;
+            }
+            TransformPropagation::new()
+                .run_single_threaded(&mut world)
+                .unwrap();
+            runs.push(bits(&world, &nodes));
+            let mut globals = vec![Affine3x4::NAN; locals.len()];
+            local_to_global(&parents, &locals, &mut globals).unwrap();
+            jobs.push(
+                globals
+                    .iter()
+                    .map(|g| g.to_rows_array().map(f32::to_bits))
+                    .collect::<Vec<_>>(),
+            );
+        }
+        PORTABLE_ONLY.with(|p| p.set(false));
+        assert_eq!(runs[0], runs[1]);
+        assert_eq!(jobs[0], jobs[1]);
+        // And the values are the products (the straightforward `Mat4` chain).
+        let mut want = vec![Mat4::IDENTITY; nodes.len()];
+        for i in 0..nodes.len() {
+            let local = locals[i].compute_matrix();
+            want[i] = match parents[i] {
+                NO_PARENT => local,
+                p => want[p as usize] * local,
+            };
+            let got = world.get::<&GlobalTransform>(nodes[i]).unwrap().0;
+            assert!(got.to_mat4().abs_diff_eq(want[i], 1e-5), "node {i}");
+        }
+    }
+}

@@ -364,10 +364,21 @@ pub(crate) trait WithMath {
     fn run<M: Math>(self, math: M) -> Self::Output;
 }
 
+#[cfg(test)]
+thread_local! {
+    /// In tests: `dispatch` on this thread runs [`Portable`] even where the CPU has AVX2, so
+    /// that both paths can be compared on one machine.
+    pub(crate) static PORTABLE_ONLY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
 /// Runs `f` with AVX2 arithmetic (compiled for x86-64-v3) where the CPU has it, else with
 /// [`Portable`].
 #[inline]
 pub(crate) fn dispatch<F: WithMath>(f: F) -> F::Output {
+    #[cfg(test)]
+    if PORTABLE_ONLY.with(|p| p.get()) {
+        return f.run(Portable);
+    }
     #[cfg(target_arch = "x86_64")]
     if let Some(simd) = pulp::x86::V3::try_new() {
         struct Call<F>(pulp::x86::V3, F);
