@@ -202,13 +202,13 @@ proptest! {
         TransformPropagation::new().run_single_threaded(&mut c).unwrap();
         for (x, z) in ea.iter().zip(&ec) {
             prop_assert_eq!(
-                a.get::<&GlobalTransform>(*x).unwrap().0.to_mat4().to_cols_array().map(f32::to_bits),
-                c.get::<&GlobalTransform>(*z).unwrap().0.to_mat4().to_cols_array().map(f32::to_bits)
+                a.get::<&GlobalTransform>(*x).unwrap().0.to_rows_array().map(f32::to_bits),
+                c.get::<&GlobalTransform>(*z).unwrap().0.to_rows_array().map(f32::to_bits)
             );
         }
         for (x, y) in ea.iter().zip(&eb) {
-            let gx = a.get::<&GlobalTransform>(*x).unwrap().0.to_mat4().to_cols_array().map(f32::to_bits);
-            let gy = b.get::<&GlobalTransform>(*y).unwrap().0.to_mat4().to_cols_array().map(f32::to_bits);
+            let gx = a.get::<&GlobalTransform>(*x).unwrap().0.to_rows_array().map(f32::to_bits);
+            let gy = b.get::<&GlobalTransform>(*y).unwrap().0.to_rows_array().map(f32::to_bits);
             prop_assert_eq!(gx, gy);
         }
     }
@@ -473,15 +473,14 @@ fn parallel_layouts_are_bit_identical_to_single_threaded() {
         }
         all
     };
-    let bits = |world: &World, es: &[Entity]| -> Vec<[u32; 16]> {
+    let bits = |world: &World, es: &[Entity]| -> Vec<[u32; 12]> {
         es.iter()
             .map(|&e| {
                 world
                     .get::<&GlobalTransform>(e)
                     .unwrap()
                     .0
-                    .to_mat4()
-                    .to_cols_array()
+                    .to_rows_array()
                     .map(f32::to_bits)
             })
             .collect()
