@@ -34,7 +34,7 @@ pub mod prelude {
     pub use crate::Runtime;
     pub use sinew_gltf::{GltfAsset, LoadOptions};
     pub use sinew_scene::{
-        AnimationClip, Camera, Children, GlobalTransform, GltfNode, Light, LocalMatrix,
+        Affine3x4, AnimationClip, Camera, Children, GlobalTransform, GltfNode, Light, LocalMatrix,
         MeshBinding, MorphWeights, Name, Parent, SceneInstance, SkinBinding, Transform,
     };
     pub use sinew_skinning::{SkinnedMesh, SkinnedVertices, SkinningSystem};
