@@ -342,7 +342,7 @@ pub(crate) fn propagate_with(
     let globals = &mut globals[..parents.len()];
     for (i, &p) in parents.iter().enumerate() {
         let l = local(i);
-        globals[i] = Portable.compose(globals, p, &l);
+        Portable.compose_into(globals, i, p, &l);
     }
 }
 

@@ -16,20 +16,10 @@ use crate::job::{trs_x4, NO_PARENT};
 
 /// The arithmetic of the propagation loops.
 pub(crate) trait Math: Copy {
-    /// `globals[p] · local` (glTF 2.0 §3.5.3: a node's global matrix is its parent's times
-    /// its local one), or `local` when `p` is [`NO_PARENT`].
-    #[inline(always)]
-    fn compose(self, globals: &[Affine3x4], p: u32, local: &Affine3x4) -> Affine3x4 {
-        if p == NO_PARENT {
-            *local
-        } else {
-            self.product(&globals[p as usize], local)
-        }
-    }
-
-    /// [`compose`](Self::compose) into `globals[i]` (`p < i`), through
-    /// [`store`](Self::store); returns the matrix too. The store is made on each branch, so
-    /// that a product's rows reach it as they are computed (through the `if`, the compiler
+    /// `globals[i] = globals[p] · local` (glTF 2.0 §3.5.3: a node's global matrix is its
+    /// parent's times its local one; `p < i`), or `local` when `p` is [`NO_PARENT`]; returns
+    /// the matrix too. The product goes through [`store`](Self::store) on its own branch, so
+    /// that its rows reach the store as they are computed (through the `if`, the compiler
     /// would merge the two results into three 16-byte values and store those).
     #[inline(always)]
     fn compose_into(
@@ -485,9 +475,10 @@ mod tests {
                 );
                 let got = bits(mul_affine_avx(simd, &a, &b));
                 assert_eq!(got, expected, "{a:?} · {b:?}");
-                let globals = [a];
-                let got = bits(simd.compose(&globals, 0, &b));
+                let mut globals = [a, Affine3x4::NAN];
+                let got = bits(simd.compose_into(&mut globals, 1, 0, &b));
                 assert_eq!(got, expected);
+                assert_eq!(bits(globals[1]), expected);
             }
             let t = Transform {
                 translation: Vec3::new(1.0, -2.0, 0.5),
@@ -495,8 +486,12 @@ mod tests {
                 scale: Vec3::new(-1.0, 2.0, 1.0),
             };
             let local = Affine3x4::from_mat4(t.compute_matrix());
-            assert_eq!(simd.compose(&[], NO_PARENT, &local), local);
-            assert_eq!(Portable.compose(&[], NO_PARENT, &local), local);
+            for root in [
+                simd.compose_into(&mut [Affine3x4::NAN], 0, NO_PARENT, &local),
+                Portable.compose_into(&mut [Affine3x4::NAN], 0, NO_PARENT, &local),
+            ] {
+                assert_eq!(root, local);
+            }
         }
     }
 }
