@@ -13,7 +13,10 @@
 //! After criterion's report, each benchmark's frames are summarized one by one: the median
 //! frame (and the 10th and 90th percentiles) over every timed frame, warm-up included, in ns
 //! per node. criterion's median is that of samples each averaging many frames, so a burst of
-//! slow frames from the host moves it; the median frame shows the typical frame.
+//! slow frames from the host moves it; the median frame shows the typical frame. Last, the
+//! scaling at 10,000 Foxes once more, from `system` frames on one thread and on all in 40
+//! alternating pairs of ten-frame rounds (`fox::Paired`), so that both sides see the same
+//! minutes of the host.
 //!
 //! `cargo bench -p sinew-transform --bench transform -- --warm-up-time 1 --measurement-time 3`
 
@@ -26,7 +29,9 @@ use sinew_scene::{Affine3x4, Transform};
 use sinew_transform::{local_to_global, TransformPropagation};
 
 mod fox;
-use fox::{animate, fox_parents, naive, pose, pose_locals, roots, spawn_fox_shaped, FOX_PARENTS};
+use fox::{
+    animate, fox_parents, naive, pose, pose_locals, roots, spawn_fox_shaped, Paired, FOX_PARENTS,
+};
 
 /// Fox.glb from `SINEW_ASSETS` (or `../shared/assets`), if present.
 fn fox_asset() -> Option<sinew_gltf::GltfAsset> {
@@ -202,6 +207,20 @@ fn bench(c: &mut Criterion) {
     }
     group.finish();
     frames.report();
+
+    // The scaling again, from one-thread and all-thread frames in alternating rounds: the
+    // two criterion benchmarks above run seconds apart, and on a host whose speed changes
+    // from one minute to the next their ratio also measures that change.
+    let instances = 10_000;
+    let mut world = spawn_foxes(instances);
+    let mut propagation = TransformPropagation::new();
+    let paired = Paired::measure(&mut world, &mut propagation, [&one, &all], 40);
+    println!(
+        "\npaired rounds, system at {instances} Foxes, {} threads against 1 ({} frames a round): {}",
+        all.current_num_threads(),
+        Paired::ROUND,
+        paired.summary(instances * FOX_PARENTS.len())
+    );
 }
 
 criterion_group!(benches, bench);

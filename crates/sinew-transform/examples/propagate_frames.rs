@@ -9,11 +9,14 @@
 //! With `SINEW_FOX=path/to/Fox.glb` the instances are real Fox.glb scenes spawned by
 //! `sinew-gltf` instead of hand-built ones of the same shape.
 //!
-//! Arguments: mode (`job`, `system`, `naive`, `animate`), instances, frames, threads, and for
-//! `system` optionally the prefetch setting (`auto`, the default, `always`, `never`). Every
-//! frame first gives every `Transform` a new rotation (the only thing mode `animate` does, so
-//! that its CPU time, and the set-up's, can be subtracted), then propagates. Prints the wall
-//! time per node of the propagation step alone: mean, median and best frame.
+//! Arguments: mode (`job`, `system`, `naive`, `animate`, `scaling`), instances, frames,
+//! threads, and for `system` and `scaling` optionally the prefetch setting (`auto`, the
+//! default, `always`, `never`). Every frame first gives every `Transform` a new rotation (the
+//! only thing mode `animate` does, so that its CPU time, and the set-up's, can be
+//! subtracted), then propagates. Prints the wall time per node of the propagation step alone:
+//! mean, median and best frame. Mode `scaling` runs `system` frames on one thread and on
+//! `threads` in alternating rounds of ten (`frames` in all) and prints both medians and their
+//! ratio.
 
 use std::time::{Duration, Instant};
 
@@ -23,7 +26,7 @@ use sinew_transform::{local_to_global, Prefetch, TransformPropagation};
 
 #[path = "../benches/fox/mod.rs"]
 mod fox;
-use fox::{animate, fox_parents, naive, pose_locals, roots, spawn_fox_shaped, FOX_PARENTS};
+use fox::{animate, fox_parents, naive, pose_locals, roots, spawn_fox_shaped, Paired, FOX_PARENTS};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -65,6 +68,20 @@ fn main() {
     locals.truncate(nodes);
     let mut globals = vec![Affine3x4::IDENTITY; nodes];
     let mut propagation = TransformPropagation::new().with_prefetch(prefetch);
+
+    if mode == "scaling" {
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let rounds = (frames as usize / (2 * Paired::ROUND)).max(1);
+        let paired = Paired::measure(&mut world, &mut propagation, [&one, &pool], rounds);
+        println!(
+            "scaling instances={instances} threads={threads}: {}",
+            paired.summary(nodes)
+        );
+        return;
+    }
 
     let mut times: Vec<Duration> = Vec::with_capacity(frames as usize);
     pool.install(|| {

@@ -116,3 +116,79 @@ pub fn naive(world: &World, roots: &[Entity]) {
         visit(world, r, Affine3x4::IDENTITY);
     }
 }
+
+/// Frames of a one-thread and a many-thread propagation measured in alternating rounds.
+pub struct Paired {
+    /// Every frame of the one-thread rounds, then of the many-thread rounds, sorted.
+    pub frames: [Vec<std::time::Duration>; 2],
+    /// One ratio per pair of adjacent rounds: one-thread median frame ÷ many-thread median.
+    pub round_ratios: Vec<f64>,
+}
+
+impl Paired {
+    /// Frames of ten in each round. Ten, because the first frame after a switch pays for
+    /// moving the crowd between the cores' caches and the rounds' medians leave it out.
+    pub const ROUND: usize = 10;
+
+    /// Alternates rounds of [`Self::ROUND`] frames, each after [`animate`], propagated in
+    /// `one` (a one-thread pool), then in `many`, `rounds` times over the same `world` and
+    /// the same `propagation` (its cached order stays valid; one untimed frame first builds
+    /// it). On a host whose speed moves
+    /// from minute to minute, both sides then see the same minutes, and the ratio of their
+    /// medians measures the scaling rather than when each side ran.
+    pub fn measure(
+        world: &mut World,
+        propagation: &mut sinew_transform::TransformPropagation,
+        pools: [&rayon::ThreadPool; 2],
+        rounds: usize,
+    ) -> Self {
+        // Untimed: builds the cached order if `propagation` is new.
+        pools[0].install(|| propagation.run(world)).unwrap();
+        let mut frames = [Vec::new(), Vec::new()];
+        let mut round_ratios = Vec::with_capacity(rounds);
+        let mut frame = 0;
+        for _ in 0..rounds {
+            let medians = [0, 1].map(|side| {
+                let mut round: Vec<_> = pools[side].install(|| {
+                    (0..Self::ROUND)
+                        .map(|_| {
+                            frame += 1;
+                            animate(world, frame);
+                            let start = std::time::Instant::now();
+                            propagation.run(world).unwrap();
+                            start.elapsed()
+                        })
+                        .collect()
+                });
+                frames[side].extend_from_slice(&round);
+                round.sort();
+                round[round.len() / 2].as_secs_f64()
+            });
+            round_ratios.push(medians[0] / medians[1]);
+        }
+        frames.iter_mut().for_each(|f| f.sort());
+        round_ratios.sort_by(f64::total_cmp);
+        Paired {
+            frames,
+            round_ratios,
+        }
+    }
+
+    /// One line: each side's median frame in ns per node over `nodes` nodes, their ratio,
+    /// and the median and quartiles of the round ratios.
+    pub fn summary(&self, nodes: usize) -> String {
+        let median = |f: &[std::time::Duration]| f[f.len() / 2].as_nanos() as f64 / nodes as f64;
+        let (one, many) = (median(&self.frames[0]), median(&self.frames[1]));
+        let r = &self.round_ratios;
+        let at = |q: f64| r[((r.len() - 1) as f64 * q) as usize];
+        format!(
+            "median frame 1 thread {one:.2} ns/node, all {many:.2}: ratio {:.2}; \
+             ratio of adjacent rounds: median {:.2} (quartiles {:.2}, {:.2}), {} pairs",
+            one / many,
+            at(0.5),
+            at(0.25),
+            at(0.75),
+            r.len()
+        )
+    }
+}
