@@ -226,7 +226,28 @@ pub(crate) struct Binding {
     pub(crate) rest_weights: Vec<f32>,
     /// Per clip: (clip weight offset, pose weight start, len).
     clip_weight_maps: Vec<Vec<(usize, usize, usize)>>,
+    /// Where [`crate::animate`] last found `transform_targets` in the world; `None` until it
+    /// looks, and again once a target was not where it said.
+    pub(crate) located: Option<Located>,
 }
+
+/// Where a player's transform targets are in the world's archetypes (found by
+/// `crate::system`, checked there before every write).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Located {
+    /// Per transform target: its archetype's index in `World::archetypes` and its row there,
+    /// or `(NOT_FOUND, 0)` for a target that had no `Transform` (or was despawned).
+    pub(crate) rows: Vec<(u32, u32)>,
+    /// Per archetype holding some target: its index and the range of rows they span.
+    pub(crate) spans: Vec<(u32, std::ops::Range<u32>)>,
+    /// Whether in each archetype the targets fill their span.
+    pub(crate) compact: bool,
+    /// Whether another player is bound to one of the targets.
+    pub(crate) shares: bool,
+}
+
+/// The archetype index of a target that [`Located`] did not find.
+pub(crate) const NOT_FOUND: u32 = u32::MAX;
 
 /// Plays the clips of one glTF scene instance on that instance's entities.
 ///
@@ -276,7 +297,7 @@ pub(crate) struct Binding {
 pub struct AnimationPlayer {
     animations: Arc<[Arc<AnimationClip>]>,
     clips: Arc<[Arc<RuntimeClip>]>,
-    nodes: Vec<Option<Entity>>,
+    pub(crate) nodes: Vec<Option<Entity>>,
     layers: Vec<PlayingClip>,
     additive: Vec<AdditiveClip>,
     paused: bool,
@@ -605,6 +626,7 @@ impl AnimationPlayer {
             rest,
             rest_weights,
             clip_weight_maps,
+            located: None,
         });
     }
 
