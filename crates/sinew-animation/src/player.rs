@@ -871,7 +871,7 @@ pub fn apply_delta(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::animate;
     use sinew_scene::{Channel, Interpolation, MorphWeights};
@@ -898,7 +898,7 @@ mod tests {
     /// * clip 0 "move": node 0 translation x 0 → 4 over 0..2 s; node 1 weights [0,0] → [1,0].
     /// * clip 1 "turn": node 0 rotation identity → 90° about z over 0..1 s; translation x = 10 held.
     /// * clip 2 "nod": node 1 rotation identity → 90° about x over 0..1 s.
-    fn setup() -> (hecs::World, SceneInstance, [hecs::Entity; 3]) {
+    pub(crate) fn setup() -> (hecs::World, SceneInstance, [hecs::Entity; 3]) {
         let q90 = Quat::from_rotation_z(FRAC_PI_2).to_array();
         let x90 = Quat::from_rotation_x(FRAC_PI_2).to_array();
         let id = Quat::IDENTITY.to_array();

@@ -386,39 +386,15 @@ fn write_transforms_sequentially(world: &World) -> bool {
 mod tests {
     use super::*;
     use crate::LoopMode;
-    use glam::{Quat, Vec3};
+    use glam::Vec3;
     use hecs::Entity;
-    use sinew_scene::{AnimationClip, Channel, Interpolation, SceneInstance, TargetPath};
+    use sinew_scene::{AnimationClip, SceneInstance};
     use std::sync::Arc;
 
-    /// One clip over two nodes: node 0 slides along x, node 1 turns about z, over 1 s.
+    /// The clips of `player::tests::setup`: clip 0 slides node 0 along x over 2 s; node 1 is
+    /// a transform target too (another clip turns it), written at rest.
     fn clip() -> Arc<[Arc<AnimationClip>]> {
-        let channel = |node, path, values: Vec<f32>| Channel {
-            target_node: node,
-            path,
-            interpolation: Interpolation::Linear,
-            times: 0,
-            components: values.len() / 2,
-            values,
-        };
-        let turn = Quat::from_rotation_z(1.0).to_array();
-        Arc::from(vec![Arc::new(AnimationClip {
-            name: Some("go".into()),
-            duration: 1.0,
-            times: vec![vec![0.0, 1.0]],
-            channels: vec![
-                channel(
-                    0,
-                    TargetPath::Translation,
-                    vec![0.0, 0.0, 0.0, 3.0, 0.0, 0.0],
-                ),
-                channel(
-                    1,
-                    TargetPath::Rotation,
-                    [Quat::IDENTITY.to_array(), turn].concat(),
-                ),
-            ],
-        })])
+        crate::player::tests::setup().1.animations
     }
 
     /// A player of `nodes`, started `offset` seconds into the looping clip.
@@ -568,8 +544,8 @@ mod tests {
         let animations = clip();
         let mut world = World::new();
         let a = world.spawn((Transform::IDENTITY,));
-        let b = world.spawn((7u32,)); // no Transform yet
-        world.spawn((player(&animations, [a, b], 0.5),));
+        let b = world.spawn((7u32,)); // no Transform yet; node 0, the one that slides
+        world.spawn((player(&animations, [b, a], 0.5),));
         let others: Vec<_> = (0..50)
             .map(|_| {
                 let n = [
