@@ -238,9 +238,14 @@ pub(crate) struct Located {
     /// Per transform target: its archetype's index in `World::archetypes` and its row there,
     /// or `(NOT_FOUND, 0)` for a target that had no `Transform` (or was despawned).
     pub(crate) rows: Vec<(u32, u32)>,
-    /// Per archetype holding some target: its index and the range of rows they span.
-    pub(crate) spans: Vec<(u32, std::ops::Range<u32>)>,
-    /// Whether in each archetype the targets fill their span.
+    /// Per archetype holding some target (the first `span_count`): its index and the first
+    /// and end rows of their span. Inline, not a `Vec`: every frame reads it for every
+    /// player, and a second cache miss per player showed in the frame.
+    pub(crate) spans: [(u32, u32, u32); MAX_SPANS],
+    /// How many of `spans` are used.
+    pub(crate) span_count: u8,
+    /// Whether in each archetype the targets' span holds no other instance's rows (and they
+    /// are in at most [`MAX_SPANS`] archetypes).
     pub(crate) compact: bool,
     /// Whether another player is bound to one of the targets.
     pub(crate) shares: bool,
@@ -248,6 +253,9 @@ pub(crate) struct Located {
 
 /// The archetype index of a target that [`Located`] did not find.
 pub(crate) const NOT_FOUND: u32 = u32::MAX;
+
+/// Archetypes a player's targets may span and still be written from its own task.
+pub(crate) const MAX_SPANS: usize = 8;
 
 /// Plays the clips of one glTF scene instance on that instance's entities.
 ///

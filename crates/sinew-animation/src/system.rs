@@ -6,7 +6,7 @@ use hecs::{ArchetypeColumnMut, World};
 use rayon::prelude::*;
 use sinew_scene::{MorphWeights, Transform};
 
-use crate::player::{Located, NOT_FOUND};
+use crate::player::{Located, MAX_SPANS, NOT_FOUND};
 use crate::AnimationPlayer;
 
 /// Advances every [`AnimationPlayer`] in `world` by `dt` seconds and writes the sampled poses.
@@ -121,6 +121,7 @@ fn locate_targets(world: &mut World) {
             continue;
         }
         let mut located = Located::default();
+        let mut overflow = false;
         for &(_, e) in &binding.transform_targets {
             // The row of a live entity with this id is this entity's only if the generation
             // matches too.
@@ -132,26 +133,34 @@ fn locate_targets(world: &mut World) {
             if found.0 == NOT_FOUND {
                 continue;
             }
-            match located.spans.iter_mut().find(|(k, _)| *k == found.0) {
-                Some((_, span)) => {
-                    span.start = span.start.min(found.1);
-                    span.end = span.end.max(found.1 + 1);
+            let (k, row) = found;
+            let count = located.span_count as usize;
+            match located.spans[..count].iter_mut().find(|s| s.0 == k) {
+                Some(span) => {
+                    span.1 = span.1.min(row);
+                    span.2 = span.2.max(row + 1);
                 }
-                None => located.spans.push((found.0, found.1..found.1 + 1)),
+                None if count < MAX_SPANS => {
+                    located.spans[count] = (k, row, row + 1);
+                    located.span_count += 1;
+                }
+                None => overflow = true,
             }
         }
         // Compact: in each archetype the targets' span holds no more rows than the
         // instance has entities there, as when the instance was spawned in one go. A player
         // whose rows were scattered (despawns elsewhere move other entities into the holes)
         // is not, and does not widen its chunk's rows.
-        located.compact = located.spans.iter().all(|(k, span)| {
-            let here = nodes
-                .iter()
-                .flatten()
-                .filter(|e| location.get(e.id() as usize).is_some_and(|l| l.0 == *k))
-                .count();
-            span.len() <= here
-        });
+        let spans = &located.spans[..located.span_count as usize];
+        located.compact = !overflow
+            && spans.iter().all(|&(k, start, end)| {
+                let here = nodes
+                    .iter()
+                    .flatten()
+                    .filter(|e| location.get(e.id() as usize).is_some_and(|l| l.0 == k))
+                    .count();
+                (end - start) as usize <= here
+            });
         binding.located = Some(located);
     }
     for player in players.iter() {
@@ -214,10 +223,10 @@ fn update_and_write_in_parallel(world: &mut World, dt: f32) -> Pass {
                 };
                 plan.shares |= located.shares;
                 if located.compact {
-                    for (k, span) in &located.spans {
-                        if let Some(r) = plan.rows.get_mut(*k as usize) {
-                            r.start = r.start.min(span.start);
-                            r.end = r.end.max(span.end);
+                    for &(k, start, end) in &located.spans[..located.span_count as usize] {
+                        if let Some(r) = plan.rows.get_mut(k as usize) {
+                            r.start = r.start.min(start);
+                            r.end = r.end.max(end);
                         }
                     }
                 }
