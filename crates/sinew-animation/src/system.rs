@@ -302,8 +302,8 @@ fn update_and_write_in_parallel(world: &mut World, dt: f32) -> Pass {
 }
 
 /// Writes `player`'s pose to its located rows in `pieces`. Returns `false` (having written
-/// the targets checked before) when a target is not in its located row any more, or a target
-/// located without a `Transform` has one now.
+/// the targets checked before) when a target is not in its located row any more, its row is
+/// not in this chunk's pieces, or a target located without a `Transform` has one now.
 fn write_located(
     world: &World,
     ids: &[&[u32]],
@@ -324,11 +324,7 @@ fn write_located(
             continue;
         }
         // The row holds this very entity: same id there, and alive with this generation.
-        let holds = ids
-            .get(k as usize)
-            .and_then(|ids| ids.get(row as usize))
-            .is_some_and(|&id| id == e.id())
-            && world.contains(e);
+        let holds = row_holds(ids, (k, row), e) && world.contains(e);
         let slot = pieces
             .get_mut(k as usize)
             .and_then(Option::as_mut)
@@ -339,6 +335,17 @@ fn write_located(
         }
     }
     true
+}
+
+/// Whether row `row` of archetype `k` (`ids[k]` its entity ids) holds an entity with
+/// `entity`'s id; `false` for `k == NOT_FOUND`. (Whether that entity is `entity`, of the same
+/// generation, is for the caller to check where it matters.)
+fn row_holds(ids: &[&[u32]], (k, row): (u32, u32), entity: hecs::Entity) -> bool {
+    k != NOT_FOUND
+        && ids
+            .get(k as usize)
+            .and_then(|ids| ids.get(row as usize))
+            .is_some_and(|&id| id == entity.id())
 }
 
 /// Writes `player`'s `Transform`s through `transforms`, and forgets where its targets were
@@ -363,13 +370,8 @@ fn write_sequentially(
             }
             _ => false,
         };
-        if let Some(&(k, row)) = binding.located.as_ref().and_then(|l| l.rows.get(j)) {
-            let there = k != NOT_FOUND
-                && ids
-                    .get(k as usize)
-                    .and_then(|ids| ids.get(row as usize))
-                    .is_some_and(|&id| id == entity.id());
-            stale |= written != there;
+        if let Some(&located) = binding.located.as_ref().and_then(|l| l.rows.get(j)) {
+            stale |= written != row_holds(ids, located, entity);
         }
     }
     if stale {

@@ -160,7 +160,7 @@ impl ToLocalMatrix for Mat4 {
 impl ToLocalMatrix for LocalMatrix {
     #[inline(always)]
     fn local_matrix(&self) -> Affine3x4 {
-        Affine3x4::from_mat4(self.0)
+        self.0.local_matrix()
     }
 }
 
@@ -178,7 +178,7 @@ impl ToLocalMatrix for Local {
     fn local_matrix(&self) -> Affine3x4 {
         match self {
             Local::Trs(t) => t.local_matrix(),
-            Local::Matrix(m) => Affine3x4::from_mat4(*m),
+            Local::Matrix(m) => m.local_matrix(),
         }
     }
 

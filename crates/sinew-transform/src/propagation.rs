@@ -1149,15 +1149,9 @@ mod tests {
     use crate::simd::PORTABLE_ONLY;
     use glam::{Mat4, Quat, Vec3};
 
-    /// Every matrix's bits, NaN never expected (the inputs are finite).
-    fn bits(world: &World, nodes: &[Entity]) -> Vec<[u32; 12]> {
-        nodes
-            .iter()
-            .map(|&e| {
-                let g = world.get::<&GlobalTransform>(e).unwrap().0;
-                g.to_rows_array().map(f32::to_bits)
-            })
-            .collect()
+    /// A matrix's bits, NaN never expected (the inputs are finite).
+    fn bits(g: &Affine3x4) -> [u32; 12] {
+        g.to_rows_array().map(f32::to_bits)
     }
 
     /// The fused pass and the slice job give the same bits with the portable arithmetic as
@@ -1206,15 +1200,15 @@ mod tests {
             TransformPropagation::new()
                 .run_single_threaded(&mut world)
                 .unwrap();
-            runs.push(bits(&world, &nodes));
-            let mut globals = vec![Affine3x4::NAN; locals.len()];
-            local_to_global(&parents, &locals, &mut globals).unwrap();
-            jobs.push(
-                globals
+            runs.push(
+                nodes
                     .iter()
-                    .map(|g| g.to_rows_array().map(f32::to_bits))
+                    .map(|&e| bits(&world.get::<&GlobalTransform>(e).unwrap().0))
                     .collect::<Vec<_>>(),
             );
+            let mut globals = vec![Affine3x4::NAN; locals.len()];
+            local_to_global(&parents, &locals, &mut globals).unwrap();
+            jobs.push(globals.iter().map(bits).collect::<Vec<_>>());
         }
         PORTABLE_ONLY.with(|p| p.set(false));
         assert_eq!(runs[0], runs[1]);
