@@ -5,11 +5,13 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
+use rayon::iter::Either;
+use rayon::prelude::*;
 use sinew_scene::glam::Mat4;
 use sinew_scene::hecs::{Entity, World};
 use sinew_scene::{GlobalTransform, Mesh, MeshBinding, MorphWeights, SkinBinding};
 use sinew_skinning::gpu::PackedMesh;
-use sinew_skinning::joint_matrices_in_world;
+use sinew_skinning::joint_matrices_in_view;
 
 /// The nodes that share one mesh, and the pose buffers they fill each frame.
 struct Group {
@@ -203,6 +205,13 @@ impl GpuCrowd {
     }
 }
 
+/// `count` empty slices, one per instance, in parallel.
+fn empty_pieces<'a, T: Send + 'a>(
+    count: usize,
+) -> impl IndexedParallelIterator<Item = &'a mut [T]> {
+    (0..count).into_par_iter().map(|_| Default::default())
+}
+
 /// Uploads every group's pose to its primitives' batches through the back end's
 /// `write_pose` (joint matrices only to the batches of skinned primitives, morph weights only
 /// to primitives with morph targets).
@@ -229,41 +238,52 @@ fn write_poses<B, E: std::fmt::Display>(
 }
 
 /// Writes `group`'s joint matrices (`inverse(mesh node global) · joint global · IBM`, glTF
-/// 2.0 §3.7.3) and morph weights for this frame, instance-major.
+/// 2.0 §3.7.3) and morph weights for this frame, instance-major, instances in parallel.
 fn fill_pose(world: &World, group: &mut Group) -> Result<(), String> {
     let joints = group.joint_count;
     let targets = group.mesh.morph_target_count();
+    let count = group.nodes.len();
+    group.joint_matrices.resize(joints * count, Mat4::IDENTITY);
+    group.morph_weights.resize(targets * count, 0.0);
+    // Views, shared by every task: lookups through them take no lock.
+    let nodes = world.view::<(
+        &GlobalTransform,
+        Option<&SkinBinding>,
+        Option<&MorphWeights>,
+    )>();
+    let joint_globals = world.view::<&GlobalTransform>();
+    let default_weights = &group.mesh.weights;
+    // One piece of each output per instance (an empty one where the mesh has no joints or
+    // no morph targets: `chunks_mut(0)` would panic).
+    let matrices = match joints {
+        0 => Either::Left(empty_pieces(count)),
+        _ => Either::Right(group.joint_matrices.par_chunks_mut(joints)),
+    };
+    let weights = match targets {
+        0 => Either::Left(empty_pieces(count)),
+        _ => Either::Right(group.morph_weights.par_chunks_mut(targets)),
+    };
     group
-        .joint_matrices
-        .resize(joints * group.nodes.len(), Mat4::IDENTITY);
-    group.morph_weights.resize(targets * group.nodes.len(), 0.0);
-    let mut joint_globals = Vec::with_capacity(joints);
-    for (i, &node) in group.nodes.iter().enumerate() {
-        let global = world
-            .get::<&GlobalTransform>(node)
-            .map_err(|e| format!("{node:?}: {e}"))?
-            .0
-            .to_mat4();
-        if joints > 0 {
-            let skin = world
-                .get::<&SkinBinding>(node)
-                .map_err(|e| format!("{node:?}: {e}"))?;
-            joint_matrices_in_world(
-                world,
-                &skin,
-                global,
-                &mut joint_globals,
-                &mut group.joint_matrices[i * joints..(i + 1) * joints],
-            )
-            .map_err(|e| format!("{node:?}: {e}"))?;
-        }
-        if targets > 0 {
-            let out = &mut group.morph_weights[i * targets..(i + 1) * targets];
-            match world.get::<&MorphWeights>(node) {
-                Ok(w) if w.0.len() == targets => out.copy_from_slice(&w.0),
-                _ => out.copy_from_slice(&group.mesh.weights),
+        .nodes
+        .par_iter()
+        .zip(matrices)
+        .zip(weights)
+        .try_for_each_init(Vec::new, |scratch, ((&node, matrices), weights)| {
+            let (global, skin, morph) = nodes
+                .get(node)
+                .ok_or_else(|| format!("{node:?}: no GlobalTransform"))?;
+            if joints > 0 {
+                let skin = skin.ok_or_else(|| format!("{node:?}: no SkinBinding"))?;
+                let global = global.0.to_mat4();
+                joint_matrices_in_view(&joint_globals, skin, global, scratch, matrices)
+                    .map_err(|e| format!("{node:?}: {e}"))?;
             }
-        }
-    }
-    Ok(())
+            if targets > 0 {
+                match morph {
+                    Some(w) if w.0.len() == targets => weights.copy_from_slice(&w.0),
+                    _ => weights.copy_from_slice(default_weights),
+                }
+            }
+            Ok(())
+        })
 }

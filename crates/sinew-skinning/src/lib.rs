@@ -69,6 +69,6 @@ pub use job::{MorphInput, SkinningJob, DEFAULT_CHUNK_VERTICES};
 pub use joints::compute_joint_matrices;
 pub use kernel::selected_target;
 pub use system::{
-    joint_matrices_in_world, PreparedMesh, PreparedPrimitive, SkinnedMesh, SkinnedVertices,
-    SkinningCache, SkinningReport, SkinningSystem,
+    joint_matrices_in_view, joint_matrices_in_world, PreparedMesh, PreparedPrimitive, SkinnedMesh,
+    SkinnedVertices, SkinningCache, SkinningReport, SkinningSystem,
 };

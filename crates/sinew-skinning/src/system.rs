@@ -312,25 +312,35 @@ impl SkinningSystem {
             &GlobalTransform,
             &mut SkinnedMesh,
         )>();
-        let mut work = Vec::new();
-        for (entity, binding, skin, weights, global, out) in query.iter() {
-            if let Some(skin) = skin.filter(|_| out.prepared.joint_count > 0) {
-                if let Err(e) = update_joint_matrices(world, skin, global.0.to_mat4(), out) {
-                    report.errors.push((entity, e));
-                    continue;
-                }
-            }
-            let weights = weights.map_or(&binding.mesh.weights[..], |w| &w.0[..]);
-            work.push((entity, out, weights));
-        }
-        let chunk = self.chunk_vertices;
-        let failed: Vec<(Entity, SkinningError)> = work
-            .par_iter_mut()
-            .filter_map(|(entity, out, weights)| {
-                out.deform(weights, chunk).err().map(|e| (*entity, e))
+        let work: Vec<_> = query
+            .iter()
+            .map(|(entity, binding, skin, weights, global, out)| {
+                let weights = weights.map_or(&binding.mesh.weights[..], |w| &w.0[..]);
+                (entity, skin, global, out, weights)
             })
             .collect();
-        report.deformed = work.len() - failed.len();
+        // One view for every task: looking joints up through it takes no lock, where each
+        // `World::get` would count a borrow of the column on a shared atomic.
+        let joint_globals = world.view::<&GlobalTransform>();
+        let chunk = self.chunk_vertices;
+        let deformed = work.len();
+        // Joint matrices in the tasks too: computed on one thread before, through `World::get`,
+        // they took ~20 of the ~85 ms of skinning 10,000 Foxes and kept the other threads
+        // waiting (BENCHMARKS.md, "Whole pipeline").
+        let failed: Vec<(Entity, SkinningError)> = work
+            .into_par_iter()
+            .filter_map(|(entity, skin, global, out, weights)| {
+                let skinned = match skin.filter(|_| out.prepared.joint_count > 0) {
+                    Some(skin) => update_joint_matrices(&joint_globals, skin, global, out),
+                    None => Ok(()),
+                };
+                skinned
+                    .and_then(|()| out.deform(weights, chunk))
+                    .err()
+                    .map(|e| (entity, e))
+            })
+            .collect();
+        report.deformed = deformed - failed.len();
         report.errors.extend(failed);
         report
     }
@@ -374,9 +384,9 @@ impl SkinningSystem {
 }
 
 fn update_joint_matrices(
-    world: &World,
+    joint_globals: &hecs::ViewBorrow<&GlobalTransform>,
     skin: &SkinBinding,
-    mesh_global: Mat4,
+    mesh_global: &GlobalTransform,
     out: &mut SkinnedMesh,
 ) -> Result<(), SkinningError> {
     if skin.joints.len() != out.joint_globals.len() {
@@ -386,10 +396,10 @@ fn update_joint_matrices(
             expected: out.joint_globals.len(),
         });
     }
-    joint_matrices_in_world(
-        world,
+    joint_matrices_in_view(
+        joint_globals,
         skin,
-        mesh_global,
+        mesh_global.0.to_mat4(),
         &mut out.joint_globals,
         &mut out.joint_matrices,
     )
@@ -398,7 +408,8 @@ fn update_joint_matrices(
 /// The joint matrices of `skin` for a mesh node whose global matrix is `mesh_global`
 /// ([`compute_joint_matrices`], glTF 2.0 §3.7.3.3), reading each joint's [`GlobalTransform`]
 /// from `world`; `joint_globals` is scratch (cleared and refilled). For callers that drive
-/// skinning themselves, e.g. a GPU back end fed from the ECS.
+/// skinning themselves, e.g. a GPU back end fed from the ECS. To fill many instances' matrices
+/// from several threads, use [`joint_matrices_in_view`] with one view shared by all.
 ///
 /// **Reads** `GlobalTransform` of every joint entity.
 ///
@@ -412,11 +423,57 @@ pub fn joint_matrices_in_world(
     joint_globals: &mut Vec<Mat4>,
     out: &mut [Mat4],
 ) -> Result<(), SkinningError> {
+    joint_matrices_in_view(
+        &world.view::<&GlobalTransform>(),
+        skin,
+        mesh_global,
+        joint_globals,
+        out,
+    )
+}
+
+/// [`joint_matrices_in_world`], reading the joints' [`GlobalTransform`]s through a view of the
+/// world (`World::view`), which threads can share: lookups through it take no lock.
+///
+/// ```
+/// use std::sync::Arc;
+/// use glam::{Mat4, Vec3};
+/// use sinew_scene::{GlobalTransform, Skin, SkinBinding};
+///
+/// let mut world = hecs::World::new();
+/// let joint = world.spawn((GlobalTransform::from_mat4(Mat4::from_translation(Vec3::Y)),));
+/// let skin = SkinBinding {
+///     skin: Arc::new(Skin {
+///         name: None,
+///         joints: vec![0],
+///         inverse_bind_matrices: vec![Mat4::IDENTITY],
+///         skeleton: None,
+///     }),
+///     skin_index: 0,
+///     joints: vec![joint],
+///     skeleton: None,
+/// };
+/// let globals = world.view::<&GlobalTransform>();
+/// let (mut scratch, mut out) = (Vec::new(), [Mat4::ZERO]);
+/// sinew_skinning::joint_matrices_in_view(&globals, &skin, Mat4::IDENTITY, &mut scratch, &mut out)?;
+/// assert_eq!(out[0], Mat4::from_translation(Vec3::Y));
+/// # Ok::<(), sinew_skinning::SkinningError>(())
+/// ```
+///
+/// # Errors
+/// As [`joint_matrices_in_world`].
+pub fn joint_matrices_in_view(
+    globals: &hecs::ViewBorrow<&GlobalTransform>,
+    skin: &SkinBinding,
+    mesh_global: Mat4,
+    joint_globals: &mut Vec<Mat4>,
+    out: &mut [Mat4],
+) -> Result<(), SkinningError> {
     joint_globals.clear();
     for (j, &entity) in skin.joints.iter().enumerate() {
-        let global = world
-            .get::<&GlobalTransform>(entity)
-            .map_err(|_| SkinningError::MissingJointTransform(j))?;
+        let global = globals
+            .get(entity)
+            .ok_or(SkinningError::MissingJointTransform(j))?;
         joint_globals.push(global.0.to_mat4());
     }
     compute_joint_matrices(
