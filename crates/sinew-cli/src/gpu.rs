@@ -245,7 +245,7 @@ fn fill_pose(world: &World, group: &mut Group) -> Result<(), String> {
     let count = group.nodes.len();
     group.joint_matrices.resize(joints * count, Mat4::IDENTITY);
     group.morph_weights.resize(targets * count, 0.0);
-    // Views, shared by every task: lookups through them take no lock.
+    // Views, shared by every task: lookups through them touch no shared counter.
     let nodes = world.view::<(
         &GlobalTransform,
         Option<&SkinBinding>,

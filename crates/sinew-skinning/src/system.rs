@@ -319,8 +319,8 @@ impl SkinningSystem {
                 (entity, skin, global, out, weights)
             })
             .collect();
-        // One view for every task: looking joints up through it takes no lock, where each
-        // `World::get` would count a borrow of the column on a shared atomic.
+        // One view for every task: looking joints up through it touches no shared counter,
+        // where each `World::get` would count a borrow of the column on a shared atomic.
         let joint_globals = world.view::<&GlobalTransform>();
         let chunk = self.chunk_vertices;
         let deformed = work.len();
@@ -433,7 +433,8 @@ pub fn joint_matrices_in_world(
 }
 
 /// [`joint_matrices_in_world`], reading the joints' [`GlobalTransform`]s through a view of the
-/// world (`World::view`), which threads can share: lookups through it take no lock.
+/// world (`World::view`), which threads can share: lookups through it touch no shared counter
+/// (each `World::get` counts a borrow on an atomic).
 ///
 /// ```
 /// use std::sync::Arc;
