@@ -11,6 +11,8 @@ mod bench;
 #[cfg(any(feature = "wgpu", feature = "vulkan"))]
 mod gpu;
 mod info;
+#[cfg(feature = "wgpu")]
+mod render;
 mod sample;
 
 /// sinew: glTF 2.0 skeletal animation, morph targets and skinning.
@@ -78,6 +80,28 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Draw an animation at a few times into one PNG, a tile per time, with wgpu (needs the
+    /// `wgpu` cargo feature and a Vulkan driver; Mesa's lavapipe will do).
+    Render {
+        /// A `.gltf` or `.glb` file; the built-in demo asset when omitted.
+        file: Option<PathBuf>,
+        /// An animation index or name, or `rest`; default: the first animation.
+        #[arg(long)]
+        anim: Option<String>,
+        /// Comma-separated times in seconds (clamped to the clip); default: four times evenly
+        /// spaced over it.
+        #[arg(long)]
+        times: Option<String>,
+        /// Size of one tile, WIDTHxHEIGHT.
+        #[arg(long, default_value = "320x320")]
+        size: String,
+        /// `auto` (framed on the model, from its front) or the index of a glTF camera.
+        #[arg(long, default_value = "auto")]
+        camera: String,
+        /// The PNG to write.
+        #[arg(short = 'o', long = "output", default_value = "sinew-render.png")]
+        output: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
@@ -114,6 +138,21 @@ fn main() -> ExitCode {
             backend: &backend,
             json,
         }),
+        Command::Render {
+            file,
+            anim,
+            times,
+            size,
+            camera,
+            output,
+        } => render(
+            file.as_deref(),
+            anim.as_deref(),
+            times.as_deref(),
+            &size,
+            &camera,
+            &output,
+        ),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -122,4 +161,37 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// `sinew render`: with the `wgpu` feature, [`render::run`].
+#[cfg(feature = "wgpu")]
+fn render(
+    file: Option<&std::path::Path>,
+    anim: Option<&str>,
+    times: Option<&str>,
+    size: &str,
+    camera: &str,
+    output: &std::path::Path,
+) -> Result<(), String> {
+    render::run(&render::Settings {
+        file,
+        anim,
+        times,
+        size,
+        camera,
+        output,
+    })
+}
+
+/// `sinew render` without the `wgpu` feature: says how to get it.
+#[cfg(not(feature = "wgpu"))]
+fn render(
+    _: Option<&std::path::Path>,
+    _: Option<&str>,
+    _: Option<&str>,
+    _: &str,
+    _: &str,
+    _: &std::path::Path,
+) -> Result<(), String> {
+    Err("render: sinew was built without wgpu (rebuild with `--features wgpu`)".into())
 }

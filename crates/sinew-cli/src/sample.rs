@@ -23,13 +23,13 @@ use sinew_transform::{Prefetch, TransformPropagation};
 
 /// Which animations `--anim` selects.
 #[derive(Debug, PartialEq)]
-enum Selection {
+pub(crate) enum Selection {
     Rest,
     All,
     One(usize),
 }
 
-fn select(asset: &GltfAsset, anim: Option<&str>) -> Result<Selection, String> {
+pub(crate) fn select(asset: &GltfAsset, anim: Option<&str>) -> Result<Selection, String> {
     let count = asset.animations.len();
     match anim {
         None if count == 0 => Ok(Selection::Rest),
@@ -53,7 +53,7 @@ fn select(asset: &GltfAsset, anim: Option<&str>) -> Result<Selection, String> {
 }
 
 /// Parses `--times` (comma-separated seconds).
-fn parse_times(times: &str) -> Result<Vec<f32>, String> {
+pub(crate) fn parse_times(times: &str) -> Result<Vec<f32>, String> {
     times
         .split(',')
         .map(|t| {

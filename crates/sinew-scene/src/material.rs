@@ -1,7 +1,8 @@
 //! Materials, textures, samplers and images (glTF 2.0 §3.9 "Materials", §3.8 "Textures").
 //!
-//! sinew does not render; it keeps these so that the engine that does has everything the
-//! file said. Images are not decoded: an [`Image`] holds the bytes or where to find them.
+//! sinew's libraries do not render (only the `sinew render` preview in the command line tool
+//! does); they keep these so that the engine that does has everything the file said. Images
+//! are not decoded: an [`Image`] holds the bytes or where to find them.
 
 use std::sync::Arc;
 

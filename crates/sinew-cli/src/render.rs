@@ -1,0 +1,1344 @@
+//! `sinew render [FILE] [--anim INDEX|NAME|rest] [--times T1,T2,…] [--size WxH]
+//! [--camera auto|INDEX] [-o OUT.png]`: pictures of an animation, one tile per time, in one
+//! PNG, drawn with wgpu (any Vulkan driver, Mesa's lavapipe included).
+//!
+//! Each tile is one frame of the whole pipeline (`animate` → `TransformPropagation` →
+//! `SkinningSystem` on the CPU, the clip sampled alone from the rest pose as `sinew sample`
+//! does), then every primitive of every mesh node of the default scene drawn in world space:
+//! base colour (factor × `COLOR_0` × base colour texture, with `KHR_texture_transform` and
+//! the glTF sampler; the diffuse ones for `KHR_materials_pbrSpecularGlossiness`), alpha
+//! modes (`MASK` cut out, `BLEND` blended after the opaque ones), emissive factor, and a
+//! Lambert light from above the camera, both faces lit (no culling, so the winding that a
+//! negative-determinant node flips does not matter). A preview, not a PBR renderer: metal,
+//! roughness, normal and occlusion maps and punctual lights are not drawn.
+//!
+//! The camera is the same for every tile: by default framed on the union of all tiles'
+//! vertices, looking at the model's front (+Z, glTF 2.0 §3.4) from a little above and to the
+//! right; with `--camera INDEX`, the first node of the scene that uses `cameras[INDEX]`, with
+//! the spec's projection (§3.10.3) mapped to wgpu's 0..1 depth.
+
+use std::path::Path;
+
+use bytemuck::{Pod, Zeroable};
+use sinew_animation::{animate, AnimationPlayer};
+use sinew_gltf::GltfAsset;
+use sinew_scene::glam::{Mat3, Mat4, Vec3, Vec4};
+use sinew_scene::hecs::World;
+use sinew_scene::{
+    AlphaMode, Camera, GlobalTransform, ImageSource, Material, MeshBinding, Primitive,
+    PrimitiveMode, Projection, TextureRef,
+};
+use sinew_skinning::gpu::wgpu;
+use sinew_skinning::{SkinnedMesh, SkinningSystem};
+use sinew_transform::TransformPropagation;
+
+use crate::sample::{parse_times, select, Selection};
+
+/// What `sinew render` was asked for.
+pub struct Settings<'a> {
+    /// The glTF file; the built-in demo when `None`.
+    pub file: Option<&'a Path>,
+    /// `--anim`: an index, a name or `rest`; the first animation when `None`.
+    pub anim: Option<&'a str>,
+    /// `--times`: comma-separated seconds.
+    pub times: Option<&'a str>,
+    /// `--size`: `WIDTHxHEIGHT` of one tile.
+    pub size: &'a str,
+    /// `--camera`: `auto` or a glTF camera index.
+    pub camera: &'a str,
+    /// Where the PNG goes.
+    pub output: &'a Path,
+}
+
+/// Loads the file, renders it and writes the PNG; prints what it wrote.
+pub fn run(settings: &Settings) -> Result<(), String> {
+    let (label, asset) = match settings.file {
+        Some(path) => (
+            path.display().to_string(),
+            GltfAsset::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?,
+        ),
+        None => ("built-in demo".to_owned(), GltfAsset::demo()),
+    };
+    let size = parse_size(settings.size)?;
+    let camera = match settings.camera {
+        "auto" => None,
+        s => Some(
+            s.parse::<usize>()
+                .map_err(|_| format!("--camera {s:?}: expected auto or a camera index"))?,
+        ),
+    };
+    let picture = render(&asset, settings.anim, settings.times, size, camera)?;
+    picture
+        .image
+        .save_with_format(settings.output, image::ImageFormat::Png)
+        .map_err(|e| format!("{}: {e}", settings.output.display()))?;
+    // Three decimals at most: the times are clamped to the clip, so rarely the ones typed.
+    let times: Vec<String> = picture
+        .times
+        .iter()
+        .map(|t| {
+            let s = format!("{t:.3}");
+            s.trim_end_matches('0').trim_end_matches('.').to_owned()
+        })
+        .collect();
+    println!(
+        "{}: {} ({} at t = {} s) on {}, {}x{} tiles -> {}",
+        label,
+        picture.animation,
+        if times.len() == 1 {
+            "1 frame"
+        } else {
+            "frames"
+        },
+        times.join(", "),
+        picture.adapter,
+        size.0,
+        size.1,
+        settings.output.display()
+    );
+    Ok(())
+}
+
+/// Parses `WIDTHxHEIGHT` (each 1 to 4096).
+fn parse_size(size: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("--size {size:?}: expected WIDTHxHEIGHT, e.g. 320x320 (1 to 4096 each)");
+    let (w, h) = size.split_once(['x', 'X']).ok_or_else(bad)?;
+    let w: u32 = w.trim().parse().map_err(|_| bad())?;
+    let h: u32 = h.trim().parse().map_err(|_| bad())?;
+    if !(1..=4096).contains(&w) || !(1..=4096).contains(&h) {
+        return Err(bad());
+    }
+    Ok((w, h))
+}
+
+/// A rendered animation.
+pub struct Picture {
+    /// The tiles, left to right and top to bottom in time order.
+    pub image: image::RgbaImage,
+    /// The time of each tile, seconds.
+    pub times: Vec<f32>,
+    /// Which animation (`"Run" (animations[1])`, or `rest pose`).
+    pub animation: String,
+    /// The adapter that drew it.
+    pub adapter: String,
+}
+
+/// Tiles in a row up to this many; more make a square-ish grid.
+const MAX_ROW: usize = 4;
+
+/// The largest picture: 16,384 pixels a side, 64 Mpixels (256 MiB) in all.
+const MAX_IMAGE_SIDE: u32 = 16384;
+const MAX_IMAGE_PIXELS: u64 = 1 << 26;
+
+/// Renders `anim` of `asset` at `times` (default: four times evenly spaced over the clip),
+/// one `size` tile each.
+pub fn render(
+    asset: &GltfAsset,
+    anim: Option<&str>,
+    times: Option<&str>,
+    size: (u32, u32),
+    camera: Option<usize>,
+) -> Result<Picture, String> {
+    let anim = match (anim, asset.animations.is_empty()) {
+        (Some("all"), _) => {
+            return Err("--anim all: render draws one animation; give its index or name".into())
+        }
+        (None, false) => Some(0),
+        _ => match select(asset, anim)? {
+            Selection::One(i) => Some(i),
+            Selection::Rest | Selection::All => None,
+        },
+    };
+    let duration = anim.map_or(0.0, |a| asset.animations[a].duration);
+    let times: Vec<f32> = match (times.map(parse_times).transpose()?, anim) {
+        (_, None) => vec![0.0],
+        (Some(t), _) => t.iter().map(|t| t.clamp(0.0, duration)).collect(),
+        (None, _) => (0..4).map(|i| duration * i as f32 / 4.0).collect(),
+    };
+    if times.len() > 64 {
+        return Err(format!("--times: {} times; at most 64 tiles", times.len()));
+    }
+    let animation = match anim {
+        Some(a) => match &asset.animations[a].name {
+            Some(name) => format!("{name:?} (animations[{a}])"),
+            None => format!("animations[{a}]"),
+        },
+        None => "rest pose".to_owned(),
+    };
+
+    // The frames, posed on the CPU, in world space.
+    let mut world = World::new();
+    let instance = asset.spawn(&mut world).map_err(|e| e.to_string())?;
+    let player = AnimationPlayer::new(&instance).map_err(|e| e.to_string())?;
+    let player = world.spawn((player,));
+    let camera_node = match camera {
+        None => None,
+        Some(i) if i >= asset.cameras.len() => {
+            return Err(format!(
+                "--camera {i}: the file has {} cameras",
+                asset.cameras.len()
+            ))
+        }
+        Some(i) => Some(
+            (0..asset.nodes.len())
+                .filter(|&n| asset.nodes[n].camera == Some(i))
+                .find_map(|n| instance.entity(n))
+                .ok_or_else(|| format!("--camera {i}: no node of the scene uses cameras[{i}]"))?,
+        ),
+    };
+    let mut propagation = TransformPropagation::new();
+    let mut skinning = SkinningSystem::new();
+    let mut frames = Vec::with_capacity(times.len());
+    for &time in &times {
+        {
+            let mut p = world
+                .get::<&mut AnimationPlayer>(player)
+                .map_err(|e| e.to_string())?;
+            match anim {
+                None => p.stop(),
+                Some(a) => p.play(a).map_err(|e| e.to_string())?.seek(time),
+            }
+        }
+        animate(&mut world, 0.0);
+        propagation.run(&mut world).map_err(|e| e.to_string())?;
+        let report = skinning.run(&mut world);
+        if let Some((_, e)) = report.errors.first() {
+            return Err(format!("skinning: {e}"));
+        }
+        let eye = match camera_node {
+            Some(node) => {
+                let global = world
+                    .get::<&GlobalTransform>(node)
+                    .map_err(|e| format!("camera node: {e}"))?
+                    .0
+                    .to_mat4();
+                let camera = world
+                    .get::<&Camera>(node)
+                    .map_err(|e| format!("camera node: {e}"))?;
+                Some((global, (*camera).clone()))
+            }
+            None => None,
+        };
+        frames.push((gather(&world, asset), eye));
+    }
+
+    let columns = if times.len() <= MAX_ROW {
+        times.len()
+    } else {
+        (times.len() as f32).sqrt().ceil() as usize
+    };
+    let rows = times.len().div_ceil(columns);
+    let (width, height) = (size.0 * columns as u32, size.1 * rows as u32);
+    if width > MAX_IMAGE_SIDE
+        || height > MAX_IMAGE_SIDE
+        || u64::from(width) * u64::from(height) > MAX_IMAGE_PIXELS
+    {
+        return Err(format!(
+            "{} tiles of {}x{} make a {width}x{height} image; at most {MAX_IMAGE_SIDE} pixels a side and {MAX_IMAGE_PIXELS} in all (fewer --times or a smaller --size)",
+            times.len(),
+            size.0,
+            size.1
+        ));
+    }
+    let aspect = size.0 as f32 / size.1 as f32;
+    let framing = frame_all(frames.iter().flat_map(|(draws, _)| draws), aspect);
+    let mut gpu = Renderer::new(asset, size)?;
+    let mut image = image::RgbaImage::new(width, height);
+    for (k, (draws, eye)) in frames.iter().enumerate() {
+        let view = match eye {
+            Some((global, camera)) => View::from_camera(global, camera, aspect),
+            None => framing,
+        };
+        let tile = gpu.draw(draws, &view)?;
+        let (x, y) = ((k % columns) as u32 * size.0, (k / columns) as u32 * size.1);
+        image::imageops::replace(&mut image, &tile, i64::from(x), i64::from(y));
+    }
+    Ok(Picture {
+        image,
+        times,
+        animation,
+        adapter: gpu.adapter,
+    })
+}
+
+/// One vertex as the shader reads it, in world space.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+struct Vertex {
+    position: [f32; 3],
+    /// Zero when the primitive has no normals (the shader then shades the face flat).
+    normal: [f32; 3],
+    color: [f32; 4],
+    uv: [f32; 2],
+}
+
+/// How a draw's indices connect its vertices.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Topology {
+    Triangles,
+    Lines,
+    Points,
+}
+
+/// One primitive of one mesh node, ready to draw.
+struct Draw {
+    /// Index into the asset's materials; `None`: the default material.
+    material: Option<usize>,
+    topology: Topology,
+    vertices: Vec<Vertex>,
+    /// As a list of `topology` (strips, fans and loops unrolled).
+    indices: Vec<u32>,
+}
+
+/// Every primitive of every mesh node in `world`, deformed where `SkinningSystem` deformed
+/// it, in world space.
+fn gather(world: &World, asset: &GltfAsset) -> Vec<Draw> {
+    let mut draws = Vec::new();
+    let mut query = world.query::<(&MeshBinding, &GlobalTransform, Option<&SkinnedMesh>)>();
+    for (binding, global, deformed) in query.iter() {
+        let g = global.0.to_mat4();
+        // Normals go through the inverse transpose of the upper 3×3.
+        let normal_matrix = Mat3::from_mat4(g).inverse().transpose();
+        for (index, prim) in binding.mesh.primitives.iter().enumerate() {
+            if prim.positions.is_empty() {
+                continue; // the spec lets clients skip primitives without POSITION
+            }
+            let (positions, normals) = match deformed.and_then(|d| d.primitives.get(index)) {
+                Some(d) if d.positions.len() == prim.positions.len() => {
+                    (&d.positions, d.normals.as_ref())
+                }
+                _ => (&prim.positions, prim.normals.as_ref()),
+            };
+            let material = binding.materials.get(index).copied().flatten();
+            let texture = material
+                .and_then(|m| asset.materials.get(m))
+                .and_then(base_color_texture);
+            let uvs = texture.and_then(|t| {
+                let set = t.transform.and_then(|x| x.tex_coord).unwrap_or(t.tex_coord);
+                prim.texcoords.get(set as usize).map(|uv| (uv, t.transform))
+            });
+            let vertices = (0..positions.len())
+                .map(|v| {
+                    let n = normals.and_then(|n| n.get(v)).map_or(Vec3::ZERO, |&n| {
+                        (normal_matrix * Vec3::from(n)).normalize_or_zero()
+                    });
+                    let uv = uvs.and_then(|(uv, transform)| {
+                        let [u, w] = *uv.get(v)?;
+                        Some(match transform {
+                            // KHR_texture_transform: uv' = T · R · S · uv.
+                            Some(x) => {
+                                let (s, c) = x.rotation.sin_cos();
+                                let (su, sv) = (x.scale[0] * u, x.scale[1] * w);
+                                [
+                                    c * su + s * sv + x.offset[0],
+                                    -s * su + c * sv + x.offset[1],
+                                ]
+                            }
+                            None => [u, w],
+                        })
+                    });
+                    Vertex {
+                        position: g.transform_point3(Vec3::from(positions[v])).to_array(),
+                        normal: n.to_array(),
+                        color: prim
+                            .colors
+                            .first()
+                            .and_then(|c| c.get(v))
+                            .copied()
+                            .unwrap_or([1.0; 4]),
+                        uv: uv.unwrap_or([0.0; 2]),
+                    }
+                })
+                .collect();
+            let (topology, indices) = list_indices(prim);
+            draws.push(Draw {
+                material,
+                topology,
+                vertices,
+                indices,
+            });
+        }
+    }
+    draws
+}
+
+/// The base colour texture the shader samples: the metallic-roughness one, or the diffuse
+/// texture of `KHR_materials_pbrSpecularGlossiness`.
+fn base_color_texture(material: &Material) -> Option<TextureRef> {
+    match &material.specular_glossiness {
+        Some(sg) => sg.diffuse_texture,
+        None => material.base_color_texture,
+    }
+}
+
+/// The primitive's indices as a plain list of its topology (glTF 2.0 §3.7.2.1): strips and
+/// fans unrolled into triangles, strips and loops into line segments.
+fn list_indices(prim: &Primitive) -> (Topology, Vec<u32>) {
+    let index: Vec<u32> = match &prim.indices {
+        Some(i) => i.clone(),
+        None => (0..prim.positions.len() as u32).collect(),
+    };
+    let n = index.len();
+    match prim.mode {
+        PrimitiveMode::Points => (Topology::Points, index),
+        PrimitiveMode::Lines => (Topology::Lines, index[..n - n % 2].to_vec()),
+        PrimitiveMode::LineStrip | PrimitiveMode::LineLoop => {
+            let mut out: Vec<u32> = index.windows(2).flatten().copied().collect();
+            if prim.mode == PrimitiveMode::LineLoop && n > 2 {
+                out.extend([index[n - 1], index[0]]);
+            }
+            (Topology::Lines, out)
+        }
+        PrimitiveMode::Triangles => (Topology::Triangles, index[..n - n % 3].to_vec()),
+        PrimitiveMode::TriangleStrip => (
+            Topology::Triangles,
+            (0..n.saturating_sub(2))
+                .flat_map(|i| match i % 2 {
+                    0 => [index[i], index[i + 1], index[i + 2]],
+                    _ => [index[i + 1], index[i], index[i + 2]],
+                })
+                .collect(),
+        ),
+        PrimitiveMode::TriangleFan => (
+            Topology::Triangles,
+            (1..n.saturating_sub(1))
+                .flat_map(|i| [index[i], index[i + 1], index[0]])
+                .collect(),
+        ),
+    }
+}
+
+/// Where the camera is and how it projects.
+#[derive(Clone, Copy, Debug)]
+struct View {
+    view_projection: Mat4,
+    eye: Vec3,
+    /// Towards the light, in world space.
+    light: Vec3,
+}
+
+impl View {
+    /// The view of a glTF camera whose node has the global matrix `global`: it looks down
+    /// its local −Z (§3.10.1); the spec's projection is OpenGL's (z in −w..w), mapped here to
+    /// wgpu's 0..w.
+    fn from_camera(global: &Mat4, camera: &Camera, aspect: f32) -> Self {
+        let to_zero_one = Mat4::from_cols(
+            Vec4::X,
+            Vec4::Y,
+            Vec4::Z * 0.5,
+            Vec4::new(0.0, 0.0, 0.5, 1.0),
+        );
+        Self::new(to_zero_one * camera.projection(aspect), *global)
+    }
+
+    /// With the camera's world matrix `camera` (its inverse is the view matrix).
+    fn new(projection: Mat4, camera: Mat4) -> Self {
+        let eye = camera.w_axis.truncate();
+        // From above and to the left of the camera, a little towards the model.
+        let light = (camera.x_axis.truncate() * -0.4
+            + camera.y_axis.truncate() * 0.8
+            + camera.z_axis.truncate() * 0.6)
+            .normalize_or(Vec3::Y);
+        Self {
+            view_projection: projection * camera.inverse(),
+            eye,
+            light,
+        }
+    }
+}
+
+/// A camera that sees every vertex of `draws`: looking at the box around them from the
+/// front (+Z), 25° to the right and 15° above, with a 40° vertical field of view, as close
+/// as the box's corners allow.
+fn frame_all<'a>(draws: impl Iterator<Item = &'a Draw>, aspect: f32) -> View {
+    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    for v in draws.flat_map(|d| &d.vertices) {
+        let p = Vec3::from(v.position);
+        if p.is_finite() {
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
+    }
+    if lo.x > hi.x {
+        (lo, hi) = (Vec3::splat(-1.0), Vec3::splat(1.0)); // nothing to see
+    }
+    let center = (lo + hi) * 0.5;
+    let radius = ((hi - lo).length() * 0.5).max(1e-4);
+    let yfov = 40f32.to_radians();
+    let (azimuth, elevation) = (25f32.to_radians(), 15f32.to_radians());
+    let direction = Vec3::new(
+        azimuth.sin() * elevation.cos(),
+        elevation.sin(),
+        azimuth.cos() * elevation.cos(),
+    );
+    let forward = -direction;
+    let right = forward.cross(Vec3::Y).normalize_or(Vec3::X);
+    let up = right.cross(forward);
+    // The nearest distance from the centre at which every corner of the box is inside both
+    // fields of view: a corner at (x, y) across and z towards the camera needs
+    // |x| <= tan(half horizontal fov) · (distance − z), and so for y.
+    let (tan_y, tan_x) = ((0.5 * yfov).tan(), (0.5 * yfov).tan() * aspect);
+    let mut distance: f32 = radius * 1e-3;
+    for corner in 0..8 {
+        let pick = |bit: usize, a: f32, b: f32| if corner & bit == 0 { a } else { b };
+        let p = Vec3::new(
+            pick(1, lo.x, hi.x),
+            pick(2, lo.y, hi.y),
+            pick(4, lo.z, hi.z),
+        ) - center;
+        let z = p.dot(direction);
+        distance = distance
+            .max(p.dot(right).abs() / tan_x + z)
+            .max(p.dot(up).abs() / tan_y + z);
+    }
+    let distance = distance * 1.08; // a margin
+    let eye = center + direction * distance;
+    let near = (distance - radius * 1.5).max(distance * 1e-3);
+    let far = distance + radius * 1.5;
+    // The camera's world matrix: it looks down its −Z at the centre, +Y up.
+    let world = Mat4::from_cols(
+        right.extend(0.0),
+        up.extend(0.0),
+        (-forward).extend(0.0),
+        eye.extend(1.0),
+    );
+    let camera = Camera {
+        name: None,
+        projection: Projection::Perspective {
+            yfov,
+            aspect_ratio: Some(aspect),
+            znear: near,
+            zfar: Some(far),
+        },
+    };
+    View::from_camera(&world, &camera, aspect)
+}
+
+const SHADER: &str = r#"
+struct Globals { view_projection: mat4x4<f32>, eye: vec4<f32>, light: vec4<f32> };
+@group(0) @binding(0) var<uniform> globals: Globals;
+
+struct Material {
+    base_color: vec4<f32>,
+    emissive: vec4<f32>,
+    // x: alpha cutoff (negative: none), y: 1 when unlit, z: 1 when opaque
+    params: vec4<f32>,
+};
+@group(1) @binding(0) var<uniform> material: Material;
+@group(1) @binding(1) var base_texture: texture_2d<f32>;
+@group(1) @binding(2) var base_sampler: sampler;
+
+struct Varyings {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) world: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) color: vec4<f32>,
+    @location(3) uv: vec2<f32>,
+};
+
+@vertex
+fn vs(@location(0) position: vec3<f32>, @location(1) normal: vec3<f32>,
+      @location(2) color: vec4<f32>, @location(3) uv: vec2<f32>) -> Varyings {
+    var out: Varyings;
+    out.clip = globals.view_projection * vec4<f32>(position, 1.0);
+    out.world = position;
+    out.normal = normal;
+    out.color = color;
+    out.uv = uv;
+    return out;
+}
+
+@fragment
+fn fs(v: Varyings) -> @location(0) vec4<f32> {
+    // Sampled and differentiated first: both need uniform control flow.
+    let texel = textureSample(base_texture, base_sampler, v.uv);
+    let face = cross(dpdx(v.world), dpdy(v.world));
+    let base = material.base_color * v.color * texel;
+    if (material.params.x >= 0.0 && base.a < material.params.x) {
+        discard;
+    }
+    let alpha = select(base.a, 1.0, material.params.z > 0.5);
+    if (material.params.y > 0.5) {
+        return vec4<f32>(base.rgb + material.emissive.rgb, alpha);
+    }
+    let to_eye = normalize(globals.eye.xyz - v.world);
+    // The vertex normal, or the face's where there is none (points and lines: none at all).
+    var n = select(face, v.normal, dot(v.normal, v.normal) > 1e-12);
+    n = select(to_eye, normalize(n), dot(n, n) > 1e-20);
+    // Both faces lit: the normal turned towards the eye.
+    n = select(n, -n, dot(n, to_eye) < 0.0);
+    let light = 0.15 + 0.6 * max(dot(n, globals.light.xyz), 0.0) + 0.25 * max(dot(n, to_eye), 0.0);
+    return vec4<f32>(base.rgb * light + material.emissive.rgb, alpha);
+}
+"#;
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct GlobalsUniform {
+    view_projection: [f32; 16],
+    eye: [f32; 4],
+    light: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct MaterialUniform {
+    base_color: [f32; 4],
+    emissive: [f32; 4],
+    params: [f32; 4],
+}
+
+/// The device, pipelines and per-material bind groups; draws one tile at a time.
+struct Renderer {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    adapter: String,
+    size: (u32, u32),
+    globals: wgpu::Buffer,
+    globals_group: wgpu::BindGroup,
+    /// One per asset material, then one for the default material.
+    materials: Vec<(wgpu::BindGroup, AlphaMode)>,
+    opaque: [wgpu::RenderPipeline; 3],
+    blended: wgpu::RenderPipeline,
+    color: wgpu::TextureView,
+    resolve: Option<wgpu::Texture>,
+    target: wgpu::Texture,
+    depth: wgpu::TextureView,
+}
+
+const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+impl Renderer {
+    fn new(asset: &GltfAsset, size: (u32, u32)) -> Result<Self, String> {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        desc.backends = wgpu::Backends::VULKAN;
+        let instance = wgpu::Instance::new(desc);
+        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            ..Default::default()
+        }))
+        .map_err(|e| format!("render: no GPU adapter ({e}); install a Vulkan driver (e.g. Mesa's lavapipe: mesa-vulkan-drivers)"))?;
+        let name = adapter.get_info().name;
+        let limits = wgpu::Limits::default().using_resolution(adapter.limits());
+        let max_texture = limits.max_texture_dimension_2d;
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("sinew render"),
+            required_limits: limits,
+            ..Default::default()
+        }))
+        .map_err(|e| format!("render: {e}"))?;
+        if size.0 > max_texture || size.1 > max_texture {
+            return Err(format!(
+                "--size: {}x{} is larger than this device's {max_texture}-pixel textures",
+                size.0, size.1
+            ));
+        }
+        let samples = if adapter
+            .get_texture_format_features(FORMAT)
+            .flags
+            .sample_count_supported(4)
+        {
+            4
+        } else {
+            1
+        };
+
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("sinew render"),
+            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+        });
+        let uniform = |binding, visibility| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let globals_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("globals"),
+            entries: &[uniform(0, wgpu::ShaderStages::VERTEX_FRAGMENT)],
+        });
+        let material_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("material"),
+            entries: &[
+                uniform(0, wgpu::ShaderStages::FRAGMENT),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 2,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+            ],
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("sinew render"),
+            bind_group_layouts: &[Some(&globals_layout), Some(&material_layout)],
+            immediate_size: 0,
+        });
+        let attributes = wgpu::vertex_attr_array![
+            0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2
+        ];
+        let pipeline = |topology, blend: bool| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("sinew render"),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &shader,
+                    entry_point: Some("vs"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(wgpu::VertexBufferLayout {
+                        array_stride: std::mem::size_of::<Vertex>() as u64,
+                        step_mode: wgpu::VertexStepMode::Vertex,
+                        attributes: &attributes,
+                    })],
+                },
+                primitive: wgpu::PrimitiveState {
+                    topology,
+                    cull_mode: None,
+                    ..Default::default()
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH,
+                    depth_write_enabled: Some(!blend),
+                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: wgpu::MultisampleState {
+                    count: samples,
+                    ..Default::default()
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some("fs"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: FORMAT,
+                        blend: blend.then_some(wgpu::BlendState::ALPHA_BLENDING),
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let opaque = [
+            wgpu::PrimitiveTopology::TriangleList,
+            wgpu::PrimitiveTopology::LineList,
+            wgpu::PrimitiveTopology::PointList,
+        ]
+        .map(|t| pipeline(t, false));
+        let blended = pipeline(wgpu::PrimitiveTopology::TriangleList, true);
+
+        let globals = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("globals"),
+            size: std::mem::size_of::<GlobalsUniform>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let globals_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("globals"),
+            layout: &globals_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: globals.as_entire_binding(),
+            }],
+        });
+
+        // Textures decoded once per glTF texture the materials use; a white texel for none.
+        let white = upload_texture(
+            &device,
+            &queue,
+            &image::RgbaImage::from_pixel(1, 1, image::Rgba([255; 4])),
+        );
+        let mut textures: Vec<Option<(wgpu::TextureView, wgpu::Sampler)>> =
+            (0..asset.textures.len()).map(|_| None).collect();
+        let defaults = [Material::default()];
+        let mut materials = Vec::with_capacity(asset.materials.len() + 1);
+        for (m, material) in asset.materials.iter().chain(&defaults).enumerate() {
+            let (base_color, texture) = match &material.specular_glossiness {
+                Some(sg) => (sg.diffuse_factor, sg.diffuse_texture),
+                None => (material.base_color_factor, material.base_color_texture),
+            };
+            let texture = texture.and_then(|t| {
+                let slot = textures.get_mut(t.texture)?;
+                if slot.is_none() {
+                    match load_texture(&device, &queue, asset, t.texture, max_texture) {
+                        Ok(loaded) => *slot = Some(loaded),
+                        Err(e) => eprintln!("warning: materials[{m}]: {e}; drawn without it"),
+                    }
+                }
+                slot.as_ref()
+            });
+            let default_sampler;
+            let (view, sampler) = match texture {
+                Some((view, sampler)) => (view, sampler),
+                None => {
+                    default_sampler = device.create_sampler(&Default::default());
+                    (&white, &default_sampler)
+                }
+            };
+            let cutoff = match material.alpha_mode {
+                AlphaMode::Mask => material.alpha_cutoff,
+                _ => -1.0,
+            };
+            let opaque = f32::from(u8::from(material.alpha_mode != AlphaMode::Blend));
+            let uniform = MaterialUniform {
+                base_color,
+                emissive: [
+                    material.emissive_factor[0],
+                    material.emissive_factor[1],
+                    material.emissive_factor[2],
+                    0.0,
+                ],
+                params: [cutoff, f32::from(u8::from(material.unlit)), opaque, 0.0],
+            };
+            let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("material"),
+                size: std::mem::size_of::<MaterialUniform>() as u64,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            queue.write_buffer(&buffer, 0, bytemuck::bytes_of(&uniform));
+            let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("material"),
+                layout: &material_layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: buffer.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: wgpu::BindingResource::TextureView(view),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: wgpu::BindingResource::Sampler(sampler),
+                    },
+                ],
+            });
+            materials.push((group, material.alpha_mode));
+        }
+
+        let texture = |label, format, samples, usage| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d {
+                    width: size.0,
+                    height: size.1,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let target_usage = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
+        let target = texture("tile", FORMAT, 1, target_usage);
+        let (color, resolve) = if samples > 1 {
+            let msaa = texture(
+                "tile (multisampled)",
+                FORMAT,
+                samples,
+                wgpu::TextureUsages::RENDER_ATTACHMENT,
+            );
+            (msaa.create_view(&Default::default()), Some(msaa))
+        } else {
+            (target.create_view(&Default::default()), None)
+        };
+        let depth = texture(
+            "depth",
+            DEPTH,
+            samples,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        )
+        .create_view(&Default::default());
+        Ok(Self {
+            device,
+            queue,
+            adapter: name,
+            size,
+            globals,
+            globals_group,
+            materials,
+            opaque,
+            blended,
+            color,
+            resolve,
+            target,
+            depth,
+        })
+    }
+
+    /// Draws one tile and reads it back.
+    fn draw(&mut self, draws: &[Draw], view: &View) -> Result<image::RgbaImage, String> {
+        let globals = GlobalsUniform {
+            view_projection: view.view_projection.to_cols_array(),
+            eye: view.eye.extend(1.0).to_array(),
+            light: view.light.extend(0.0).to_array(),
+        };
+        self.queue
+            .write_buffer(&self.globals, 0, bytemuck::bytes_of(&globals));
+        // All vertices and indices of the frame in one buffer each.
+        let mut vertices: Vec<Vertex> = Vec::new();
+        let mut indices: Vec<u32> = Vec::new();
+        let mut ranges = Vec::with_capacity(draws.len());
+        for d in draws {
+            let (base, first) = (vertices.len() as i32, indices.len() as u32);
+            vertices.extend_from_slice(&d.vertices);
+            indices.extend_from_slice(&d.indices);
+            ranges.push((base, first..indices.len() as u32));
+        }
+        let buffer = |contents: &[u8], usage| {
+            let b = self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("frame"),
+                size: (contents.len() as u64).max(4).next_multiple_of(4),
+                usage: usage | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            self.queue.write_buffer(&b, 0, contents);
+            b
+        };
+        let vertex_buffer = buffer(bytemuck::cast_slice(&vertices), wgpu::BufferUsages::VERTEX);
+        let index_buffer = buffer(bytemuck::cast_slice(&indices), wgpu::BufferUsages::INDEX);
+
+        let (width, height) = self.size;
+        let row = (4 * width).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("tile read-back"),
+            size: u64::from(row) * u64::from(height),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        {
+            let resolve_view = self
+                .resolve
+                .as_ref()
+                .map(|_| self.target.create_view(&Default::default()));
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("tile"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &self.color,
+                    depth_slice: None,
+                    resolve_target: resolve_view.as_ref(),
+                    ops: wgpu::Operations {
+                        // Linear values (the target is sRGB): a dark grey-blue.
+                        load: wgpu::LoadOp::Clear(wgpu::Color {
+                            r: 0.02,
+                            g: 0.022,
+                            b: 0.028,
+                            a: 1.0,
+                        }),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.depth,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_bind_group(0, &self.globals_group, &[]);
+            pass.set_vertex_buffer(0, vertex_buffer.slice(..));
+            pass.set_index_buffer(index_buffer.slice(..), wgpu::IndexFormat::Uint32);
+            let default_material = self.materials.len() - 1;
+            // Opaque and masked first, blended after them (unsorted: a preview).
+            for blended in [false, true] {
+                for (d, (base, range)) in draws.iter().zip(&ranges) {
+                    let m = d
+                        .material
+                        .filter(|&m| m < default_material)
+                        .unwrap_or(default_material);
+                    let (group, mode) = &self.materials[m];
+                    let is_blend = *mode == AlphaMode::Blend && d.topology == Topology::Triangles;
+                    if is_blend != blended || range.is_empty() {
+                        continue;
+                    }
+                    let pipeline = match (is_blend, d.topology) {
+                        (true, _) => &self.blended,
+                        (false, Topology::Triangles) => &self.opaque[0],
+                        (false, Topology::Lines) => &self.opaque[1],
+                        (false, Topology::Points) => &self.opaque[2],
+                    };
+                    pass.set_pipeline(pipeline);
+                    pass.set_bind_group(1, group, &[]);
+                    pass.draw_indexed(range.clone(), *base, 0..1);
+                }
+            }
+        }
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.target,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &staging,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(row),
+                    rows_per_image: Some(height),
+                },
+            },
+            wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: 1,
+            },
+        );
+        self.queue.submit([encoder.finish()]);
+        let (tx, rx) = std::sync::mpsc::channel();
+        staging.map_async(wgpu::MapMode::Read, .., move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| format!("render: {e}"))?;
+        match rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(format!("render: reading the tile back: {e}")),
+            Err(_) => return Err("render: reading the tile back never completed".into()),
+        }
+        let mut tile = image::RgbaImage::new(width, height);
+        {
+            let mapped = staging
+                .get_mapped_range(..)
+                .map_err(|e| format!("render: {e}"))?;
+            for (y, line) in mapped.chunks_exact(row as usize).enumerate() {
+                for (x, px) in line[..4 * width as usize].chunks_exact(4).enumerate() {
+                    tile.put_pixel(
+                        x as u32,
+                        y as u32,
+                        image::Rgba([px[0], px[1], px[2], px[3]]),
+                    );
+                }
+            }
+        }
+        staging.unmap();
+        Ok(tile)
+    }
+}
+
+/// Decodes `textures[index]`'s image and uploads it with the glTF sampler's filters and
+/// wrapping (§3.8.4; no mipmaps, so minification filters use their base level).
+fn load_texture(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    asset: &GltfAsset,
+    index: usize,
+    max_size: u32,
+) -> Result<(wgpu::TextureView, wgpu::Sampler), String> {
+    let texture = &asset.textures[index];
+    let source = texture
+        .source
+        .ok_or_else(|| format!("textures[{index}] has no source image"))?;
+    let image = asset
+        .images
+        .get(source)
+        .ok_or_else(|| format!("textures[{index}]: no images[{source}]"))?;
+    let bytes = match &image.source {
+        ImageSource::Bytes(bytes) => bytes,
+        ImageSource::Uri(uri) => return Err(format!("images[{source}] ({uri}) was not loaded")),
+    };
+    let mut decoded = image::load_from_memory(bytes)
+        .map_err(|e| format!("images[{source}]: {e}"))?
+        .to_rgba8();
+    if decoded.width() > max_size || decoded.height() > max_size {
+        let scale = max_size as f32 / decoded.width().max(decoded.height()) as f32;
+        let (w, h) = (
+            ((decoded.width() as f32 * scale) as u32).max(1),
+            ((decoded.height() as f32 * scale) as u32).max(1),
+        );
+        decoded = image::imageops::resize(&decoded, w, h, image::imageops::FilterType::Triangle);
+    }
+    let view = upload_texture(device, queue, &decoded);
+    let sampler = asset
+        .samplers
+        .get(texture.sampler.unwrap_or(usize::MAX))
+        .copied()
+        .unwrap_or_default();
+    let address = |wrap: u32| match wrap {
+        33071 => wgpu::AddressMode::ClampToEdge,
+        33648 => wgpu::AddressMode::MirrorRepeat,
+        _ => wgpu::AddressMode::Repeat,
+    };
+    // 9728 NEAREST and the NEAREST_MIPMAP_* minifications sample the nearest texel.
+    let filter = |f: Option<u32>| match f {
+        Some(9728 | 9984 | 9986) => wgpu::FilterMode::Nearest,
+        _ => wgpu::FilterMode::Linear,
+    };
+    let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+        label: Some("base colour"),
+        address_mode_u: address(sampler.wrap_s),
+        address_mode_v: address(sampler.wrap_t),
+        mag_filter: filter(sampler.mag_filter),
+        min_filter: filter(sampler.min_filter),
+        ..Default::default()
+    });
+    Ok((view, sampler))
+}
+
+/// An sRGB RGBA8 texture holding `image`.
+fn upload_texture(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    image: &image::RgbaImage,
+) -> wgpu::TextureView {
+    let size = wgpu::Extent3d {
+        width: image.width(),
+        height: image.height(),
+        depth_or_array_layers: 1,
+    };
+    let texture = device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("base colour"),
+        size,
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        // glTF base colour textures are sRGB (§3.9.2).
+        format: wgpu::TextureFormat::Rgba8UnormSrgb,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        view_formats: &[],
+    });
+    queue.write_texture(
+        wgpu::TexelCopyTextureInfo {
+            texture: &texture,
+            mip_level: 0,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        },
+        image.as_raw(),
+        wgpu::TexelCopyBufferLayout {
+            offset: 0,
+            bytes_per_row: Some(4 * image.width()),
+            rows_per_image: Some(image.height()),
+        },
+        size,
+    );
+    texture.create_view(&Default::default())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn primitive(mode: PrimitiveMode, vertices: usize, indices: Option<Vec<u32>>) -> Primitive {
+        Primitive {
+            mode,
+            indices,
+            vertex_count: vertices,
+            positions: vec![[0.0; 3]; vertices],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn sizes() {
+        assert_eq!(parse_size("320x240"), Ok((320, 240)));
+        assert_eq!(parse_size(" 64 X 32"), Ok((64, 32)));
+        for bad in ["0x10", "10x0", "5000x10", "abc", "10", "10x", "-1x5"] {
+            assert!(parse_size(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn topologies_become_lists() {
+        // glTF 2.0 §3.7.2.1: strip triangle i is (i, i+1, i+2), odd ones (i+1, i, i+2).
+        let strip = primitive(PrimitiveMode::TriangleStrip, 5, None);
+        assert_eq!(
+            list_indices(&strip),
+            (Topology::Triangles, vec![0, 1, 2, 2, 1, 3, 2, 3, 4])
+        );
+        let fan = primitive(PrimitiveMode::TriangleFan, 4, Some(vec![3, 2, 1, 0]));
+        assert_eq!(
+            list_indices(&fan),
+            (Topology::Triangles, vec![2, 1, 3, 1, 0, 3])
+        );
+        let looped = primitive(PrimitiveMode::LineLoop, 3, None);
+        assert_eq!(
+            list_indices(&looped),
+            (Topology::Lines, vec![0, 1, 1, 2, 2, 0])
+        );
+        let strip = primitive(PrimitiveMode::LineStrip, 3, None);
+        assert_eq!(list_indices(&strip), (Topology::Lines, vec![0, 1, 1, 2]));
+        // Incomplete trailing primitives are dropped; too few vertices draw nothing.
+        let lines = primitive(PrimitiveMode::Lines, 3, None);
+        assert_eq!(list_indices(&lines), (Topology::Lines, vec![0, 1]));
+        let triangles = primitive(PrimitiveMode::Triangles, 4, None);
+        assert_eq!(
+            list_indices(&triangles),
+            (Topology::Triangles, vec![0, 1, 2])
+        );
+        for mode in [PrimitiveMode::TriangleStrip, PrimitiveMode::TriangleFan] {
+            assert!(list_indices(&primitive(mode, 2, None)).1.is_empty());
+        }
+        assert!(list_indices(&primitive(PrimitiveMode::LineStrip, 1, None))
+            .1
+            .is_empty());
+        let points = primitive(PrimitiveMode::Points, 2, None);
+        assert_eq!(list_indices(&points), (Topology::Points, vec![0, 1]));
+    }
+
+    /// Clip-space position of `p` as x/w, y/w, z/w.
+    fn project(view: &View, p: Vec3) -> Vec3 {
+        let c = view.view_projection * p.extend(1.0);
+        c.truncate() / c.w
+    }
+
+    #[test]
+    fn the_automatic_camera_sees_every_vertex() {
+        let points = [
+            [0.0, 0.0, 0.0],
+            [4.0, 1.0, -2.0],
+            [-1.0, 7.0, 3.0],
+            [2.0, -3.0, 0.5],
+        ];
+        let draw = Draw {
+            material: None,
+            topology: Topology::Points,
+            vertices: points
+                .iter()
+                .map(|&position| Vertex {
+                    position,
+                    normal: [0.0; 3],
+                    color: [1.0; 4],
+                    uv: [0.0; 2],
+                })
+                .collect(),
+            indices: vec![0, 1, 2, 3],
+        };
+        for aspect in [0.5, 1.0, 3.0] {
+            let view = frame_all(std::iter::once(&draw), aspect);
+            let mut widest: f32 = 0.0;
+            for p in points {
+                let ndc = project(&view, Vec3::from(p));
+                assert!(ndc.x.abs() <= 1.0 && ndc.y.abs() <= 1.0, "{aspect}: {ndc}");
+                assert!(ndc.z > 0.0 && ndc.z < 1.0, "{aspect}: depth {}", ndc.z);
+                widest = widest.max(ndc.x.abs()).max(ndc.y.abs());
+            }
+            // Framed closely: the box's corners may stick out further than the points.
+            assert!(
+                widest > 0.5,
+                "{aspect}: the model fills {widest} of the frame"
+            );
+            // Looking at the front (+Z) from above.
+            assert!(view.eye.z > 0.0 && view.eye.y > 2.0);
+        }
+    }
+
+    #[test]
+    fn a_gltf_camera_maps_its_depth_range_to_zero_one() {
+        let camera = Camera {
+            name: None,
+            projection: Projection::Perspective {
+                yfov: 1.0,
+                aspect_ratio: None,
+                znear: 0.5,
+                zfar: Some(10.0),
+            },
+        };
+        // The camera at (0, 0, 5), looking down −Z (§3.10.1).
+        let global = Mat4::from_translation(Vec3::new(0.0, 0.0, 5.0));
+        let view = View::from_camera(&global, &camera, 1.0);
+        assert!(project(&view, Vec3::new(0.0, 0.0, 4.5)).z.abs() < 1e-6);
+        assert!((project(&view, Vec3::new(0.0, 0.0, -5.0)).z - 1.0).abs() < 1e-5);
+        assert_eq!(view.eye, Vec3::new(0.0, 0.0, 5.0));
+        let orthographic = Camera {
+            name: None,
+            projection: Projection::Orthographic {
+                xmag: 2.0,
+                ymag: 2.0,
+                znear: 1.0,
+                zfar: 3.0,
+            },
+        };
+        let view = View::from_camera(&global, &orthographic, 1.0);
+        let p = project(&view, Vec3::new(2.0, -2.0, 3.0));
+        assert!((p - Vec3::new(1.0, -1.0, 0.5)).length() < 1e-5, "{p}");
+    }
+
+    #[test]
+    fn bad_requests_are_refused_before_any_drawing() {
+        let demo = GltfAsset::demo();
+        let err =
+            |anim, times, size, camera| render(&demo, anim, times, size, camera).err().unwrap();
+        assert!(err(Some("all"), None, (8, 8), None).contains("one animation"));
+        assert!(err(Some("nope"), None, (8, 8), None).contains("no animation"));
+        assert!(err(None, None, (8, 8), Some(99)).contains("--camera 99: the file has"));
+        assert!(err(None, Some("0,x"), (8, 8), None).contains("--times"));
+        let many = vec!["0"; 65].join(",");
+        assert!(err(None, Some(&many), (8, 8), None).contains("at most 64"));
+        assert!(err(None, Some("0,1,2,3,4"), (4096, 4096), None).contains("at most"));
+    }
+
+    /// The demo drawn at two times: tiles of the asked size side by side, background at the
+    /// corners, the character in the middle, and the two poses different. Skips without a
+    /// GPU adapter unless `SINEW_REQUIRE_GPU=1`.
+    #[test]
+    fn the_demo_walks() {
+        let demo = GltfAsset::demo();
+        let picture = match render(&demo, None, Some("0,0.45"), (96, 128), None) {
+            Ok(p) => p,
+            Err(e)
+                if e.contains("no GPU adapter")
+                    && std::env::var("SINEW_REQUIRE_GPU").as_deref() != Ok("1") =>
+            {
+                eprintln!("skipping: {e}");
+                return;
+            }
+            Err(e) => panic!("{e}"),
+        };
+        let image = &picture.image;
+        assert_eq!(image.dimensions(), (192, 128));
+        assert_eq!(picture.times, [0.0, 0.45]);
+        let background = *image.get_pixel(0, 0);
+        for (x, y) in [(95, 0), (96, 127), (191, 127)] {
+            assert_eq!(*image.get_pixel(x, y), background);
+        }
+        let tile = |k: u32| image::imageops::crop_imm(image, 96 * k, 0, 96, 128).to_image();
+        let (a, b) = (tile(0), tile(1));
+        let model = |t: &image::RgbaImage| t.pixels().filter(|&&p| p != background).count();
+        // The character covers a good part of each tile, and not all of it.
+        for t in [&a, &b] {
+            let covered = model(t) as f32 / (96.0 * 128.0);
+            assert!((0.05..0.8).contains(&covered), "covered {covered}");
+            assert!(t.pixels().all(|p| p[3] == 255), "opaque everywhere");
+        }
+        // The silhouettes differ (shading alone would change too if only normals moved).
+        let differing = a
+            .pixels()
+            .zip(b.pixels())
+            .filter(|&(p, q)| (*p == background) != (*q == background))
+            .count();
+        assert!(
+            differing > 50,
+            "the pose changed ({differing} pixels differ)"
+        );
+    }
+}
