@@ -117,7 +117,7 @@ pub struct Picture {
     pub image: image::RgbaImage,
     /// The time of each tile, seconds.
     pub times: Vec<f32>,
-    /// Which animation (`"Run" (animations[1])`, or `rest pose`).
+    /// Which animation (`"Run" (animations[2])`, or `rest pose`).
     pub animation: String,
     /// The adapter that drew it.
     pub adapter: String,
@@ -125,6 +125,9 @@ pub struct Picture {
 
 /// Tiles in a row up to this many; more make a square-ish grid.
 const MAX_ROW: usize = 4;
+
+/// The most tiles (times) one picture holds.
+const MAX_TILES: usize = 64;
 
 /// The largest picture: 16,384 pixels a side, 64 Mpixels (256 MiB) in all.
 const MAX_IMAGE_SIDE: u32 = 16384;
@@ -155,8 +158,11 @@ pub fn render(
         (Some(t), _) => t.iter().map(|t| t.clamp(0.0, duration)).collect(),
         (None, _) => (0..4).map(|i| duration * i as f32 / 4.0).collect(),
     };
-    if times.len() > 64 {
-        return Err(format!("--times: {} times; at most 64 tiles", times.len()));
+    if times.len() > MAX_TILES {
+        return Err(format!(
+            "--times: {} times; at most {MAX_TILES} tiles",
+            times.len()
+        ));
     }
     let animation = match anim {
         Some(a) => match &asset.animations[a].name {
@@ -166,7 +172,26 @@ pub fn render(
         None => "rest pose".to_owned(),
     };
 
-    // The frames, posed on the CPU, in world space.
+    let columns = if times.len() <= MAX_ROW {
+        times.len()
+    } else {
+        (times.len() as f32).sqrt().ceil() as usize
+    };
+    let rows = times.len().div_ceil(columns);
+    let (width, height) = (size.0 * columns as u32, size.1 * rows as u32);
+    if width > MAX_IMAGE_SIDE
+        || height > MAX_IMAGE_SIDE
+        || u64::from(width) * u64::from(height) > MAX_IMAGE_PIXELS
+    {
+        return Err(format!(
+            "{} tiles of {}x{} make a {width}x{height} image; at most {MAX_IMAGE_SIDE} pixels \
+             a side and {MAX_IMAGE_PIXELS} in all (fewer --times or a smaller --size)",
+            times.len(),
+            size.0,
+            size.1
+        ));
+    }
+
     let mut world = World::new();
     let instance = asset.spawn(&mut world).map_err(|e| e.to_string())?;
     let player = AnimationPlayer::new(&instance).map_err(|e| e.to_string())?;
@@ -188,8 +213,9 @@ pub fn render(
     };
     let mut propagation = TransformPropagation::new();
     let mut skinning = SkinningSystem::new();
-    let mut frames = Vec::with_capacity(times.len());
-    for &time in &times {
+    // One frame of the pipeline at `time`: the draws in world space, and the glTF camera's
+    // world matrix and projection if one was asked for.
+    let mut pose = |time: f32| -> Result<Posed, String> {
         {
             let mut p = world
                 .get::<&mut AnimationPlayer>(player)
@@ -205,51 +231,43 @@ pub fn render(
         if let Some((_, e)) = report.errors.first() {
             return Err(format!("skinning: {e}"));
         }
-        let eye = match camera_node {
+        let camera = match camera_node {
             Some(node) => {
                 let global = world
                     .get::<&GlobalTransform>(node)
-                    .map_err(|e| format!("camera node: {e}"))?
-                    .0
-                    .to_mat4();
+                    .map_err(|e| format!("camera node: {e}"))?;
                 let camera = world
                     .get::<&Camera>(node)
                     .map_err(|e| format!("camera node: {e}"))?;
-                Some((global, (*camera).clone()))
+                Some((global.0.to_mat4(), (*camera).clone()))
             }
             None => None,
         };
-        frames.push((gather(&world, asset), eye));
-    }
-
-    let columns = if times.len() <= MAX_ROW {
-        times.len()
-    } else {
-        (times.len() as f32).sqrt().ceil() as usize
+        Ok((gather(&world, asset), camera))
     };
-    let rows = times.len().div_ceil(columns);
-    let (width, height) = (size.0 * columns as u32, size.1 * rows as u32);
-    if width > MAX_IMAGE_SIDE
-        || height > MAX_IMAGE_SIDE
-        || u64::from(width) * u64::from(height) > MAX_IMAGE_PIXELS
-    {
-        return Err(format!(
-            "{} tiles of {}x{} make a {width}x{height} image; at most {MAX_IMAGE_SIDE} pixels a side and {MAX_IMAGE_PIXELS} in all (fewer --times or a smaller --size)",
-            times.len(),
-            size.0,
-            size.1
-        ));
-    }
+
+    // The automatic camera is the same for every tile, framed on all of them: a first pass
+    // finds their box (posing twice rather than keeping every tile's vertices).
     let aspect = size.0 as f32 / size.1 as f32;
-    let framing = frame_all(frames.iter().flat_map(|(draws, _)| draws), aspect);
+    let framing = match camera_node {
+        Some(_) => None,
+        None => {
+            let mut bounds = Bounds::default();
+            for &time in &times {
+                bounds.add(&pose(time)?.0);
+            }
+            Some(bounds.view(aspect))
+        }
+    };
     let mut gpu = Renderer::new(asset, size)?;
     let mut image = image::RgbaImage::new(width, height);
-    for (k, (draws, eye)) in frames.iter().enumerate() {
-        let view = match eye {
+    for (k, &time) in times.iter().enumerate() {
+        let (draws, camera) = pose(time)?;
+        let view = match &camera {
             Some((global, camera)) => View::from_camera(global, camera, aspect),
-            None => framing,
+            None => framing.unwrap_or_else(|| Bounds::default().view(aspect)),
         };
-        let tile = gpu.draw(draws, &view)?;
+        let tile = gpu.draw(&draws, &view)?;
         let (x, y) = ((k % columns) as u32 * size.0, (k / columns) as u32 * size.1);
         image::imageops::replace(&mut image, &tile, i64::from(x), i64::from(y));
     }
@@ -260,6 +278,9 @@ pub fn render(
         adapter: gpu.adapter,
     })
 }
+
+/// One posed frame: its draws, and the chosen glTF camera's world matrix and projection.
+type Posed = (Vec<Draw>, Option<(Mat4, Camera)>);
 
 /// One vertex as the shader reads it, in world space.
 #[repr(C)]
@@ -447,71 +468,92 @@ impl View {
     }
 }
 
-/// A camera that sees every vertex of `draws`: looking at the box around them from the
-/// front (+Z), 25° to the right and 15° above, with a 40° vertical field of view, as close
-/// as the box's corners allow.
-fn frame_all<'a>(draws: impl Iterator<Item = &'a Draw>, aspect: f32) -> View {
-    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-    for v in draws.flat_map(|d| &d.vertices) {
-        let p = Vec3::from(v.position);
-        if p.is_finite() {
-            lo = lo.min(p);
-            hi = hi.max(p);
+/// The box around the finite vertex positions seen so far.
+#[derive(Clone, Copy, Debug)]
+struct Bounds {
+    lo: Vec3,
+    hi: Vec3,
+}
+
+impl Default for Bounds {
+    fn default() -> Self {
+        Self {
+            lo: Vec3::splat(f32::INFINITY),
+            hi: Vec3::splat(f32::NEG_INFINITY),
         }
     }
-    if lo.x > hi.x {
-        (lo, hi) = (Vec3::splat(-1.0), Vec3::splat(1.0)); // nothing to see
+}
+
+impl Bounds {
+    fn add(&mut self, draws: &[Draw]) {
+        for v in draws.iter().flat_map(|d| &d.vertices) {
+            let p = Vec3::from(v.position);
+            if p.is_finite() {
+                self.lo = self.lo.min(p);
+                self.hi = self.hi.max(p);
+            }
+        }
     }
-    let center = (lo + hi) * 0.5;
-    let radius = ((hi - lo).length() * 0.5).max(1e-4);
-    let yfov = 40f32.to_radians();
-    let (azimuth, elevation) = (25f32.to_radians(), 15f32.to_radians());
-    let direction = Vec3::new(
-        azimuth.sin() * elevation.cos(),
-        elevation.sin(),
-        azimuth.cos() * elevation.cos(),
-    );
-    let forward = -direction;
-    let right = forward.cross(Vec3::Y).normalize_or(Vec3::X);
-    let up = right.cross(forward);
-    // The nearest distance from the centre at which every corner of the box is inside both
-    // fields of view: a corner at (x, y) across and z towards the camera needs
-    // |x| <= tan(half horizontal fov) · (distance − z), and so for y.
-    let (tan_y, tan_x) = ((0.5 * yfov).tan(), (0.5 * yfov).tan() * aspect);
-    let mut distance: f32 = radius * 1e-3;
-    for corner in 0..8 {
-        let pick = |bit: usize, a: f32, b: f32| if corner & bit == 0 { a } else { b };
-        let p = Vec3::new(
-            pick(1, lo.x, hi.x),
-            pick(2, lo.y, hi.y),
-            pick(4, lo.z, hi.z),
-        ) - center;
-        let z = p.dot(direction);
-        distance = distance
-            .max(p.dot(right).abs() / tan_x + z)
-            .max(p.dot(up).abs() / tan_y + z);
+
+    /// A camera that sees the whole box: looking at it from the front (+Z), 25° to the
+    /// right and 15° above, with a 40° vertical field of view, as close as its corners allow.
+    fn view(self, aspect: f32) -> View {
+        let (lo, hi) = if self.lo.x > self.hi.x {
+            (Vec3::splat(-1.0), Vec3::splat(1.0)) // nothing to see
+        } else {
+            (self.lo, self.hi)
+        };
+        let center = (lo + hi) * 0.5;
+        let radius = ((hi - lo).length() * 0.5).max(1e-4);
+        let yfov = 40f32.to_radians();
+        let (azimuth, elevation) = (25f32.to_radians(), 15f32.to_radians());
+        let direction = Vec3::new(
+            azimuth.sin() * elevation.cos(),
+            elevation.sin(),
+            azimuth.cos() * elevation.cos(),
+        );
+        let forward = -direction;
+        let right = forward.cross(Vec3::Y).normalize_or(Vec3::X);
+        let up = right.cross(forward);
+        // The nearest distance from the centre at which every corner of the box is inside both
+        // fields of view: a corner at (x, y) across and z towards the camera needs
+        // |x| <= tan(half horizontal fov) · (distance − z), and so for y.
+        let (tan_y, tan_x) = ((0.5 * yfov).tan(), (0.5 * yfov).tan() * aspect);
+        let mut distance: f32 = radius * 1e-3;
+        for corner in 0..8 {
+            let pick = |bit: usize, a: f32, b: f32| if corner & bit == 0 { a } else { b };
+            let p = Vec3::new(
+                pick(1, lo.x, hi.x),
+                pick(2, lo.y, hi.y),
+                pick(4, lo.z, hi.z),
+            ) - center;
+            let z = p.dot(direction);
+            distance = distance
+                .max(p.dot(right).abs() / tan_x + z)
+                .max(p.dot(up).abs() / tan_y + z);
+        }
+        let distance = distance * 1.08; // a margin
+        let eye = center + direction * distance;
+        let near = (distance - radius * 1.5).max(distance * 1e-3);
+        let far = distance + radius * 1.5;
+        // The camera's world matrix: it looks down its −Z at the centre, +Y up.
+        let world = Mat4::from_cols(
+            right.extend(0.0),
+            up.extend(0.0),
+            (-forward).extend(0.0),
+            eye.extend(1.0),
+        );
+        let camera = Camera {
+            name: None,
+            projection: Projection::Perspective {
+                yfov,
+                aspect_ratio: Some(aspect),
+                znear: near,
+                zfar: Some(far),
+            },
+        };
+        View::from_camera(&world, &camera, aspect)
     }
-    let distance = distance * 1.08; // a margin
-    let eye = center + direction * distance;
-    let near = (distance - radius * 1.5).max(distance * 1e-3);
-    let far = distance + radius * 1.5;
-    // The camera's world matrix: it looks down its −Z at the centre, +Y up.
-    let world = Mat4::from_cols(
-        right.extend(0.0),
-        up.extend(0.0),
-        (-forward).extend(0.0),
-        eye.extend(1.0),
-    );
-    let camera = Camera {
-        name: None,
-        projection: Projection::Perspective {
-            yfov,
-            aspect_ratio: Some(aspect),
-            znear: near,
-            zfar: Some(far),
-        },
-    };
-    View::from_camera(&world, &camera, aspect)
 }
 
 const SHADER: &str = r#"
@@ -1234,7 +1276,9 @@ mod tests {
             indices: vec![0, 1, 2, 3],
         };
         for aspect in [0.5, 1.0, 3.0] {
-            let view = frame_all(std::iter::once(&draw), aspect);
+            let mut bounds = Bounds::default();
+            bounds.add(std::slice::from_ref(&draw));
+            let view = bounds.view(aspect);
             let mut widest: f32 = 0.0;
             for p in points {
                 let ndc = project(&view, Vec3::from(p));
