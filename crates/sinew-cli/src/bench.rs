@@ -48,7 +48,16 @@ pub fn run(settings: &Settings<'_>) -> Result<(), String> {
         pool = pool.num_threads(threads.max(1));
     }
     let pool = pool.build().map_err(|e| format!("thread pool: {e}"))?;
-    pool.install(|| run_in_pool(settings, pool.current_num_threads()))
+    let report = pool.install(|| measure(settings, pool.current_num_threads()))?;
+    print!(
+        "{}",
+        if settings.json {
+            report.json()
+        } else {
+            report.text()
+        }
+    );
+    Ok(())
 }
 
 /// The per-frame stage timings, one entry per frame.
@@ -57,6 +66,8 @@ struct Timings {
     animate: Vec<Duration>,
     propagate: Vec<Duration>,
     skin: Vec<Duration>,
+    /// GPU back ends: poses, upload, GPU (see `Backend::skin`).
+    gpu: [Vec<Duration>; 3],
 }
 
 fn median(samples: &[Duration]) -> Duration {
@@ -65,7 +76,8 @@ fn median(samples: &[Duration]) -> Duration {
     sorted[sorted.len() / 2]
 }
 
-fn run_in_pool(settings: &Settings<'_>, threads: usize) -> Result<(), String> {
+/// Runs the frames on the current pool and returns the medians.
+fn measure(settings: &Settings<'_>, threads: usize) -> Result<Report, String> {
     let (asset, label) = match settings.file {
         Some(path) => (
             GltfAsset::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?,
@@ -95,12 +107,17 @@ fn run_in_pool(settings: &Settings<'_>, threads: usize) -> Result<(), String> {
         let t1 = Instant::now();
         propagation.run(&mut world).map_err(|e| e.to_string())?;
         let t2 = Instant::now();
-        backend.skin(&mut world)?;
+        let split = backend.skin(&mut world)?;
         let t3 = Instant::now();
         if frame > 0 {
             timings.animate.push(t1 - t0);
             timings.propagate.push(t2 - t1);
             timings.skin.push(t3 - t2);
+            if let Some(split) = split {
+                for (stage, t) in timings.gpu.iter_mut().zip(split) {
+                    stage.push(t);
+                }
+            }
         }
     }
     let report = Report {
@@ -113,16 +130,9 @@ fn run_in_pool(settings: &Settings<'_>, threads: usize) -> Result<(), String> {
         animate: median(&timings.animate),
         propagate: median(&timings.propagate),
         skin: median(&timings.skin),
+        gpu_split: (!timings.gpu[0].is_empty()).then(|| timings.gpu.each_ref().map(|t| median(t))),
     };
-    print!(
-        "{}",
-        if settings.json {
-            report.json()
-        } else {
-            report.text()
-        }
-    );
-    Ok(())
+    Ok(report)
 }
 
 /// Gives instance `i` of `n` a player on its first root, playing clip 0 on repeat, started at
@@ -191,6 +201,8 @@ struct Report {
     animate: Duration,
     propagate: Duration,
     skin: Duration,
+    /// GPU back ends: median poses, upload and GPU times within `skin`.
+    gpu_split: Option<[Duration; 3]>,
 }
 
 fn per_item_ns(time: Duration, items: usize) -> f64 {
@@ -246,6 +258,20 @@ impl Report {
             ms(self.skin),
             per_second_millions(self.skin, c.vertices)
         );
+        if let Some([poses, upload, gpu]) = self.gpu_split {
+            let _ = writeln!(
+                out,
+                "    poses    {:8.3} ms  (joint matrices and morph weights, on the CPU)",
+                ms(poses)
+            );
+            let _ = writeln!(out, "    upload   {:8.3} ms", ms(upload));
+            let _ = writeln!(
+                out,
+                "    gpu      {:8.3} ms  ({:.1} M vertices/s, submission to completion)",
+                ms(gpu),
+                per_second_millions(gpu, c.vertices)
+            );
+        }
         let _ = writeln!(
             out,
             "  frame      {:8.3} ms  ({:.0} instances per 16.7 ms frame)",
@@ -275,6 +301,11 @@ impl Report {
             "nsPerChannelSample": per_item_ns(self.animate, c.channels),
             "nsPerNode": per_item_ns(self.propagate, c.nodes),
             "skinnedVerticesPerSecond": per_second_millions(self.skin, c.vertices) * 1e6,
+            "gpuSkinMs": self.gpu_split.map(|[poses, upload, gpu]| serde_json::json!({
+                "poses": poses.as_secs_f64() * 1e3,
+                "upload": upload.as_secs_f64() * 1e3,
+                "gpu": gpu.as_secs_f64() * 1e3,
+            })),
         })
         .to_string()
             + "\n"
@@ -314,17 +345,22 @@ impl Backend {
         }
     }
 
-    fn skin(&mut self, world: &mut World) -> Result<(), String> {
+    /// Skins every mesh node; for a GPU back end also returns where the time went: poses
+    /// computed on the CPU, their upload, and the GPU's work from submission to completion.
+    fn skin(&mut self, world: &mut World) -> Result<Option<[Duration; 3]>, String> {
         match self {
             Self::Cpu(system) => {
                 let report = system.run(world);
                 match report.errors.first() {
                     Some((entity, error)) => Err(format!("skinning {entity:?}: {error}")),
-                    None => Ok(()),
+                    None => Ok(None),
                 }
             }
             #[cfg(any(feature = "wgpu", feature = "vulkan"))]
-            Self::Gpu(crowd) => crowd.skin(world),
+            Self::Gpu(crowd) => {
+                let t = crowd.skin(world)?;
+                Ok(Some([t.poses, t.upload, t.gpu]))
+            }
         }
     }
 }
@@ -360,6 +396,59 @@ mod tests {
         assert_eq!(counts.vertices, 4 * vertices);
         assert_eq!(counts.nodes, 4 * asset.nodes.len());
         assert_eq!(counts.channels, 4 * asset.animations[0].channels.len());
+    }
+
+    /// A GPU back end reports where its skinning time went: poses, upload and GPU work
+    /// within the stage; the CPU one does not. Skips without a GPU adapter unless
+    /// `SINEW_REQUIRE_GPU=1`.
+    #[test]
+    fn gpu_back_ends_split_the_skinning_time() {
+        let settings = |backend| Settings {
+            file: None,
+            instances: 4,
+            frames: 3,
+            threads: Some(2),
+            backend,
+            json: false,
+        };
+        assert!(measure(&settings("cpu"), 2).unwrap().gpu_split.is_none());
+        let backends: &[&str] = &[
+            #[cfg(feature = "wgpu")]
+            "wgpu",
+            #[cfg(feature = "vulkan")]
+            "vulkan",
+        ];
+        for &backend in backends {
+            let report = match measure(&settings(backend), 2) {
+                Ok(report) => report,
+                Err(e)
+                    if e.contains("no GPU adapter")
+                        && std::env::var("SINEW_REQUIRE_GPU").as_deref() != Ok("1") =>
+                {
+                    eprintln!("skipping {backend}: {e}");
+                    continue;
+                }
+                Err(e) => panic!("{backend}: {e}"),
+            };
+            let [poses, upload, gpu] = report.gpu_split.expect("a GPU back end splits");
+            // Each part is within its frame's skinning stage, so each median is within the
+            // stage's median (the sum of the medians need not be); the GPU's work is never free.
+            for part in [poses, upload, gpu] {
+                assert!(
+                    part <= report.skin,
+                    "{backend}: {part:?} > {:?}",
+                    report.skin
+                );
+            }
+            assert!(!gpu.is_zero(), "{backend}");
+            let text = report.text();
+            assert!(
+                text.contains("    gpu ") && text.contains("    poses "),
+                "{text}"
+            );
+            let json: serde_json::Value = serde_json::from_str(&report.json()).unwrap();
+            assert!(json["gpuSkinMs"]["gpu"].as_f64().unwrap() > 0.0);
+        }
     }
 
     #[test]

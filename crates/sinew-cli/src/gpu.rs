@@ -4,6 +4,7 @@
 
 use std::collections::HashMap;
 use std::sync::Arc;
+use std::time::Instant;
 
 use rayon::iter::Either;
 use rayon::prelude::*;
@@ -24,6 +25,17 @@ struct Group {
     /// joint matrices; `None` for a primitive the GPU leaves alone (no positions, or neither
     /// skinned nor morphed).
     batches: Vec<Option<(usize, bool)>>,
+}
+
+/// Where one GPU skinning frame's time went.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SkinTimes {
+    /// Every instance's joint matrices and morph weights computed on the CPU.
+    pub poses: std::time::Duration,
+    /// Written to the back end's buffers.
+    pub upload: std::time::Duration,
+    /// From the submission until the GPU finished.
+    pub gpu: std::time::Duration,
 }
 
 /// One primitive's vertices read back from the GPU: positions and normals, in the mesh
@@ -158,26 +170,38 @@ impl GpuCrowd {
     }
 
     /// Gathers every node's joint matrices and morph weights, uploads them (one write per
-    /// batch), skins all batches in one submission and waits for the GPU.
-    pub fn skin(&mut self, world: &mut World) -> Result<(), String> {
+    /// batch), skins all batches in one submission and waits for the GPU; returns how long
+    /// each of the three took.
+    pub fn skin(&mut self, world: &mut World) -> Result<SkinTimes, String> {
+        let start = Instant::now();
         for group in &mut self.groups {
             fill_pose(world, group)?;
         }
-        match &mut self.skinner {
+        let posed = Instant::now();
+        let uploaded = match &mut self.skinner {
             #[cfg(feature = "wgpu")]
             Skinner::Wgpu { skinner, batches } => {
                 write_poses(&self.groups, batches, |b, j, w| skinner.write_pose(b, j, w))?;
+                let uploaded = Instant::now();
                 let all: Vec<_> = batches.iter().collect();
                 skinner.skin(&all).map_err(gpu_error)?;
-                skinner.wait().map_err(gpu_error)
+                skinner.wait().map_err(gpu_error)?;
+                uploaded
             }
             #[cfg(feature = "vulkan")]
             Skinner::Vulkan { skinner, batches } => {
                 write_poses(&self.groups, batches, |b, j, w| skinner.write_pose(b, j, w))?;
+                let uploaded = Instant::now();
                 let all: Vec<_> = batches.iter().collect();
-                skinner.skin(&all).map_err(gpu_error)
+                skinner.skin(&all).map_err(gpu_error)?;
+                uploaded
             }
-        }
+        };
+        Ok(SkinTimes {
+            poses: posed - start,
+            upload: uploaded - posed,
+            gpu: uploaded.elapsed(),
+        })
     }
 
     /// The vertices of the last [`skin`](Self::skin), per mesh node entity and primitive index
