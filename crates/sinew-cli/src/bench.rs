@@ -412,23 +412,9 @@ mod tests {
             json: false,
         };
         assert!(measure(&settings("cpu"), 2).unwrap().gpu_split.is_none());
-        let backends: &[&str] = &[
-            #[cfg(feature = "wgpu")]
-            "wgpu",
-            #[cfg(feature = "vulkan")]
-            "vulkan",
-        ];
-        for &backend in backends {
-            let report = match measure(&settings(backend), 2) {
-                Ok(report) => report,
-                Err(e)
-                    if e.contains("no GPU adapter")
-                        && std::env::var("SINEW_REQUIRE_GPU").as_deref() != Ok("1") =>
-                {
-                    eprintln!("skipping {backend}: {e}");
-                    continue;
-                }
-                Err(e) => panic!("{backend}: {e}"),
+        for &backend in crate::GPU_BACKENDS {
+            let Some(report) = crate::unless_no_gpu(backend, measure(&settings(backend), 2)) else {
+                continue;
             };
             let [poses, upload, gpu] = report.gpu_split.expect("a GPU back end splits");
             // Each part is within its frame's skinning stage, so each median is within the

@@ -145,14 +145,23 @@ fn main() -> ExitCode {
             size,
             camera,
             output,
-        } => render(
-            file.as_deref(),
-            anim.as_deref(),
-            times.as_deref(),
-            &size,
-            &camera,
-            &output,
-        ),
+        } => {
+            #[cfg(feature = "wgpu")]
+            let rendered = render::run(&render::Settings {
+                file: file.as_deref(),
+                anim: anim.as_deref(),
+                times: times.as_deref(),
+                size: &size,
+                camera: &camera,
+                output: &output,
+            });
+            #[cfg(not(feature = "wgpu"))]
+            let rendered = {
+                let _ = (file, anim, times, size, camera, output);
+                Err("render: sinew was built without wgpu (rebuild with `--features wgpu`)".into())
+            };
+            rendered
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -163,35 +172,28 @@ fn main() -> ExitCode {
     }
 }
 
-/// `sinew render`: with the `wgpu` feature, [`render::run`].
-#[cfg(feature = "wgpu")]
-fn render(
-    file: Option<&std::path::Path>,
-    anim: Option<&str>,
-    times: Option<&str>,
-    size: &str,
-    camera: &str,
-    output: &std::path::Path,
-) -> Result<(), String> {
-    render::run(&render::Settings {
-        file,
-        anim,
-        times,
-        size,
-        camera,
-        output,
-    })
+/// For the tests of GPU paths: `Ok` as `Some`; a missing GPU adapter as `None` (the test skips,
+/// saying so) unless `SINEW_REQUIRE_GPU=1` (CI, on lavapipe); any other error fails the test.
+#[cfg(test)]
+fn unless_no_gpu<T>(what: &str, result: Result<T, String>) -> Option<T> {
+    match result {
+        Ok(value) => Some(value),
+        Err(e)
+            if e.contains("no GPU adapter")
+                && std::env::var("SINEW_REQUIRE_GPU").as_deref() != Ok("1") =>
+        {
+            eprintln!("skipping {what}: {e}");
+            None
+        }
+        Err(e) => panic!("{what}: {e}"),
+    }
 }
 
-/// `sinew render` without the `wgpu` feature: says how to get it.
-#[cfg(not(feature = "wgpu"))]
-fn render(
-    _: Option<&std::path::Path>,
-    _: Option<&str>,
-    _: Option<&str>,
-    _: &str,
-    _: &str,
-    _: &std::path::Path,
-) -> Result<(), String> {
-    Err("render: sinew was built without wgpu (rebuild with `--features wgpu`)".into())
-}
+/// The GPU back ends this build has, for tests.
+#[cfg(test)]
+const GPU_BACKENDS: &[&str] = &[
+    #[cfg(feature = "wgpu")]
+    "wgpu",
+    #[cfg(feature = "vulkan")]
+    "vulkan",
+];

@@ -20,7 +20,7 @@
 use std::path::Path;
 
 use bytemuck::{Pod, Zeroable};
-use sinew_animation::{animate, AnimationPlayer};
+use sinew_animation::AnimationPlayer;
 use sinew_gltf::GltfAsset;
 use sinew_scene::glam::{Mat3, Mat4, Vec3, Vec4};
 use sinew_scene::hecs::World;
@@ -32,7 +32,7 @@ use sinew_skinning::gpu::wgpu;
 use sinew_skinning::{SkinnedMesh, SkinningSystem};
 use sinew_transform::TransformPropagation;
 
-use crate::sample::{parse_times, select, Selection};
+use crate::sample::{parse_times, pose_clip, select, Selection};
 
 /// What `sinew render` was asked for.
 pub struct Settings<'a> {
@@ -216,17 +216,7 @@ pub fn render(
     // One frame of the pipeline at `time`: the draws in world space, and the glTF camera's
     // world matrix and projection if one was asked for.
     let mut pose = |time: f32| -> Result<Posed, String> {
-        {
-            let mut p = world
-                .get::<&mut AnimationPlayer>(player)
-                .map_err(|e| e.to_string())?;
-            match anim {
-                None => p.stop(),
-                Some(a) => p.play(a).map_err(|e| e.to_string())?.seek(time),
-            }
-        }
-        animate(&mut world, 0.0);
-        propagation.run(&mut world).map_err(|e| e.to_string())?;
+        pose_clip(&mut world, player, anim, time, &mut propagation)?;
         let report = skinning.run(&mut world);
         if let Some((_, e)) = report.errors.first() {
             return Err(format!("skinning: {e}"));
@@ -1347,16 +1337,9 @@ mod tests {
     #[test]
     fn the_demo_walks() {
         let demo = GltfAsset::demo();
-        let picture = match render(&demo, None, Some("0,0.45"), (96, 128), None) {
-            Ok(p) => p,
-            Err(e)
-                if e.contains("no GPU adapter")
-                    && std::env::var("SINEW_REQUIRE_GPU").as_deref() != Ok("1") =>
-            {
-                eprintln!("skipping: {e}");
-                return;
-            }
-            Err(e) => panic!("{e}"),
+        let rendered = render(&demo, None, Some("0,0.45"), (96, 128), None);
+        let Some(picture) = crate::unless_no_gpu("render", rendered) else {
+            return;
         };
         let image = &picture.image;
         assert_eq!(image.dimensions(), (192, 128));

@@ -16,7 +16,7 @@ use sinew_animation::{animate, AnimationPlayer};
 use sinew_gltf::GltfAsset;
 use sinew_scene::glam::Mat4;
 use sinew_scene::glam::{Mat3, Vec3};
-use sinew_scene::hecs::World;
+use sinew_scene::hecs::{Entity, World};
 use sinew_scene::{GlobalTransform, MeshBinding, SkinBinding};
 use sinew_skinning::{SkinnedMesh, SkinningSystem};
 use sinew_transform::{Prefetch, TransformPropagation};
@@ -138,6 +138,29 @@ impl GpuCrowd {
     }
 }
 
+/// Poses `world` at `time` of clip `anim` (`None`: the rest pose), played alone from the rest
+/// pose by the `AnimationPlayer` on `player`, and propagates: animation first, then
+/// propagation, the order every frame needs.
+pub(crate) fn pose_clip(
+    world: &mut World,
+    player: Entity,
+    anim: Option<usize>,
+    time: f32,
+    propagation: &mut TransformPropagation,
+) -> Result<(), String> {
+    {
+        let mut p = world
+            .get::<&mut AnimationPlayer>(player)
+            .map_err(|e| e.to_string())?;
+        match anim {
+            None => p.stop(),
+            Some(a) => p.play(a).map_err(|e| e.to_string())?.seek(time),
+        }
+    }
+    animate(world, 0.0);
+    propagation.run(world).map_err(|e| e.to_string())
+}
+
 /// Samples and returns the JSON text, the vertices skinned by `backend` (`cpu`, `wgpu` or
 /// `vulkan`).
 pub fn sample_json(
@@ -228,18 +251,7 @@ pub fn sample_json(
             (None, _) => (0..=10).map(|i| duration * i as f32 / 10.0).collect(),
         };
         for time in sample_times {
-            {
-                let mut p = world
-                    .get::<&mut AnimationPlayer>(player)
-                    .map_err(|e| e.to_string())?;
-                match anim {
-                    None => p.stop(),
-                    Some(a) => p.play(a).map_err(|e| e.to_string())?.seek(time),
-                }
-            }
-            // Animation first, then propagation (the order every frame needs).
-            animate(&mut world, 0.0);
-            propagation.run(&mut world).map_err(|e| e.to_string())?;
+            pose_clip(&mut world, player, anim, time, &mut propagation)?;
             let worlds: Vec<Option<Mat4>> = (0..asset.nodes.len())
                 .map(|n| {
                     let e = instance.entity(n)?;
@@ -510,23 +522,10 @@ mod tests {
             out
         };
         let cpu = sample_json("demo", &demo, None, Some("0,0.4"), true, "cpu").unwrap();
-        let backends: &[&str] = &[
-            #[cfg(feature = "wgpu")]
-            "wgpu",
-            #[cfg(feature = "vulkan")]
-            "vulkan",
-        ];
-        for &backend in backends {
-            let gpu = match sample_json("demo", &demo, None, Some("0,0.4"), true, backend) {
-                Ok(text) => text,
-                Err(e)
-                    if e.contains("no GPU adapter")
-                        && std::env::var("SINEW_REQUIRE_GPU").as_deref() != Ok("1") =>
-                {
-                    eprintln!("skipping {backend}: {e}");
-                    continue;
-                }
-                Err(e) => panic!("{backend}: {e}"),
+        for &backend in crate::GPU_BACKENDS {
+            let gpu = sample_json("demo", &demo, None, Some("0,0.4"), true, backend);
+            let Some(gpu) = crate::unless_no_gpu(backend, gpu) else {
+                continue;
             };
             for (key, tol) in [("positions", 1e-4), ("normals", 1e-3)] {
                 let (a, b) = (floats(&cpu, key), floats(&gpu, key));
