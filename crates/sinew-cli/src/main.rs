@@ -101,6 +101,10 @@ enum Command {
         /// The PNG to write.
         #[arg(short = 'o', long = "output", default_value = "sinew-render.png")]
         output: PathBuf,
+        /// Who skins the vertices drawn: `cpu`, `wgpu` or `vulkan` (the GPU back end's
+        /// output read back; `vulkan` needs that cargo feature too).
+        #[arg(long, default_value = "cpu")]
+        backend: String,
     },
 }
 
@@ -145,6 +149,7 @@ fn main() -> ExitCode {
             size,
             camera,
             output,
+            backend,
         } => {
             #[cfg(feature = "wgpu")]
             let rendered = render::run(&render::Settings {
@@ -154,10 +159,11 @@ fn main() -> ExitCode {
                 size: &size,
                 camera: &camera,
                 output: &output,
+                backend: &backend,
             });
             #[cfg(not(feature = "wgpu"))]
             let rendered = {
-                let _ = (file, anim, times, size, camera, output);
+                let _ = (file, anim, times, size, camera, output, backend);
                 Err("render: sinew was built without wgpu (rebuild with `--features wgpu`)".into())
             };
             rendered

@@ -1,10 +1,11 @@
 //! `sinew render [FILE] [--anim INDEX|NAME|rest] [--times T1,T2,…] [--size WxH]
-//! [--camera auto|INDEX] [-o OUT.png]`: pictures of an animation, one tile per time, in one
-//! PNG, drawn with wgpu (any Vulkan driver, Mesa's lavapipe included).
+//! [--camera auto|INDEX] [--backend cpu|wgpu|vulkan] [-o OUT.png]`: pictures of an animation,
+//! one tile per time, in one PNG, drawn with wgpu (any Vulkan driver, Mesa's lavapipe
+//! included).
 //!
 //! Each tile is one frame of the whole pipeline (`animate` → `TransformPropagation` →
-//! `SkinningSystem` on the CPU, the clip sampled alone from the rest pose as `sinew sample`
-//! does), then every primitive of every mesh node of the default scene drawn in world space:
+//! `SkinningSystem` on the CPU, or with `--backend wgpu|vulkan` that GPU back end's output
+//! read back; the clip sampled alone from the rest pose as `sinew sample` does), then every primitive of every mesh node of the default scene drawn in world space:
 //! base colour (factor × `COLOR_0` × base colour texture, with `KHR_texture_transform` and
 //! the glTF sampler; the diffuse ones for `KHR_materials_pbrSpecularGlossiness`), alpha
 //! modes (`MASK` cut out, `BLEND` blended after the opaque ones), emissive factor, and a
@@ -17,13 +18,14 @@
 //! right; with `--camera INDEX`, the first node of the scene that uses `cameras[INDEX]`, with
 //! the spec's projection (§3.10.3) mapped to wgpu's 0..1 depth.
 
+use std::collections::HashMap;
 use std::path::Path;
 
 use bytemuck::{Pod, Zeroable};
 use sinew_animation::AnimationPlayer;
 use sinew_gltf::GltfAsset;
 use sinew_scene::glam::{Mat3, Mat4, Vec3, Vec4};
-use sinew_scene::hecs::World;
+use sinew_scene::hecs::{Entity, World};
 use sinew_scene::{
     AlphaMode, Camera, GlobalTransform, ImageSource, Material, MeshBinding, Primitive,
     PrimitiveMode, Projection, TextureRef,
@@ -32,6 +34,7 @@ use sinew_skinning::gpu::wgpu;
 use sinew_skinning::{SkinnedMesh, SkinningSystem};
 use sinew_transform::TransformPropagation;
 
+use crate::gpu::{Deformed, GpuCrowd};
 use crate::sample::{parse_times, pose_clip, select, Selection};
 
 /// What `sinew render` was asked for.
@@ -46,6 +49,8 @@ pub struct Settings<'a> {
     pub size: &'a str,
     /// `--camera`: `auto` or a glTF camera index.
     pub camera: &'a str,
+    /// `--backend`: who skins, `cpu`, `wgpu` or `vulkan`.
+    pub backend: &'a str,
     /// Where the PNG goes.
     pub output: &'a Path,
 }
@@ -67,7 +72,14 @@ pub fn run(settings: &Settings) -> Result<(), String> {
                 .map_err(|_| format!("--camera {s:?}: expected auto or a camera index"))?,
         ),
     };
-    let picture = render(&asset, settings.anim, settings.times, size, camera)?;
+    let picture = render(
+        &asset,
+        settings.anim,
+        settings.times,
+        size,
+        camera,
+        settings.backend,
+    )?;
     picture
         .image
         .save_with_format(settings.output, image::ImageFormat::Png)
@@ -82,7 +94,7 @@ pub fn run(settings: &Settings) -> Result<(), String> {
         })
         .collect();
     println!(
-        "{}: {} ({} at t = {} s) on {}, {}x{} tiles -> {}",
+        "{}: {} ({} at t = {} s), skinned on {}, drawn on {}, {}x{} tiles -> {}",
         label,
         picture.animation,
         if times.len() == 1 {
@@ -91,6 +103,7 @@ pub fn run(settings: &Settings) -> Result<(), String> {
             "frames"
         },
         times.join(", "),
+        settings.backend,
         picture.adapter,
         size.0,
         size.1,
@@ -141,7 +154,13 @@ pub fn render(
     times: Option<&str>,
     size: (u32, u32),
     camera: Option<usize>,
+    backend: &str,
 ) -> Result<Picture, String> {
+    if !matches!(backend, "cpu" | "wgpu" | "vulkan") {
+        return Err(format!(
+            "--backend {backend:?}: expected cpu, wgpu or vulkan"
+        ));
+    }
     let anim = match (anim, asset.animations.is_empty()) {
         (Some("all"), _) => {
             return Err("--anim all: render draws one animation; give its index or name".into())
@@ -213,14 +232,28 @@ pub fn render(
     };
     let mut propagation = TransformPropagation::new();
     let mut skinning = SkinningSystem::new();
+    // A GPU back end skins every deformed primitive instead, read back for drawing.
+    let mut crowd = match backend {
+        "cpu" => None,
+        name => Some(GpuCrowd::new(name, &mut world)?),
+    };
     // One frame of the pipeline at `time`: the draws in world space, and the glTF camera's
     // world matrix and projection if one was asked for.
     let mut pose = |time: f32| -> Result<Posed, String> {
         pose_clip(&mut world, player, anim, time, &mut propagation)?;
-        let report = skinning.run(&mut world);
-        if let Some((_, e)) = report.errors.first() {
-            return Err(format!("skinning: {e}"));
-        }
+        let deformed = match &mut crowd {
+            Some(crowd) => {
+                crowd.skin(&mut world)?;
+                Some(crowd.read_back()?)
+            }
+            None => {
+                let report = skinning.run(&mut world);
+                if let Some((_, e)) = report.errors.first() {
+                    return Err(format!("skinning: {e}"));
+                }
+                None
+            }
+        };
         let camera = match camera_node {
             Some(node) => {
                 let global = world
@@ -233,7 +266,7 @@ pub fn render(
             }
             None => None,
         };
-        Ok((gather(&world, asset), camera))
+        Ok((gather(&world, asset, deformed.as_ref()), camera))
     };
 
     // The automatic camera is the same for every tile, framed on all of them: a first pass
@@ -301,12 +334,17 @@ struct Draw {
     indices: Vec<u32>,
 }
 
-/// Every primitive of every mesh node in `world`, deformed where `SkinningSystem` deformed
-/// it, in world space.
-fn gather(world: &World, asset: &GltfAsset) -> Vec<Draw> {
+/// Every primitive of every mesh node in `world`, in world space: deformed as a GPU back end
+/// read them back (`gpu`, by node and primitive), else as `SkinningSystem` deformed them,
+/// else as the mesh has them.
+fn gather(
+    world: &World,
+    asset: &GltfAsset,
+    gpu: Option<&HashMap<(Entity, usize), Deformed>>,
+) -> Vec<Draw> {
     let mut draws = Vec::new();
-    let mut query = world.query::<(&MeshBinding, &GlobalTransform, Option<&SkinnedMesh>)>();
-    for (binding, global, deformed) in query.iter() {
+    let mut query = world.query::<(Entity, &MeshBinding, &GlobalTransform, Option<&SkinnedMesh>)>();
+    for (entity, binding, global, deformed) in query.iter() {
         let g = global.0.to_mat4();
         // Normals go through the inverse transpose of the upper 3×3.
         let normal_matrix = Mat3::from_mat4(g).inverse().transpose();
@@ -314,8 +352,11 @@ fn gather(world: &World, asset: &GltfAsset) -> Vec<Draw> {
             if prim.positions.is_empty() {
                 continue; // the spec lets clients skip primitives without POSITION
             }
-            let (positions, normals) = match deformed.and_then(|d| d.primitives.get(index)) {
-                Some(d) if d.positions.len() == prim.positions.len() => {
+            let from_gpu = gpu.and_then(|g| g.get(&(entity, index)));
+            let from_cpu = deformed.and_then(|d| d.primitives.get(index));
+            let (positions, normals) = match (from_gpu, from_cpu) {
+                (Some((p, n)), _) if p.len() == prim.positions.len() => (p, n.as_ref()),
+                (_, Some(d)) if d.positions.len() == prim.positions.len() => {
                     (&d.positions, d.normals.as_ref())
                 }
                 _ => (&prim.positions, prim.normals.as_ref()),
@@ -1320,8 +1361,11 @@ mod tests {
     #[test]
     fn bad_requests_are_refused_before_any_drawing() {
         let demo = GltfAsset::demo();
-        let err =
-            |anim, times, size, camera| render(&demo, anim, times, size, camera).err().unwrap();
+        let err = |anim, times, size, camera| {
+            render(&demo, anim, times, size, camera, "cpu")
+                .err()
+                .unwrap()
+        };
         assert!(err(Some("all"), None, (8, 8), None).contains("one animation"));
         assert!(err(Some("nope"), None, (8, 8), None).contains("no animation"));
         assert!(err(None, None, (8, 8), Some(99)).contains("--camera 99: the file has"));
@@ -1337,7 +1381,7 @@ mod tests {
     #[test]
     fn the_demo_walks() {
         let demo = GltfAsset::demo();
-        let rendered = render(&demo, None, Some("0,0.45"), (96, 128), None);
+        let rendered = render(&demo, None, Some("0,0.45"), (96, 128), None, "cpu");
         let Some(picture) = crate::unless_no_gpu("render", rendered) else {
             return;
         };
@@ -1367,5 +1411,34 @@ mod tests {
             differing > 50,
             "the pose changed ({differing} pixels differ)"
         );
+    }
+
+    /// Drawn from a GPU back end's vertices, the demo looks as drawn from the CPU's (a few
+    /// edge pixels may differ with the last bits of the positions). Skips without a GPU
+    /// adapter unless `SINEW_REQUIRE_GPU=1`.
+    #[test]
+    fn gpu_skinned_pictures_match_the_cpu_ones() {
+        let demo = GltfAsset::demo();
+        let draw = |backend| render(&demo, None, Some("0.45"), (96, 128), None, backend);
+        let Some(cpu) = crate::unless_no_gpu("render", draw("cpu")) else {
+            return;
+        };
+        for &backend in crate::GPU_BACKENDS {
+            let gpu = draw(backend).unwrap().image;
+            let differing = cpu
+                .image
+                .pixels()
+                .zip(gpu.pixels())
+                .filter(|(p, q)| p != q)
+                .count();
+            assert!(
+                differing <= 96 * 128 / 200,
+                "{backend}: {differing} pixels differ"
+            );
+        }
+        assert!(render(&demo, None, None, (8, 8), None, "metal")
+            .err()
+            .unwrap()
+            .contains("expected cpu, wgpu or vulkan"));
     }
 }
