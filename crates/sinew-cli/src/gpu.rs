@@ -292,14 +292,14 @@ fn fill_pose(world: &World, group: &mut Group) -> Result<(), String> {
         .par_iter()
         .zip(matrices)
         .zip(weights)
-        .try_for_each_init(Vec::new, |scratch, ((&node, matrices), weights)| {
+        .try_for_each(|((&node, matrices), weights)| {
             let (global, skin, morph) = nodes
                 .get(node)
                 .ok_or_else(|| format!("{node:?}: no GlobalTransform"))?;
             if joints > 0 {
                 let skin = skin.ok_or_else(|| format!("{node:?}: no SkinBinding"))?;
                 let global = global.0.to_mat4();
-                joint_matrices_in_view(&joint_globals, skin, global, scratch, matrices)
+                joint_matrices_in_view(&joint_globals, skin, global, matrices)
                     .map_err(|e| format!("{node:?}: {e}"))?;
             }
             if targets > 0 {

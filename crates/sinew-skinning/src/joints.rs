@@ -33,34 +33,54 @@ pub fn compute_joint_matrices(
     inverse_bind_matrices: &[Mat4],
     out: &mut [Mat4],
 ) -> Result<(), SkinningError> {
-    let n = joint_globals.len();
-    if !inverse_bind_matrices.is_empty() && inverse_bind_matrices.len() != n {
-        return Err(SkinningError::LengthMismatch {
-            stream: "inverse bind matrices",
-            len: inverse_bind_matrices.len(),
-            expected: n,
-        });
-    }
-    if out.len() != n {
-        return Err(SkinningError::LengthMismatch {
-            stream: "joint matrix output",
-            len: out.len(),
-            expected: n,
-        });
-    }
+    check_lengths(joint_globals.len(), inverse_bind_matrices, out)?;
     // A singular mesh node matrix (zero scale) has no inverse; glam then yields non-finite
     // values and the mesh collapses, which is what a zero-scaled node should look like anyway.
     let to_mesh = mesh_global.inverse();
-    if inverse_bind_matrices.is_empty() {
-        for (o, g) in out.iter_mut().zip(joint_globals) {
-            *o = to_mesh * *g;
-        }
-    } else {
-        for ((o, g), ibm) in out.iter_mut().zip(joint_globals).zip(inverse_bind_matrices) {
-            *o = to_mesh * *g * *ibm;
-        }
+    for (j, (o, g)) in out.iter_mut().zip(joint_globals).enumerate() {
+        *o = joint_matrix(&to_mesh, *g, inverse_bind_matrices.get(j));
     }
     Ok(())
+}
+
+/// Checks that a skin of `joints` joints has one inverse bind matrix per joint (or none) and
+/// `out` room for one matrix per joint.
+pub(crate) fn check_lengths(
+    joints: usize,
+    inverse_bind_matrices: &[Mat4],
+    out: &[Mat4],
+) -> Result<(), SkinningError> {
+    if !inverse_bind_matrices.is_empty() && inverse_bind_matrices.len() != joints {
+        return Err(SkinningError::LengthMismatch {
+            stream: "inverse bind matrices",
+            len: inverse_bind_matrices.len(),
+            expected: joints,
+        });
+    }
+    if out.len() != joints {
+        return Err(SkinningError::LengthMismatch {
+            stream: "joint matrix output",
+            len: out.len(),
+            expected: joints,
+        });
+    }
+    Ok(())
+}
+
+/// One joint's matrix, `to_mesh · joint_global · inverse_bind_matrix` (identity when `None`),
+/// with `to_mesh` the inverse of the mesh node's global matrix: the product every path to
+/// joint matrices shares, so that all give the same bits.
+#[inline(always)]
+pub(crate) fn joint_matrix(
+    to_mesh: &Mat4,
+    joint_global: Mat4,
+    inverse_bind_matrix: Option<&Mat4>,
+) -> Mat4 {
+    let m = *to_mesh * joint_global;
+    match inverse_bind_matrix {
+        Some(ibm) => m * *ibm,
+        None => m,
+    }
 }
 
 #[cfg(test)]

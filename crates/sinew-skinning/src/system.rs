@@ -9,6 +9,7 @@ use hecs::{Entity, World};
 use rayon::prelude::*;
 use sinew_scene::{GlobalTransform, Mesh, MeshBinding, MorphWeights, SkinBinding};
 
+use crate::joints::{check_lengths, joint_matrix};
 use crate::{
     compute_joint_matrices, Influences, SkinningError, SkinningJob, DEFAULT_CHUNK_VERTICES,
 };
@@ -143,7 +144,6 @@ pub struct SkinnedMesh {
     /// One entry per primitive of the mesh, in glTF order.
     pub primitives: Vec<SkinnedVertices>,
     prepared: Arc<PreparedMesh>,
-    joint_globals: Vec<Mat4>,
     joint_matrices: Vec<Mat4>,
 }
 
@@ -167,7 +167,6 @@ impl SkinnedMesh {
         Self {
             primitives,
             prepared,
-            joint_globals: vec![Mat4::IDENTITY; joints],
             joint_matrices: vec![Mat4::IDENTITY; joints],
         }
     }
@@ -389,27 +388,27 @@ fn update_joint_matrices(
     mesh_global: &GlobalTransform,
     out: &mut SkinnedMesh,
 ) -> Result<(), SkinningError> {
-    if skin.joints.len() != out.joint_globals.len() {
+    if skin.joints.len() != out.joint_matrices.len() {
         return Err(SkinningError::LengthMismatch {
             stream: "skin joints",
             len: skin.joints.len(),
-            expected: out.joint_globals.len(),
+            expected: out.joint_matrices.len(),
         });
     }
     joint_matrices_in_view(
         joint_globals,
         skin,
         mesh_global.0.to_mat4(),
-        &mut out.joint_globals,
         &mut out.joint_matrices,
     )
 }
 
 /// The joint matrices of `skin` for a mesh node whose global matrix is `mesh_global`
 /// ([`compute_joint_matrices`], glTF 2.0 §3.7.3.3), reading each joint's [`GlobalTransform`]
-/// from `world`; `joint_globals` is scratch (cleared and refilled). For callers that drive
-/// skinning themselves, e.g. a GPU back end fed from the ECS. To fill many instances' matrices
-/// from several threads, use [`joint_matrices_in_view`] with one view shared by all.
+/// from `world`; `joint_globals` is scratch (cleared and refilled, so that `out` is left as it
+/// was when a joint has no `GlobalTransform`). For callers that drive skinning themselves,
+/// e.g. a GPU back end fed from the ECS. To fill many instances' matrices from several
+/// threads, use [`joint_matrices_in_view`] with one view shared by all.
 ///
 /// **Reads** `GlobalTransform` of every joint entity.
 ///
@@ -423,18 +422,26 @@ pub fn joint_matrices_in_world(
     joint_globals: &mut Vec<Mat4>,
     out: &mut [Mat4],
 ) -> Result<(), SkinningError> {
-    joint_matrices_in_view(
-        &world.view::<&GlobalTransform>(),
-        skin,
+    let globals = world.view::<&GlobalTransform>();
+    joint_globals.clear();
+    for (j, &entity) in skin.joints.iter().enumerate() {
+        let global = globals
+            .get(entity)
+            .ok_or(SkinningError::MissingJointTransform(j))?;
+        joint_globals.push(global.0.to_mat4());
+    }
+    compute_joint_matrices(
         mesh_global,
         joint_globals,
+        &skin.skin.inverse_bind_matrices,
         out,
     )
 }
 
-/// [`joint_matrices_in_world`], reading the joints' [`GlobalTransform`]s through a view of the
-/// world (`World::view`), which threads can share: lookups through it touch no shared counter
-/// (each `World::get` counts a borrow on an atomic).
+/// [`joint_matrices_in_world`] in one pass, with no scratch, reading the joints'
+/// [`GlobalTransform`]s through a view of the world (`World::view`), which threads can share:
+/// lookups through it touch no shared counter (each `World::get` counts a borrow on an
+/// atomic). The same bits as [`compute_joint_matrices`].
 ///
 /// ```
 /// use std::sync::Arc;
@@ -455,32 +462,31 @@ pub fn joint_matrices_in_world(
 ///     skeleton: None,
 /// };
 /// let globals = world.view::<&GlobalTransform>();
-/// let (mut scratch, mut out) = (Vec::new(), [Mat4::ZERO]);
-/// sinew_skinning::joint_matrices_in_view(&globals, &skin, Mat4::IDENTITY, &mut scratch, &mut out)?;
+/// let mut out = [Mat4::ZERO];
+/// sinew_skinning::joint_matrices_in_view(&globals, &skin, Mat4::IDENTITY, &mut out)?;
 /// assert_eq!(out[0], Mat4::from_translation(Vec3::Y));
 /// # Ok::<(), sinew_skinning::SkinningError>(())
 /// ```
 ///
 /// # Errors
-/// As [`joint_matrices_in_world`].
+/// As [`joint_matrices_in_world`], checked before anything is written, except for
+/// [`SkinningError::MissingJointTransform`]: then `out` holds the matrices of the joints
+/// before that one.
 pub fn joint_matrices_in_view(
     globals: &hecs::ViewBorrow<&GlobalTransform>,
     skin: &SkinBinding,
     mesh_global: Mat4,
-    joint_globals: &mut Vec<Mat4>,
     out: &mut [Mat4],
 ) -> Result<(), SkinningError> {
-    joint_globals.clear();
-    for (j, &entity) in skin.joints.iter().enumerate() {
+    let inverse_bind_matrices = &skin.skin.inverse_bind_matrices;
+    check_lengths(skin.joints.len(), inverse_bind_matrices, out)?;
+    // As in `compute_joint_matrices`: a singular mesh node matrix collapses the mesh.
+    let to_mesh = mesh_global.inverse();
+    for (j, (o, &entity)) in out.iter_mut().zip(&skin.joints).enumerate() {
         let global = globals
             .get(entity)
             .ok_or(SkinningError::MissingJointTransform(j))?;
-        joint_globals.push(global.0.to_mat4());
+        *o = joint_matrix(&to_mesh, global.0.to_mat4(), inverse_bind_matrices.get(j));
     }
-    compute_joint_matrices(
-        mesh_global,
-        joint_globals,
-        &skin.skin.inverse_bind_matrices,
-        out,
-    )
+    Ok(())
 }

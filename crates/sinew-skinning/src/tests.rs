@@ -568,3 +568,77 @@ fn demo_asset_non_identity_mesh_node() {
     assert_close(&got, &r.positions, 1e-4, "posed");
     assert_close(&got_n.unwrap(), &r.normals, 1e-4, "posed normals");
 }
+
+/// The one-pass view path gives the same bits as the scratch path and as
+/// `compute_joint_matrices`, refuses wrong lengths before writing, and names a missing joint.
+#[test]
+fn joint_matrices_agree_on_every_path() {
+    let mut rng = Rng(0x5eed_1e55);
+    let mut world = hecs::World::new();
+    let joints: Vec<_> = (0..5)
+        .map(|_| world.spawn((GlobalTransform::from_mat4(rng.mat()),)))
+        .collect();
+    let ibms: Vec<Mat4> = (0..5).map(|_| rng.mat().inverse()).collect();
+    let mesh_global = rng.mat();
+    let skin = |ibms: Vec<Mat4>| SkinBinding {
+        skin: Arc::new(Skin {
+            name: None,
+            joints: (0..5).collect(),
+            inverse_bind_matrices: ibms,
+            skeleton: None,
+        }),
+        skin_index: 0,
+        joints: joints.clone(),
+        skeleton: None,
+    };
+    for skin in [skin(ibms.clone()), skin(Vec::new())] {
+        let globals: Vec<Mat4> = joints
+            .iter()
+            .map(|&j| world.get::<&GlobalTransform>(j).unwrap().0.to_mat4())
+            .collect();
+        let mut expected = [Mat4::ZERO; 5];
+        compute_joint_matrices(
+            mesh_global,
+            &globals,
+            &skin.skin.inverse_bind_matrices,
+            &mut expected,
+        )
+        .unwrap();
+        let (mut scratch, mut from_world) = (Vec::new(), [Mat4::ZERO; 5]);
+        joint_matrices_in_world(&world, &skin, mesh_global, &mut scratch, &mut from_world).unwrap();
+        let mut from_view = [Mat4::ZERO; 5];
+        let view = world.view::<&GlobalTransform>();
+        joint_matrices_in_view(&view, &skin, mesh_global, &mut from_view).unwrap();
+        let bits = |m: &[Mat4; 5]| m.map(|m| m.to_cols_array().map(f32::to_bits));
+        assert_eq!(bits(&from_view), bits(&expected));
+        assert_eq!(bits(&from_world), bits(&expected));
+
+        // Wrong lengths: refused, nothing written.
+        let mut short = [Mat4::ZERO; 4];
+        assert!(matches!(
+            joint_matrices_in_view(&view, &skin, mesh_global, &mut short),
+            Err(SkinningError::LengthMismatch { .. })
+        ));
+        assert_eq!(short, [Mat4::ZERO; 4]);
+    }
+    let mut bad = skin(ibms[..3].to_vec());
+    let view = world.view::<&GlobalTransform>();
+    let mut out = [Mat4::ZERO; 5];
+    assert!(matches!(
+        joint_matrices_in_view(&view, &bad, mesh_global, &mut out),
+        Err(SkinningError::LengthMismatch {
+            stream: "inverse bind matrices",
+            ..
+        })
+    ));
+    assert_eq!(out, [Mat4::ZERO; 5]);
+    drop(view);
+    // A joint without a GlobalTransform is named by its index in the skin.
+    bad = skin(ibms);
+    world.remove_one::<GlobalTransform>(joints[3]).unwrap();
+    let view = world.view::<&GlobalTransform>();
+    assert_eq!(
+        joint_matrices_in_view(&view, &bad, mesh_global, &mut out),
+        Err(SkinningError::MissingJointTransform(3))
+    );
+}
