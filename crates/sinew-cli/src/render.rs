@@ -346,11 +346,11 @@ fn gather(
     let mut query = world.query::<(Entity, &MeshBinding, &GlobalTransform, Option<&SkinnedMesh>)>();
     for (entity, binding, global, deformed) in query.iter() {
         let g = global.0.to_mat4();
-        // Normals go through the inverse transpose of the upper 3×3.
+        // Normals go through the inverse transpose of the upper 3×3 (non-uniform scale).
         let normal_matrix = Mat3::from_mat4(g).inverse().transpose();
         for (index, prim) in binding.mesh.primitives.iter().enumerate() {
             if prim.positions.is_empty() {
-                continue; // the spec lets clients skip primitives without POSITION
+                continue; // clients may skip primitives without POSITION (glTF 2.0 §3.7.2.1)
             }
             let from_gpu = gpu.and_then(|g| g.get(&(entity, index)));
             let from_cpu = deformed.and_then(|d| d.primitives.get(index));
@@ -377,7 +377,8 @@ fn gather(
                     let uv = uvs.and_then(|(uv, transform)| {
                         let [u, w] = *uv.get(v)?;
                         Some(match transform {
-                            // KHR_texture_transform: uv' = T · R · S · uv.
+                            // KHR_texture_transform's `uv' = T · R · S · uv`, with R the
+                            // rotation matrix its spec gives ((cos, sin), (−sin, cos)).
                             Some(x) => {
                                 let (s, c) = x.rotation.sin_cos();
                                 let (su, sv) = (x.scale[0] * u, x.scale[1] * w);
