@@ -1,4 +1,5 @@
-//! GPU skinning of a whole world for `sinew bench` and `sinew sample --backend wgpu|vulkan`:
+//! GPU skinning of a whole world for `sinew bench`, `sinew sample` and `sinew render` with
+//! `--backend wgpu|vulkan`:
 //! every instance of a mesh in one batch, uploaded once, so one frame is one upload of joint
 //! matrices and morph weights per batch and one submission for all of them.
 
