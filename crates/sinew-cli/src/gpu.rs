@@ -1,7 +1,7 @@
 //! GPU skinning of a whole world for `sinew bench`, `sinew sample` and `sinew render` with
-//! `--backend wgpu|vulkan`:
-//! every instance of a mesh in one batch, uploaded once, so one frame is one upload of joint
-//! matrices and morph weights per batch and one submission for all of them.
+//! `--backend wgpu|vulkan`: every instance of a mesh in one batch, uploaded once, so one
+//! frame is one upload of joint matrices and morph weights per batch and one submission for
+//! all of them.
 
 use std::collections::HashMap;
 use std::sync::Arc;
