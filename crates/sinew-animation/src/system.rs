@@ -188,6 +188,9 @@ fn update_and_write_in_parallel(world: &mut World, dt: f32) -> Pass {
     let world = &*world;
     let archetypes: Vec<_> = world.archetypes().collect();
     let ids: Vec<&[u32]> = archetypes.iter().map(|a| a.ids()).collect();
+    // Liveness through a view: `View::contains` is generic and inlines into the write loop,
+    // where `World::contains` is a call (16 instructions a target, callgrind).
+    let alive = world.view::<()>();
     let mut players = world.query::<&mut AnimationPlayer>();
     let mut players: Vec<&mut AnimationPlayer> = players.iter().collect();
     let chunk_len = players
@@ -282,7 +285,7 @@ fn update_and_write_in_parallel(world: &mut World, dt: f32) -> Pass {
             let mut left = Vec::new();
             for (i, player) in chunk.iter_mut().enumerate() {
                 player.update(dt);
-                if !write_located(world, &ids, player, &mut pieces) {
+                if !write_located(world, &alive, &ids, player, &mut pieces) {
                     left.push(c * chunk_len + i);
                 }
             }
@@ -306,6 +309,7 @@ fn update_and_write_in_parallel(world: &mut World, dt: f32) -> Pass {
 /// not in this chunk's pieces, or a target located without a `Transform` has one now.
 fn write_located(
     world: &World,
+    alive: &hecs::ViewBorrow<()>,
     ids: &[&[u32]],
     player: &AnimationPlayer,
     pieces: &mut Pieces,
@@ -324,7 +328,7 @@ fn write_located(
             continue;
         }
         // The row holds this very entity: same id there, and alive with this generation.
-        let holds = row_holds(ids, (k, row), e) && world.contains(e);
+        let holds = row_holds(ids, (k, row), e) && alive.contains(e);
         let slot = pieces
             .get_mut(k as usize)
             .and_then(Option::as_mut)
