@@ -487,6 +487,10 @@ impl Renderer {
     }
 }
 
+/// The largest texture image decoded: 8,192 pixels a side, 256 MiB of decoder memory.
+const MAX_IMAGE_SIDE: u32 = 8192;
+const MAX_IMAGE_BYTES: u64 = 256 << 20;
+
 /// Decodes `textures[index]`'s image and uploads it with the glTF sampler's filters and
 /// wrapping (§3.8.4; no mipmaps, so minification filters use their base level).
 fn load_texture(
@@ -508,9 +512,7 @@ fn load_texture(
         ImageSource::Bytes(bytes) => bytes,
         ImageSource::Uri(uri) => return Err(format!("images[{source}] ({uri}) was not loaded")),
     };
-    let mut decoded = image::load_from_memory(bytes)
-        .map_err(|e| format!("images[{source}]: {e}"))?
-        .to_rgba8();
+    let mut decoded = decode_image(bytes, source)?;
     if decoded.width() > max_size || decoded.height() > max_size {
         let scale = max_size as f32 / decoded.width().max(decoded.height()) as f32;
         let (w, h) = (
@@ -544,6 +546,23 @@ fn load_texture(
         ..Default::default()
     });
     Ok((view, sampler))
+}
+
+/// Decodes `images[source]`'s bytes to RGBA8, within [`MAX_IMAGE_SIDE`] and
+/// [`MAX_IMAGE_BYTES`]: a hostile header cannot make the decoder allocate gigabytes.
+fn decode_image(bytes: &[u8], source: usize) -> Result<image::RgbaImage, String> {
+    let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| format!("images[{source}]: {e}"))?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_IMAGE_SIDE);
+    limits.max_image_height = Some(MAX_IMAGE_SIDE);
+    limits.max_alloc = Some(MAX_IMAGE_BYTES);
+    reader.limits(limits);
+    Ok(reader
+        .decode()
+        .map_err(|e| format!("images[{source}]: {e}"))?
+        .to_rgba8())
 }
 
 /// An sRGB RGBA8 texture holding `image`.
@@ -584,4 +603,60 @@ fn upload_texture(
         size,
     );
     texture.create_view(&Default::default())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// CRC-32 (ISO-HDLC, as PNG chunks use), bit by bit: enough for a test.
+    fn crc32(bytes: &[u8]) -> u32 {
+        let mut crc = !0u32;
+        for &b in bytes {
+            crc ^= u32::from(b);
+            for _ in 0..8 {
+                crc = if crc & 1 == 1 {
+                    (crc >> 1) ^ 0xEDB8_8320
+                } else {
+                    crc >> 1
+                };
+            }
+        }
+        !crc
+    }
+
+    /// A 2×2 PNG, and the same with its header claiming `width`×`height` (CRC fixed).
+    fn png(size: Option<(u32, u32)>) -> Vec<u8> {
+        let mut bytes = Vec::new();
+        image::RgbaImage::from_pixel(2, 2, image::Rgba([200, 100, 50, 255]))
+            .write_to(
+                &mut std::io::Cursor::new(&mut bytes),
+                image::ImageFormat::Png,
+            )
+            .unwrap();
+        if let Some((w, h)) = size {
+            // Signature (8), IHDR length (4), "IHDR" (4), width, height, …, CRC over type + data.
+            bytes[16..20].copy_from_slice(&w.to_be_bytes());
+            bytes[20..24].copy_from_slice(&h.to_be_bytes());
+            let crc = crc32(&bytes[12..29]);
+            bytes[29..33].copy_from_slice(&crc.to_be_bytes());
+        }
+        bytes
+    }
+
+    #[test]
+    fn images_decode_within_bounds() {
+        let small = decode_image(&png(None), 0).unwrap();
+        assert_eq!(small.dimensions(), (2, 2));
+        assert_eq!(small.get_pixel(1, 1).0, [200, 100, 50, 255]);
+        // A header claiming 100,000 × 100,000 pixels (40 GB of RGBA) is refused before any
+        // allocation, with the image named.
+        let huge = decode_image(&png(Some((100_000, 100_000))), 3).unwrap_err();
+        assert!(
+            huge.starts_with("images[3]: ") && huge.contains("limit"),
+            "{huge}"
+        );
+        let not_an_image = decode_image(b"definitely not a PNG", 1).unwrap_err();
+        assert!(not_an_image.starts_with("images[1]: "), "{not_an_image}");
+    }
 }
