@@ -1,6 +1,8 @@
 //! The wgpu side of `sinew render`: pipelines, materials (uniforms, decoded base colour
 //! textures with their glTF samplers) and one tile drawn and read back at a time.
 
+use std::sync::{Arc, Mutex};
+
 use bytemuck::{Pod, Zeroable};
 use sinew_gltf::GltfAsset;
 use sinew_scene::{AlphaMode, ImageSource, Material};
@@ -33,6 +35,8 @@ pub(super) struct Renderer {
     queue: wgpu::Queue,
     /// The adapter's name.
     pub(super) adapter: String,
+    /// The first error wgpu reported outside a call's result (see [`Renderer::check`]).
+    error: Arc<Mutex<Option<String>>>,
     size: (u32, u32),
     globals: wgpu::Buffer,
     globals_group: wgpu::BindGroup,
@@ -70,6 +74,14 @@ impl Renderer {
             ..Default::default()
         }))
         .map_err(|e| format!("render: {e}"))?;
+        // wgpu's default handler panics on a validation or out-of-memory error; keep the first
+        // one instead, for `check` to return.
+        let error = Arc::new(Mutex::new(None));
+        let slot = error.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            let mut slot = slot.lock().unwrap_or_else(|p| p.into_inner());
+            slot.get_or_insert_with(|| e.to_string());
+        }));
         if size.0 > max_texture || size.1 > max_texture {
             return Err(format!(
                 "--size: {}x{} is larger than this device's {max_texture}-pixel textures",
@@ -313,10 +325,11 @@ impl Renderer {
             wgpu::TextureUsages::RENDER_ATTACHMENT,
         )
         .create_view(&Default::default());
-        Ok(Self {
+        let renderer = Self {
             device,
             queue,
             adapter: name,
+            error,
             size,
             globals,
             globals_group,
@@ -327,7 +340,9 @@ impl Renderer {
             resolve,
             target,
             depth,
-        })
+        };
+        renderer.check()?;
+        Ok(renderer)
     }
 
     /// Draws one tile and reads it back.
@@ -483,7 +498,17 @@ impl Renderer {
             }
         }
         staging.unmap();
+        self.check()?;
         Ok(tile)
+    }
+
+    /// The first error wgpu reported since the device was made (a buffer larger than the
+    /// device allows, out of memory, …), as this command's error.
+    fn check(&self) -> Result<(), String> {
+        match self.error.lock().unwrap_or_else(|p| p.into_inner()).take() {
+            Some(e) => Err(format!("render: {e}")),
+            None => Ok(()),
+        }
     }
 }
 
@@ -658,5 +683,26 @@ mod tests {
         );
         let not_an_image = decode_image(b"definitely not a PNG", 1).unwrap_err();
         assert!(not_an_image.starts_with("images[1]: "), "{not_an_image}");
+    }
+
+    /// An error wgpu reports outside a call's result (here a buffer beyond the device's
+    /// limit) comes back as the command's error, not the default handler's panic. Skips
+    /// without a GPU adapter unless `SINEW_REQUIRE_GPU=1`.
+    #[test]
+    fn wgpu_errors_are_returned() {
+        let demo = GltfAsset::demo();
+        let Some(renderer) = crate::unless_no_gpu("render", Renderer::new(&demo, (8, 8))) else {
+            return;
+        };
+        assert_eq!(renderer.check(), Ok(()));
+        let _too_big = renderer.device.create_buffer(&wgpu::BufferDescriptor {
+            label: None,
+            size: renderer.device.limits().max_buffer_size + 4,
+            usage: wgpu::BufferUsages::VERTEX,
+            mapped_at_creation: false,
+        });
+        let error = renderer.check().unwrap_err();
+        assert!(error.starts_with("render: "), "{error}");
+        assert_eq!(renderer.check(), Ok(()), "reported once");
     }
 }
