@@ -80,8 +80,9 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Draw an animation at a few times into one PNG, a tile per time, with wgpu (needs the
-    /// `wgpu` cargo feature and a Vulkan driver; Mesa's lavapipe will do).
+    /// Draw an animation at a few times into one PNG, a tile per time, or into an animated
+    /// GIF, with wgpu (needs the `wgpu` cargo feature and a Vulkan driver; Mesa's lavapipe
+    /// will do).
     Render {
         /// A `.gltf` or `.glb` file; the built-in demo asset when omitted.
         file: Option<PathBuf>,
@@ -98,7 +99,8 @@ enum Command {
         /// `auto` (framed on the model, from its front) or the index of a glTF camera.
         #[arg(long, default_value = "auto")]
         camera: String,
-        /// The PNG to write.
+        /// The PNG to write; a name ending in `.gif` writes an animated GIF instead (the whole
+        /// clip at 25 frames a second unless `--times` says otherwise).
         #[arg(short = 'o', long = "output", default_value = "sinew-render.png")]
         output: PathBuf,
         /// Who skins the vertices drawn: `cpu`, `wgpu` or `vulkan` (the GPU back end's

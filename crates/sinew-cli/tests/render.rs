@@ -1,6 +1,6 @@
 //! `sinew render` over `../shared`: every model draws (its first animation, or its rest pose)
-//! into a PNG of the asked size with something on it; the Fox gets its texture; every
-//! hostile file ends in a clean error or a picture, never a crash.
+//! into a PNG of the asked size with something on it; the Fox gets its texture and runs in
+//! an animated GIF; every hostile file ends in a clean error or a picture, never a crash.
 //!
 //! Needs the `wgpu` feature; skips without a GPU adapter unless `SINEW_REQUIRE_GPU=1` (CI,
 //! on Mesa's lavapipe).
@@ -104,6 +104,34 @@ fn the_fox_is_orange() {
         mean(1),
         mean(2)
     );
+}
+
+#[test]
+fn a_gif_plays_the_fox_running() {
+    use image::AnimationDecoder;
+    let Some(assets) = shared("SINEW_ASSETS", "assets") else {
+        return;
+    };
+    let fox = assets.join("khronos/Fox/glTF-Binary/Fox.glb");
+    let out = scratch("fox.gif");
+    let Some(result) = render(&fox, &["--anim", "Run", "--size", "64x48"], &out) else {
+        return;
+    };
+    assert!(
+        result.status.success(),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
+    let file = std::io::BufReader::new(std::fs::File::open(&out).unwrap());
+    let frames = image::codecs::gif::GifDecoder::new(file)
+        .unwrap()
+        .into_frames()
+        .collect_frames()
+        .unwrap();
+    // The Run clip (1.16 s) at 25 frames a second.
+    assert_eq!(frames.len(), 29);
+    assert!(frames.iter().all(|f| f.buffer().dimensions() == (64, 48)));
+    assert_ne!(frames[0].buffer(), frames[10].buffer());
 }
 
 #[test]

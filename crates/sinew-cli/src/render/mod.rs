@@ -1,7 +1,7 @@
 //! `sinew render [FILE] [--anim INDEX|NAME|rest] [--times T1,T2,…] [--size WxH]
-//! [--camera auto|INDEX] [--backend cpu|wgpu|vulkan] [-o OUT.png]`: pictures of an animation,
-//! one tile per time, in one PNG, drawn with wgpu (any Vulkan driver, Mesa's lavapipe
-//! included).
+//! [--camera auto|INDEX] [--backend cpu|wgpu|vulkan] [-o OUT.png|OUT.gif]`: pictures of an
+//! animation drawn with wgpu (any Vulkan driver, Mesa's lavapipe included): one tile per time
+//! in one PNG, or, for a `.gif` output, an animated GIF of the clip at its own pace.
 //!
 //! Each tile is one frame of the whole pipeline (`animate` → `TransformPropagation` →
 //! `SkinningSystem` on the CPU, or with `--backend wgpu|vulkan` that GPU back end's output
@@ -57,7 +57,8 @@ pub struct Settings<'a> {
     pub output: &'a Path,
 }
 
-/// Loads the file, renders it and writes the PNG; prints what it wrote.
+/// Loads the file, renders it and writes the PNG (or, for a `.gif` output, an animated GIF);
+/// prints what it wrote.
 pub fn run(settings: &Settings) -> Result<(), String> {
     let (label, asset) = match settings.file {
         Some(path) => (
@@ -74,41 +75,67 @@ pub fn run(settings: &Settings) -> Result<(), String> {
                 .map_err(|_| format!("--camera {s:?}: expected auto or a camera index"))?,
         ),
     };
-    let picture = render(
-        &asset,
-        settings.anim,
-        settings.times,
-        size,
-        camera,
-        settings.backend,
-    )?;
-    picture
-        .image
-        .save_with_format(settings.output, image::ImageFormat::Png)
-        .map_err(|e| format!("{}: {e}", settings.output.display()))?;
+    let is_gif = settings
+        .output
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("gif"));
+    let (times, animation, adapter, what) = if is_gif {
+        let file = std::fs::File::create(settings.output)
+            .map_err(|e| format!("{}: {e}", settings.output.display()))?;
+        let movie = render_gif(
+            &asset,
+            settings.anim,
+            settings.times,
+            size,
+            camera,
+            settings.backend,
+            std::io::BufWriter::new(file),
+        )?;
+        let what = format!(
+            "{} frames of {:.0} ms, {}x{}",
+            movie.times.len(),
+            movie.delay.as_secs_f64() * 1e3,
+            size.0,
+            size.1
+        );
+        (movie.times, movie.animation, movie.adapter, what)
+    } else {
+        let picture = render(
+            &asset,
+            settings.anim,
+            settings.times,
+            size,
+            camera,
+            settings.backend,
+        )?;
+        picture
+            .image
+            .save_with_format(settings.output, image::ImageFormat::Png)
+            .map_err(|e| format!("{}: {e}", settings.output.display()))?;
+        let what = format!("{}x{} tiles", size.0, size.1);
+        (picture.times, picture.animation, picture.adapter, what)
+    };
     // Three decimals at most: the times are clamped to the clip, so rarely the ones typed.
-    let times: Vec<String> = picture
-        .times
-        .iter()
-        .map(|t| {
-            let s = format!("{t:.3}");
-            s.trim_end_matches('0').trim_end_matches('.').to_owned()
-        })
-        .collect();
+    let short = |t: &f32| {
+        let s = format!("{t:.3}");
+        s.trim_end_matches('0').trim_end_matches('.').to_owned()
+    };
+    let shown = match times.as_slice() {
+        [only] => format!("1 frame at t = {} s", short(only)),
+        [first, .., last] if times.len() > 8 => format!(
+            "{} frames, t = {} to {} s",
+            times.len(),
+            short(first),
+            short(last)
+        ),
+        _ => format!(
+            "frames at t = {} s",
+            times.iter().map(short).collect::<Vec<_>>().join(", ")
+        ),
+    };
     println!(
-        "{}: {} ({} at t = {} s), skinned on {}, drawn on {}, {}x{} tiles -> {}",
-        label,
-        picture.animation,
-        if times.len() == 1 {
-            "1 frame"
-        } else {
-            "frames"
-        },
-        times.join(", "),
+        "{label}: {animation} ({shown}), skinned on {}, drawn on {adapter}, {what} -> {}",
         settings.backend,
-        picture.adapter,
-        size.0,
-        size.1,
         settings.output.display()
     );
     Ok(())
@@ -148,8 +175,166 @@ const MAX_TILES: usize = 64;
 const MAX_IMAGE_SIDE: u32 = 16384;
 const MAX_IMAGE_PIXELS: u64 = 1 << 26;
 
+/// What to draw, resolved from the command's arguments.
+struct Request<'a> {
+    asset: &'a GltfAsset,
+    /// The animation, `None` for the rest pose.
+    anim: Option<usize>,
+    times: Vec<f32>,
+    size: (u32, u32),
+    camera: Option<usize>,
+    backend: &'a str,
+}
+
+impl<'a> Request<'a> {
+    /// Checks the arguments; `default_times` gives the times for a clip of that duration
+    /// when `--times` is absent.
+    fn new(
+        asset: &'a GltfAsset,
+        anim: Option<&str>,
+        times: Option<&str>,
+        size: (u32, u32),
+        camera: Option<usize>,
+        backend: &'a str,
+        default_times: impl Fn(f32) -> Vec<f32>,
+    ) -> Result<Self, String> {
+        if !matches!(backend, "cpu" | "wgpu" | "vulkan") {
+            return Err(format!(
+                "--backend {backend:?}: expected cpu, wgpu or vulkan"
+            ));
+        }
+        let anim = match (anim, asset.animations.is_empty()) {
+            (Some("all"), _) => {
+                return Err("--anim all: render draws one animation; give its index or name".into())
+            }
+            (None, false) => Some(0),
+            _ => match select(asset, anim)? {
+                Selection::One(i) => Some(i),
+                Selection::Rest | Selection::All => None,
+            },
+        };
+        let duration = anim.map_or(0.0, |a| asset.animations[a].duration);
+        let times: Vec<f32> = match (times.map(parse_times).transpose()?, anim) {
+            (_, None) => vec![0.0],
+            (Some(t), _) => t.iter().map(|t| t.clamp(0.0, duration)).collect(),
+            (None, _) => default_times(duration),
+        };
+        if let Some(i) = camera.filter(|&i| i >= asset.cameras.len()) {
+            return Err(format!(
+                "--camera {i}: the file has {} cameras",
+                asset.cameras.len()
+            ));
+        }
+        Ok(Self {
+            asset,
+            anim,
+            times,
+            size,
+            camera,
+            backend,
+        })
+    }
+
+    /// `"Run" (animations[2])`, or `rest pose`.
+    fn animation(&self) -> String {
+        match self.anim {
+            Some(a) => match &self.asset.animations[a].name {
+                Some(name) => format!("{name:?} (animations[{a}])"),
+                None => format!("animations[{a}]"),
+            },
+            None => "rest pose".to_owned(),
+        }
+    }
+
+    /// Poses and draws each time in turn, handing `each` the time's index and its picture;
+    /// returns the adapter's name.
+    fn draw(
+        &self,
+        mut each: impl FnMut(usize, image::RgbaImage) -> Result<(), String>,
+    ) -> Result<String, String> {
+        let (asset, anim, size) = (self.asset, self.anim, self.size);
+        let mut world = World::new();
+        let instance = asset.spawn(&mut world).map_err(|e| e.to_string())?;
+        let player = AnimationPlayer::new(&instance).map_err(|e| e.to_string())?;
+        let player = world.spawn((player,));
+        let camera_node = match self.camera {
+            None => None,
+            Some(i) => Some(
+                (0..asset.nodes.len())
+                    .filter(|&n| asset.nodes[n].camera == Some(i))
+                    .find_map(|n| instance.entity(n))
+                    .ok_or_else(|| {
+                        format!("--camera {i}: no node of the scene uses cameras[{i}]")
+                    })?,
+            ),
+        };
+        let mut propagation = TransformPropagation::new();
+        let mut skinning = SkinningSystem::new();
+        // A GPU back end skins every deformed primitive instead, read back for drawing.
+        let mut crowd = match self.backend {
+            "cpu" => None,
+            name => Some(GpuCrowd::new(name, &mut world)?),
+        };
+        // One frame of the pipeline at `time`: the draws in world space, and the glTF
+        // camera's world matrix and projection if one was asked for.
+        let mut pose = |time: f32| -> Result<Posed, String> {
+            pose_clip(&mut world, player, anim, time, &mut propagation)?;
+            let deformed = match &mut crowd {
+                Some(crowd) => {
+                    crowd.skin(&mut world)?;
+                    Some(crowd.read_back()?)
+                }
+                None => {
+                    let report = skinning.run(&mut world);
+                    if let Some((_, e)) = report.errors.first() {
+                        return Err(format!("skinning: {e}"));
+                    }
+                    None
+                }
+            };
+            let camera = match camera_node {
+                Some(node) => {
+                    let global = world
+                        .get::<&GlobalTransform>(node)
+                        .map_err(|e| format!("camera node: {e}"))?;
+                    let camera = world
+                        .get::<&Camera>(node)
+                        .map_err(|e| format!("camera node: {e}"))?;
+                    Some((global.0.to_mat4(), (*camera).clone()))
+                }
+                None => None,
+            };
+            Ok((gather(&world, asset, deformed.as_ref()), camera))
+        };
+
+        // The automatic camera is the same for every time, framed on all of them: a first
+        // pass finds their box (posing twice rather than keeping every time's vertices).
+        let aspect = size.0 as f32 / size.1 as f32;
+        let framing = match camera_node {
+            Some(_) => None,
+            None => {
+                let mut bounds = Bounds::default();
+                for &time in &self.times {
+                    bounds.add(&pose(time)?.0);
+                }
+                Some(bounds.view(aspect))
+            }
+        };
+        let mut gpu = Renderer::new(asset, size)?;
+        for (k, &time) in self.times.iter().enumerate() {
+            let (draws, camera) = pose(time)?;
+            let view = match &camera {
+                Some((global, camera)) => View::from_camera(global, camera, aspect),
+                None => framing.unwrap_or_else(|| Bounds::default().view(aspect)),
+            };
+            each(k, gpu.draw(&draws, &view)?)?;
+        }
+        Ok(gpu.adapter.clone())
+    }
+}
+
 /// Renders `anim` of `asset` at `times` (default: four times evenly spaced over the clip),
-/// one `size` tile each.
+/// one `size` tile each, into one picture.
 pub fn render(
     asset: &GltfAsset,
     anim: Option<&str>,
@@ -158,41 +343,16 @@ pub fn render(
     camera: Option<usize>,
     backend: &str,
 ) -> Result<Picture, String> {
-    if !matches!(backend, "cpu" | "wgpu" | "vulkan") {
-        return Err(format!(
-            "--backend {backend:?}: expected cpu, wgpu or vulkan"
-        ));
-    }
-    let anim = match (anim, asset.animations.is_empty()) {
-        (Some("all"), _) => {
-            return Err("--anim all: render draws one animation; give its index or name".into())
-        }
-        (None, false) => Some(0),
-        _ => match select(asset, anim)? {
-            Selection::One(i) => Some(i),
-            Selection::Rest | Selection::All => None,
-        },
-    };
-    let duration = anim.map_or(0.0, |a| asset.animations[a].duration);
-    let times: Vec<f32> = match (times.map(parse_times).transpose()?, anim) {
-        (_, None) => vec![0.0],
-        (Some(t), _) => t.iter().map(|t| t.clamp(0.0, duration)).collect(),
-        (None, _) => (0..4).map(|i| duration * i as f32 / 4.0).collect(),
-    };
+    let request = Request::new(asset, anim, times, size, camera, backend, |duration| {
+        (0..4).map(|i| duration * i as f32 / 4.0).collect()
+    })?;
+    let times = &request.times;
     if times.len() > MAX_TILES {
         return Err(format!(
             "--times: {} times; at most {MAX_TILES} tiles",
             times.len()
         ));
     }
-    let animation = match anim {
-        Some(a) => match &asset.animations[a].name {
-            Some(name) => format!("{name:?} (animations[{a}])"),
-            None => format!("animations[{a}]"),
-        },
-        None => "rest pose".to_owned(),
-    };
-
     let columns = if times.len() <= MAX_ROW {
         times.len()
     } else {
@@ -212,95 +372,81 @@ pub fn render(
             size.1
         ));
     }
-
-    let mut world = World::new();
-    let instance = asset.spawn(&mut world).map_err(|e| e.to_string())?;
-    let player = AnimationPlayer::new(&instance).map_err(|e| e.to_string())?;
-    let player = world.spawn((player,));
-    let camera_node = match camera {
-        None => None,
-        Some(i) if i >= asset.cameras.len() => {
-            return Err(format!(
-                "--camera {i}: the file has {} cameras",
-                asset.cameras.len()
-            ))
-        }
-        Some(i) => Some(
-            (0..asset.nodes.len())
-                .filter(|&n| asset.nodes[n].camera == Some(i))
-                .find_map(|n| instance.entity(n))
-                .ok_or_else(|| format!("--camera {i}: no node of the scene uses cameras[{i}]"))?,
-        ),
-    };
-    let mut propagation = TransformPropagation::new();
-    let mut skinning = SkinningSystem::new();
-    // A GPU back end skins every deformed primitive instead, read back for drawing.
-    let mut crowd = match backend {
-        "cpu" => None,
-        name => Some(GpuCrowd::new(name, &mut world)?),
-    };
-    // One frame of the pipeline at `time`: the draws in world space, and the glTF camera's
-    // world matrix and projection if one was asked for.
-    let mut pose = |time: f32| -> Result<Posed, String> {
-        pose_clip(&mut world, player, anim, time, &mut propagation)?;
-        let deformed = match &mut crowd {
-            Some(crowd) => {
-                crowd.skin(&mut world)?;
-                Some(crowd.read_back()?)
-            }
-            None => {
-                let report = skinning.run(&mut world);
-                if let Some((_, e)) = report.errors.first() {
-                    return Err(format!("skinning: {e}"));
-                }
-                None
-            }
-        };
-        let camera = match camera_node {
-            Some(node) => {
-                let global = world
-                    .get::<&GlobalTransform>(node)
-                    .map_err(|e| format!("camera node: {e}"))?;
-                let camera = world
-                    .get::<&Camera>(node)
-                    .map_err(|e| format!("camera node: {e}"))?;
-                Some((global.0.to_mat4(), (*camera).clone()))
-            }
-            None => None,
-        };
-        Ok((gather(&world, asset, deformed.as_ref()), camera))
-    };
-
-    // The automatic camera is the same for every tile, framed on all of them: a first pass
-    // finds their box (posing twice rather than keeping every tile's vertices).
-    let aspect = size.0 as f32 / size.1 as f32;
-    let framing = match camera_node {
-        Some(_) => None,
-        None => {
-            let mut bounds = Bounds::default();
-            for &time in &times {
-                bounds.add(&pose(time)?.0);
-            }
-            Some(bounds.view(aspect))
-        }
-    };
-    let mut gpu = Renderer::new(asset, size)?;
     let mut image = image::RgbaImage::new(width, height);
-    for (k, &time) in times.iter().enumerate() {
-        let (draws, camera) = pose(time)?;
-        let view = match &camera {
-            Some((global, camera)) => View::from_camera(global, camera, aspect),
-            None => framing.unwrap_or_else(|| Bounds::default().view(aspect)),
-        };
-        let tile = gpu.draw(&draws, &view)?;
+    let adapter = request.draw(|k, tile| {
         let (x, y) = ((k % columns) as u32 * size.0, (k / columns) as u32 * size.1);
         image::imageops::replace(&mut image, &tile, i64::from(x), i64::from(y));
-    }
+        Ok(())
+    })?;
     Ok(Picture {
         image,
-        times,
-        animation,
-        adapter: gpu.adapter,
+        times: request.times.clone(),
+        animation: request.animation(),
+        adapter,
+    })
+}
+
+/// Frames a second of an animated GIF (its delays count hundredths of a second, so 25 is
+/// exact), and the most frames one holds (10 s at that rate; longer clips get fewer a
+/// second).
+const GIF_FPS: f32 = 25.0;
+const MAX_GIF_FRAMES: usize = 250;
+
+/// An animated GIF written by [`render_gif`].
+pub struct Movie {
+    /// The time of each frame, seconds.
+    pub times: Vec<f32>,
+    /// How long each frame shows.
+    pub delay: std::time::Duration,
+    /// Which animation.
+    pub animation: String,
+    /// The adapter that drew it.
+    pub adapter: String,
+}
+
+/// Renders `anim` of `asset` as an animated GIF into `out`, looping: by default the whole
+/// clip at 25 frames a second (fewer for clips over 10 s), else one frame per `times` entry
+/// shown for 1/25 s each. Frames are encoded as they are drawn, so memory holds one.
+pub fn render_gif(
+    asset: &GltfAsset,
+    anim: Option<&str>,
+    times: Option<&str>,
+    size: (u32, u32),
+    camera: Option<usize>,
+    backend: &str,
+    out: impl std::io::Write,
+) -> Result<Movie, String> {
+    let request = Request::new(asset, anim, times, size, camera, backend, |duration| {
+        let n = ((duration * GIF_FPS).ceil() as usize).clamp(1, MAX_GIF_FRAMES);
+        (0..n).map(|i| duration * i as f32 / n as f32).collect()
+    })?;
+    let frames = request.times.len();
+    if frames > MAX_GIF_FRAMES {
+        return Err(format!(
+            "--times: {frames} times; at most {MAX_GIF_FRAMES} frames"
+        ));
+    }
+    let duration = request.anim.map_or(0.0, |a| asset.animations[a].duration);
+    // The clip's own pace when the times are the default ones, else 1/25 s a frame.
+    let delay = if times.is_none() && request.anim.is_some() && frames > 1 {
+        std::time::Duration::from_secs_f32(duration / frames as f32)
+    } else {
+        std::time::Duration::from_secs_f32(1.0 / GIF_FPS)
+    };
+    let mut encoder = image::codecs::gif::GifEncoder::new_with_speed(out, 10);
+    encoder
+        .set_repeat(image::codecs::gif::Repeat::Infinite)
+        .map_err(|e| format!("GIF: {e}"))?;
+    let adapter = request.draw(|_, picture| {
+        let frame =
+            image::Frame::from_parts(picture, 0, 0, image::Delay::from_saturating_duration(delay));
+        encoder.encode_frame(frame).map_err(|e| format!("GIF: {e}"))
+    })?;
+    Ok(Movie {
+        times: request.times.clone(),
+        delay,
+        animation: request.animation(),
+        adapter,
     })
 }
 
@@ -813,5 +959,40 @@ mod tests {
             .err()
             .unwrap()
             .contains("expected cpu, wgpu or vulkan"));
+    }
+
+    /// An animated GIF of the demo's walk: by default the whole clip at its own pace, every
+    /// frame the asked size, the pose moving between frames, looping. Skips without a GPU
+    /// adapter unless `SINEW_REQUIRE_GPU=1`.
+    #[test]
+    fn the_demo_walks_in_a_gif() {
+        use image::AnimationDecoder;
+        let demo = GltfAsset::demo();
+        let mut gif = Vec::new();
+        let made = render_gif(&demo, None, None, (48, 64), None, "cpu", &mut gif);
+        let Some(movie) = crate::unless_no_gpu("render", made) else {
+            return;
+        };
+        let duration = demo.animations[0].duration;
+        let expected = (duration * GIF_FPS).ceil() as usize;
+        assert_eq!(movie.times.len(), expected);
+        assert!((movie.delay.as_secs_f32() * expected as f32 - duration).abs() < 1e-3);
+        let decoder = image::codecs::gif::GifDecoder::new(std::io::Cursor::new(&gif)).unwrap();
+        let frames = decoder.into_frames().collect_frames().unwrap();
+        assert_eq!(frames.len(), expected);
+        for f in &frames {
+            assert_eq!(f.buffer().dimensions(), (48, 64));
+        }
+        let (first, middle) = (frames[0].buffer(), frames[expected / 2].buffer());
+        let differing = first
+            .pixels()
+            .zip(middle.pixels())
+            .filter(|(p, q)| p != q)
+            .count();
+        assert!(differing > 30, "the pose moved ({differing} pixels differ)");
+
+        let many = vec!["0"; MAX_GIF_FRAMES + 1].join(",");
+        let err = render_gif(&demo, None, Some(&many), (8, 8), None, "cpu", Vec::new());
+        assert!(err.err().unwrap().contains("at most 250 frames"));
     }
 }
