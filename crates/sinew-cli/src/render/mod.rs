@@ -3,18 +3,18 @@
 //! animation drawn with wgpu (any Vulkan driver, Mesa's lavapipe included): one tile per time
 //! in one PNG, or, for a `.gif` output, an animated GIF of the clip at its own pace.
 //!
-//! Each tile is one frame of the whole pipeline (`animate` → `TransformPropagation` →
-//! `SkinningSystem` on the CPU, or with `--backend wgpu|vulkan` that GPU back end's output
-//! read back; the clip sampled alone from the rest pose as `sinew sample` does), then every primitive of every mesh node of the default scene drawn in world space:
-//! base colour (factor × `COLOR_0` × base colour texture, with `KHR_texture_transform` and
+//! Each tile or frame is one frame of the whole pipeline (`animate` → `TransformPropagation`
+//! → `SkinningSystem` on the CPU, or with `--backend wgpu|vulkan` that GPU back end's output
+//! read back; the clip sampled alone from the rest pose as `sinew sample` does), then every
+//! primitive of every mesh node of the default scene drawn in world space: base colour (factor × `COLOR_0` × base colour texture, with `KHR_texture_transform` and
 //! the glTF sampler; the diffuse ones for `KHR_materials_pbrSpecularGlossiness`), alpha
 //! modes (`MASK` cut out, `BLEND` blended after the opaque ones), emissive factor, and a
 //! Lambert light from above the camera, both faces lit (no culling, so the winding that a
 //! negative-determinant node flips does not matter). A preview, not a PBR renderer: metal,
 //! roughness, normal and occlusion maps and punctual lights are not drawn.
 //!
-//! The camera is the same for every tile: by default framed on the union of all tiles'
-//! vertices, looking at the model's front (+Z, glTF 2.0 §3.4) from a little above and to the
+//! The camera is the same for every tile or frame: by default framed on the union of all
+//! their vertices, looking at the model's front (+Z, glTF 2.0 §3.4) from a little above and to the
 //! right; with `--camera INDEX`, the first node of the scene that uses `cameras[INDEX]`, with
 //! the spec's projection (§3.10.3) mapped to wgpu's 0..1 depth.
 
@@ -47,13 +47,13 @@ pub struct Settings<'a> {
     pub anim: Option<&'a str>,
     /// `--times`: comma-separated seconds.
     pub times: Option<&'a str>,
-    /// `--size`: `WIDTHxHEIGHT` of one tile.
+    /// `--size`: `WIDTHxHEIGHT` of one tile (or GIF frame).
     pub size: &'a str,
     /// `--camera`: `auto` or a glTF camera index.
     pub camera: &'a str,
     /// `--backend`: who skins, `cpu`, `wgpu` or `vulkan`.
     pub backend: &'a str,
-    /// Where the PNG goes.
+    /// Where the PNG goes (or the animated GIF, for a name ending in `.gif`).
     pub output: &'a Path,
 }
 
