@@ -14,9 +14,9 @@
 //! roughness, normal and occlusion maps and punctual lights are not drawn.
 //!
 //! The camera is the same for every tile or frame: by default framed on the union of all
-//! their vertices, looking at the model's front (+Z, glTF 2.0 §3.4) from a little above and to the
-//! right; with `--camera INDEX`, the first node of the scene that uses `cameras[INDEX]`, with
-//! the spec's projection (§3.10.3) mapped to wgpu's 0..1 depth.
+//! their vertices, looking at the model's front (+Z, glTF 2.0 §3.4) from a little above and
+//! to the right; with `--camera INDEX`, the first node of the scene that uses
+//! `cameras[INDEX]`, with the spec's projection (§3.10.3) mapped to wgpu's 0..1 depth.
 
 use std::collections::HashMap;
 use std::path::Path;
