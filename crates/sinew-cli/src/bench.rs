@@ -78,13 +78,7 @@ fn median(samples: &[Duration]) -> Duration {
 
 /// Runs the frames on the current pool and returns the medians.
 fn measure(settings: &Settings<'_>, threads: usize) -> Result<Report, String> {
-    let (asset, label) = match settings.file {
-        Some(path) => (
-            GltfAsset::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?,
-            path.display().to_string(),
-        ),
-        None => (GltfAsset::demo(), "built-in demo".to_string()),
-    };
+    let (label, asset) = crate::load(settings.file)?;
 
     let mut world = World::new();
     let mut instances = Vec::with_capacity(settings.instances);

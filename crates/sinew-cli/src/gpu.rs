@@ -7,7 +7,6 @@ use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::Instant;
 
-use rayon::iter::Either;
 use rayon::prelude::*;
 use sinew_scene::glam::Mat4;
 use sinew_scene::hecs::{Entity, World};
@@ -230,13 +229,6 @@ impl GpuCrowd {
     }
 }
 
-/// `count` empty slices, one per instance, in parallel.
-fn empty_pieces<'a, T: Send + 'a>(
-    count: usize,
-) -> impl IndexedParallelIterator<Item = &'a mut [T]> {
-    (0..count).into_par_iter().map(|_| Default::default())
-}
-
 /// Uploads every group's pose to its primitives' batches through the back end's
 /// `write_pose` (joint matrices only to the batches of skinned primitives, morph weights only
 /// to primitives with morph targets).
@@ -268,8 +260,13 @@ fn fill_pose(world: &World, group: &mut Group) -> Result<(), String> {
     let joints = group.joint_count;
     let targets = group.mesh.morph_target_count();
     let count = group.nodes.len();
-    group.joint_matrices.resize(joints * count, Mat4::IDENTITY);
-    group.morph_weights.resize(targets * count, 0.0);
+    // At least one slot an instance, so that each instance gets its own piece of both
+    // (`par_chunks_mut(0)` would panic); a group without joints or targets never uploads
+    // those slots (see `write_poses`).
+    group
+        .joint_matrices
+        .resize(joints.max(1) * count, Mat4::IDENTITY);
+    group.morph_weights.resize(targets.max(1) * count, 0.0);
     // Views, shared by every task: lookups through them touch no shared counter.
     let nodes = world.view::<(
         &GlobalTransform,
@@ -278,16 +275,8 @@ fn fill_pose(world: &World, group: &mut Group) -> Result<(), String> {
     )>();
     let joint_globals = world.view::<&GlobalTransform>();
     let default_weights = &group.mesh.weights;
-    // One piece of each output per instance (an empty one where the mesh has no joints or
-    // no morph targets: `chunks_mut(0)` would panic).
-    let matrices = match joints {
-        0 => Either::Left(empty_pieces(count)),
-        _ => Either::Right(group.joint_matrices.par_chunks_mut(joints)),
-    };
-    let weights = match targets {
-        0 => Either::Left(empty_pieces(count)),
-        _ => Either::Right(group.morph_weights.par_chunks_mut(targets)),
-    };
+    let matrices = group.joint_matrices.par_chunks_mut(joints.max(1));
+    let weights = group.morph_weights.par_chunks_mut(targets.max(1));
     group
         .nodes
         .par_iter()

@@ -11,13 +11,7 @@ use sinew_scene::{LightKind, Projection};
 /// Loads `file` (the built-in demo when `None`) and prints its description to stdout, as
 /// text or JSON. Returns the one-line error message when the file cannot be loaded.
 pub fn run(file: Option<&Path>, as_json: bool) -> Result<(), String> {
-    let (label, asset) = match file {
-        Some(path) => (
-            path.display().to_string(),
-            GltfAsset::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?,
-        ),
-        None => ("built-in demo".to_owned(), GltfAsset::demo()),
-    };
+    let (label, asset) = crate::load(file)?;
     let out = if as_json {
         let mut text = serde_json::to_string_pretty(&describe_json(&label, &asset))
             .map_err(|e| e.to_string())?;

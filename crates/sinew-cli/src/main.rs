@@ -205,3 +205,16 @@ const GPU_BACKENDS: &[&str] = &[
     #[cfg(feature = "vulkan")]
     "vulkan",
 ];
+
+/// The asset a command works on: `file` loaded (its path as the label), or the built-in demo
+/// when `None`; the error names the file.
+fn load(file: Option<&std::path::Path>) -> Result<(String, sinew_gltf::GltfAsset), String> {
+    match file {
+        Some(path) => Ok((
+            path.display().to_string(),
+            sinew_gltf::GltfAsset::from_path(path)
+                .map_err(|e| format!("{}: {e}", path.display()))?,
+        )),
+        None => Ok(("built-in demo".to_owned(), sinew_gltf::GltfAsset::demo())),
+    }
+}

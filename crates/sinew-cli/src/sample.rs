@@ -410,13 +410,7 @@ pub fn run(
     vertices: bool,
     backend: &str,
 ) -> Result<(), String> {
-    let (label, asset) = match file {
-        Some(path) => (
-            path.display().to_string(),
-            GltfAsset::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?,
-        ),
-        None => ("built-in demo".to_owned(), GltfAsset::demo()),
-    };
+    let (label, asset) = crate::load(file)?;
     // A GPU back end only makes sense for vertices: asking for one implies --vertices.
     let vertices = vertices || backend != "cpu";
     let text = sample_json(&label, &asset, anim, times, vertices, backend)?;

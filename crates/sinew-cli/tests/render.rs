@@ -33,6 +33,18 @@ fn render(file: &Path, args: &[&str], out: &Path) -> Option<Output> {
     Some(output)
 }
 
+/// [`render`] that must succeed: `None` only when it skipped.
+fn rendered(file: &Path, args: &[&str], out: &Path) -> Option<()> {
+    let result = render(file, args, out)?;
+    assert!(
+        result.status.success(),
+        "{}: {}",
+        file.display(),
+        String::from_utf8_lossy(&result.stderr)
+    );
+    Some(())
+}
+
 fn scratch(name: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("sinew-render-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -48,15 +60,9 @@ fn every_model_draws() {
     assert!(!all.is_empty());
     for (k, path) in all.iter().enumerate() {
         let out = scratch(&format!("model-{k}.png"));
-        let Some(result) = render(path, &["--size", "48x40", "--times", "0,0.5"], &out) else {
+        let Some(()) = rendered(path, &["--size", "48x40", "--times", "0,0.5"], &out) else {
             return;
         };
-        assert!(
-            result.status.success(),
-            "{}: {}",
-            path.display(),
-            String::from_utf8_lossy(&result.stderr)
-        );
         let image = image::open(&out).unwrap().to_rgba8();
         let (w, h) = image.dimensions();
         // Two tiles side by side, or one for a file without animations (its rest pose).
@@ -78,18 +84,10 @@ fn the_fox_is_orange() {
     };
     let fox = assets.join("khronos/Fox/glTF-Binary/Fox.glb");
     let out = scratch("fox.png");
-    let Some(result) = render(
-        &fox,
-        &["--anim", "Run", "--times", "0.3", "--size", "160x120"],
-        &out,
-    ) else {
+    let args = ["--anim", "Run", "--times", "0.3", "--size", "160x120"];
+    let Some(()) = rendered(&fox, &args, &out) else {
         return;
     };
-    assert!(
-        result.status.success(),
-        "{}",
-        String::from_utf8_lossy(&result.stderr)
-    );
     let image = image::open(&out).unwrap().to_rgba8();
     let background = *image.get_pixel(0, 0);
     let fox: Vec<_> = image.pixels().filter(|&&p| p != background).collect();
@@ -114,14 +112,9 @@ fn a_gif_plays_the_fox_running() {
     };
     let fox = assets.join("khronos/Fox/glTF-Binary/Fox.glb");
     let out = scratch("fox.gif");
-    let Some(result) = render(&fox, &["--anim", "Run", "--size", "64x48"], &out) else {
+    let Some(()) = rendered(&fox, &["--anim", "Run", "--size", "64x48"], &out) else {
         return;
     };
-    assert!(
-        result.status.success(),
-        "{}",
-        String::from_utf8_lossy(&result.stderr)
-    );
     let file = std::io::BufReader::new(std::fs::File::open(&out).unwrap());
     let frames = image::codecs::gif::GifDecoder::new(file)
         .unwrap()
@@ -141,11 +134,10 @@ fn a_gltf_camera_can_be_chosen() {
     };
     let file = assets.join("khronos/Cameras/glTF/Cameras.gltf");
     let (auto, chosen) = (scratch("auto.png"), scratch("camera.png"));
-    let Some(a) = render(&file, &["--size", "64x64"], &auto) else {
+    let Some(()) = rendered(&file, &["--size", "64x64"], &auto) else {
         return;
     };
-    let b = render(&file, &["--size", "64x64", "--camera", "1"], &chosen).unwrap();
-    assert!(a.status.success() && b.status.success());
+    rendered(&file, &["--size", "64x64", "--camera", "1"], &chosen).unwrap();
     let (a, b) = (image::open(&auto).unwrap(), image::open(&chosen).unwrap());
     assert_ne!(a.as_bytes(), b.as_bytes(), "cameras[1] sees it differently");
     let c = render(&file, &["--camera", "7"], &scratch("none.png")).unwrap();

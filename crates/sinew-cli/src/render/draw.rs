@@ -44,10 +44,16 @@ pub(super) struct Renderer {
     materials: Vec<(wgpu::BindGroup, AlphaMode)>,
     opaque: [wgpu::RenderPipeline; 3],
     blended: wgpu::RenderPipeline,
+    /// What the pass draws into: the multisampled texture, or `target` itself.
     color: wgpu::TextureView,
-    resolve: Option<wgpu::Texture>,
+    /// `target`'s view when `color` is multisampled (the pass resolves into it).
+    resolve: Option<wgpu::TextureView>,
+    /// The single-sampled tile, copied to `staging`.
     target: wgpu::Texture,
     depth: wgpu::TextureView,
+    /// The tile read back, `row` bytes a line (the copy's alignment).
+    staging: wgpu::Buffer,
+    row: u32,
 }
 
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
@@ -219,32 +225,27 @@ impl Renderer {
             &queue,
             &image::RgbaImage::from_pixel(1, 1, image::Rgba([255; 4])),
         );
-        let mut textures: Vec<Option<(wgpu::TextureView, wgpu::Sampler)>> =
-            (0..asset.textures.len()).map(|_| None).collect();
+        let white_sampler = device.create_sampler(&Default::default());
+        // Per glTF texture: not tried yet (`None`), or loaded (`Some(None)` when it failed, so
+        // that a bad image is decoded and reported once however many materials use it).
+        type Loaded = Option<(wgpu::TextureView, wgpu::Sampler)>;
+        let mut textures: Vec<Option<Loaded>> = (0..asset.textures.len()).map(|_| None).collect();
         let defaults = [Material::default()];
         let mut materials = Vec::with_capacity(asset.materials.len() + 1);
         for (m, material) in asset.materials.iter().chain(&defaults).enumerate() {
-            let (base_color, texture) = match &material.specular_glossiness {
-                Some(sg) => (sg.diffuse_factor, sg.diffuse_texture),
-                None => (material.base_color_factor, material.base_color_texture),
-            };
+            let (base_color, texture) = super::base_color(material);
             let texture = texture.and_then(|t| {
                 let slot = textures.get_mut(t.texture)?;
-                if slot.is_none() {
-                    match load_texture(&device, &queue, asset, t.texture, max_texture) {
-                        Ok(loaded) => *slot = Some(loaded),
-                        Err(e) => eprintln!("warning: materials[{m}]: {e}; drawn without it"),
-                    }
-                }
-                slot.as_ref()
+                slot.get_or_insert_with(|| {
+                    load_texture(&device, &queue, asset, t.texture, max_texture)
+                        .map_err(|e| eprintln!("warning: materials[{m}]: {e}; drawn without it"))
+                        .ok()
+                })
+                .as_ref()
             });
-            let default_sampler;
             let (view, sampler) = match texture {
                 Some((view, sampler)) => (view, sampler),
-                None => {
-                    default_sampler = device.create_sampler(&Default::default());
-                    (&white, &default_sampler)
-                }
+                None => (&white, &white_sampler),
             };
             let cutoff = match material.alpha_mode {
                 AlphaMode::Mask => material.alpha_cutoff,
@@ -314,10 +315,20 @@ impl Renderer {
                 samples,
                 wgpu::TextureUsages::RENDER_ATTACHMENT,
             );
-            (msaa.create_view(&Default::default()), Some(msaa))
+            (
+                msaa.create_view(&Default::default()),
+                Some(target.create_view(&Default::default())),
+            )
         } else {
             (target.create_view(&Default::default()), None)
         };
+        let row = (4 * size.0).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+        let staging = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("tile read-back"),
+            size: u64::from(row) * u64::from(size.1),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         let depth = texture(
             "depth",
             DEPTH,
@@ -340,6 +351,8 @@ impl Renderer {
             resolve,
             target,
             depth,
+            staging,
+            row,
         };
         renderer.check()?;
         Ok(renderer)
@@ -377,26 +390,15 @@ impl Renderer {
         let vertex_buffer = buffer(bytemuck::cast_slice(&vertices), wgpu::BufferUsages::VERTEX);
         let index_buffer = buffer(bytemuck::cast_slice(&indices), wgpu::BufferUsages::INDEX);
 
-        let (width, height) = self.size;
-        let row = (4 * width).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
-        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("tile read-back"),
-            size: u64::from(row) * u64::from(height),
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let ((width, height), row, staging) = (self.size, self.row, &self.staging);
         let mut encoder = self.device.create_command_encoder(&Default::default());
         {
-            let resolve_view = self
-                .resolve
-                .as_ref()
-                .map(|_| self.target.create_view(&Default::default()));
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("tile"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
                     view: &self.color,
                     depth_slice: None,
-                    resolve_target: resolve_view.as_ref(),
+                    resolve_target: self.resolve.as_ref(),
                     ops: wgpu::Operations {
                         // Linear values (the target is sRGB): a dark grey-blue.
                         load: wgpu::LoadOp::Clear(wgpu::Color {
@@ -456,7 +458,7 @@ impl Renderer {
                 aspect: wgpu::TextureAspect::All,
             },
             wgpu::TexelCopyBufferInfo {
-                buffer: &staging,
+                buffer: staging,
                 layout: wgpu::TexelCopyBufferLayout {
                     offset: 0,
                     bytes_per_row: Some(row),

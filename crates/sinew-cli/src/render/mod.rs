@@ -60,13 +60,7 @@ pub struct Settings<'a> {
 /// Loads the file, renders it and writes the PNG (or, for a `.gif` output, an animated GIF);
 /// prints what it wrote.
 pub fn run(settings: &Settings) -> Result<(), String> {
-    let (label, asset) = match settings.file {
-        Some(path) => (
-            path.display().to_string(),
-            GltfAsset::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?,
-        ),
-        None => ("built-in demo".to_owned(), GltfAsset::demo()),
-    };
+    let (label, asset) = crate::load(settings.file)?;
     let size = parse_size(settings.size)?;
     let camera = match settings.camera {
         "auto" => None,
@@ -75,46 +69,43 @@ pub fn run(settings: &Settings) -> Result<(), String> {
                 .map_err(|_| format!("--camera {s:?}: expected auto or a camera index"))?,
         ),
     };
+    let request = Request::new(
+        &asset,
+        settings.anim,
+        settings.times,
+        size,
+        camera,
+        settings.backend,
+    )?;
     let is_gif = settings
         .output
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("gif"));
-    let (times, animation, adapter, what) = if is_gif {
+    let (drawn, what) = if is_gif {
         let file = std::fs::File::create(settings.output)
             .map_err(|e| format!("{}: {e}", settings.output.display()))?;
-        let movie = render_gif(
-            &asset,
-            settings.anim,
-            settings.times,
-            size,
-            camera,
-            settings.backend,
-            std::io::BufWriter::new(file),
-        )?;
+        let movie = render_gif(&request, std::io::BufWriter::new(file))?;
         let what = format!(
             "{} frames of {:.0} ms, {}x{}",
-            movie.times.len(),
+            movie.drawn.times.len(),
             movie.delay.as_secs_f64() * 1e3,
             size.0,
             size.1
         );
-        (movie.times, movie.animation, movie.adapter, what)
+        (movie.drawn, what)
     } else {
-        let picture = render(
-            &asset,
-            settings.anim,
-            settings.times,
-            size,
-            camera,
-            settings.backend,
-        )?;
+        let picture = render(&request)?;
         picture
             .image
             .save_with_format(settings.output, image::ImageFormat::Png)
             .map_err(|e| format!("{}: {e}", settings.output.display()))?;
-        let what = format!("{}x{} tiles", size.0, size.1);
-        (picture.times, picture.animation, picture.adapter, what)
+        (picture.drawn, format!("{}x{} tiles", size.0, size.1))
     };
+    let Drawn {
+        times,
+        animation,
+        adapter,
+    } = drawn;
     // Three decimals at most: the times are clamped to the clip, so rarely the ones typed.
     let short = |t: &f32| {
         let s = format!("{t:.3}");
@@ -153,16 +144,12 @@ fn parse_size(size: &str) -> Result<(u32, u32), String> {
     Ok((w, h))
 }
 
-/// A rendered animation.
+/// A tile sheet written by [`render`].
 pub struct Picture {
     /// The tiles, left to right and top to bottom in time order.
     pub image: image::RgbaImage,
-    /// The time of each tile, seconds.
-    pub times: Vec<f32>,
-    /// Which animation (`"Run" (animations[2])`, or `rest pose`).
-    pub animation: String,
-    /// The adapter that drew it.
-    pub adapter: String,
+    /// Its tiles.
+    pub drawn: Drawn,
 }
 
 /// Tiles in a row up to this many; more make a square-ish grid.
@@ -175,28 +162,29 @@ const MAX_TILES: usize = 64;
 const MAX_IMAGE_SIDE: u32 = 16384;
 const MAX_IMAGE_PIXELS: u64 = 1 << 26;
 
-/// What to draw, resolved from the command's arguments.
-struct Request<'a> {
+/// What to draw, checked from the command's arguments.
+pub struct Request<'a> {
     asset: &'a GltfAsset,
     /// The animation, `None` for the rest pose.
     anim: Option<usize>,
-    times: Vec<f32>,
+    /// `--times`, clamped to the clip; `None`: each output's default.
+    asked: Option<Vec<f32>>,
     size: (u32, u32),
     camera: Option<usize>,
     backend: &'a str,
 }
 
 impl<'a> Request<'a> {
-    /// Checks the arguments; `default_times` gives the times for a clip of that duration
-    /// when `--times` is absent.
-    fn new(
+    /// Checks the arguments: the animation (an index, a name or `rest`; the first one when
+    /// `None`), `--times` (comma-separated seconds), the glTF camera's index (`None`: framed
+    /// automatically) and who skins (`cpu`, `wgpu` or `vulkan`).
+    pub fn new(
         asset: &'a GltfAsset,
         anim: Option<&str>,
         times: Option<&str>,
         size: (u32, u32),
         camera: Option<usize>,
         backend: &'a str,
-        default_times: impl Fn(f32) -> Vec<f32>,
     ) -> Result<Self, String> {
         if !matches!(backend, "cpu" | "wgpu" | "vulkan") {
             return Err(format!(
@@ -214,11 +202,10 @@ impl<'a> Request<'a> {
             },
         };
         let duration = anim.map_or(0.0, |a| asset.animations[a].duration);
-        let times: Vec<f32> = match (times.map(parse_times).transpose()?, anim) {
-            (_, None) => vec![0.0],
-            (Some(t), _) => t.iter().map(|t| t.clamp(0.0, duration)).collect(),
-            (None, _) => default_times(duration),
-        };
+        let asked = times
+            .map(parse_times)
+            .transpose()?
+            .map(|t| t.iter().map(|t| t.clamp(0.0, duration)).collect());
         if let Some(i) = camera.filter(|&i| i >= asset.cameras.len()) {
             return Err(format!(
                 "--camera {i}: the file has {} cameras",
@@ -228,11 +215,26 @@ impl<'a> Request<'a> {
         Ok(Self {
             asset,
             anim,
-            times,
+            asked,
             size,
             camera,
             backend,
         })
+    }
+
+    /// The clip's duration (0 for the rest pose).
+    fn duration(&self) -> f32 {
+        self.anim.map_or(0.0, |a| self.asset.animations[a].duration)
+    }
+
+    /// The times to draw: the rest pose once; else `--times`, or `default` of the clip's
+    /// duration.
+    fn times(&self, default: impl FnOnce(f32) -> Vec<f32>) -> Vec<f32> {
+        match (&self.asked, self.anim) {
+            (_, None) => vec![0.0],
+            (Some(t), _) => t.clone(),
+            (None, _) => default(self.duration()),
+        }
     }
 
     /// `"Run" (animations[2])`, or `rest pose`.
@@ -250,6 +252,7 @@ impl<'a> Request<'a> {
     /// returns the adapter's name.
     fn draw(
         &self,
+        times: &[f32],
         mut each: impl FnMut(usize, image::RgbaImage) -> Result<(), String>,
     ) -> Result<String, String> {
         let (asset, anim, size) = (self.asset, self.anim, self.size);
@@ -314,14 +317,14 @@ impl<'a> Request<'a> {
             Some(_) => None,
             None => {
                 let mut bounds = Bounds::default();
-                for &time in &self.times {
+                for &time in times {
                     bounds.add(&pose(time)?.0);
                 }
                 Some(bounds.view(aspect))
             }
         };
         let mut gpu = Renderer::new(asset, size)?;
-        for (k, &time) in self.times.iter().enumerate() {
+        for (k, &time) in times.iter().enumerate() {
             let (draws, camera) = pose(time)?;
             let view = match &camera {
                 Some((global, camera)) => View::from_camera(global, camera, aspect),
@@ -333,20 +336,20 @@ impl<'a> Request<'a> {
     }
 }
 
-/// Renders `anim` of `asset` at `times` (default: four times evenly spaced over the clip),
-/// one `size` tile each, into one picture.
-pub fn render(
-    asset: &GltfAsset,
-    anim: Option<&str>,
-    times: Option<&str>,
-    size: (u32, u32),
-    camera: Option<usize>,
-    backend: &str,
-) -> Result<Picture, String> {
-    let request = Request::new(asset, anim, times, size, camera, backend, |duration| {
-        (0..4).map(|i| duration * i as f32 / 4.0).collect()
-    })?;
-    let times = &request.times;
+/// What a render drew.
+pub struct Drawn {
+    /// The time of each tile or frame, seconds.
+    pub times: Vec<f32>,
+    /// Which animation (`"Run" (animations[2])`, or `rest pose`).
+    pub animation: String,
+    /// The adapter that drew it.
+    pub adapter: String,
+}
+
+/// Draws `request` at its times (default: four evenly spaced over the clip), one tile of its
+/// size each, into one picture.
+pub fn render(request: &Request) -> Result<Picture, String> {
+    let times = request.times(|duration| (0..4).map(|i| duration * i as f32 / 4.0).collect());
     if times.len() > MAX_TILES {
         return Err(format!(
             "--times: {} times; at most {MAX_TILES} tiles",
@@ -359,6 +362,7 @@ pub fn render(
         (times.len() as f32).sqrt().ceil() as usize
     };
     let rows = times.len().div_ceil(columns);
+    let size = request.size;
     let (width, height) = (size.0 * columns as u32, size.1 * rows as u32);
     if width > MAX_IMAGE_SIDE
         || height > MAX_IMAGE_SIDE
@@ -373,16 +377,18 @@ pub fn render(
         ));
     }
     let mut image = image::RgbaImage::new(width, height);
-    let adapter = request.draw(|k, tile| {
+    let adapter = request.draw(&times, |k, tile| {
         let (x, y) = ((k % columns) as u32 * size.0, (k / columns) as u32 * size.1);
         image::imageops::replace(&mut image, &tile, i64::from(x), i64::from(y));
         Ok(())
     })?;
     Ok(Picture {
         image,
-        times: request.times.clone(),
-        animation: request.animation(),
-        adapter,
+        drawn: Drawn {
+            times,
+            animation: request.animation(),
+            adapter,
+        },
     })
 }
 
@@ -394,42 +400,29 @@ const MAX_GIF_FRAMES: usize = 250;
 
 /// An animated GIF written by [`render_gif`].
 pub struct Movie {
-    /// The time of each frame, seconds.
-    pub times: Vec<f32>,
     /// How long each frame shows.
     pub delay: std::time::Duration,
-    /// Which animation.
-    pub animation: String,
-    /// The adapter that drew it.
-    pub adapter: String,
+    /// Its frames.
+    pub drawn: Drawn,
 }
 
-/// Renders `anim` of `asset` as an animated GIF into `out`, looping: by default the whole
-/// clip at 25 frames a second (fewer for clips over 10 s), else one frame per `times` entry
-/// shown for 1/25 s each. Frames are encoded as they are drawn, so memory holds one.
-pub fn render_gif(
-    asset: &GltfAsset,
-    anim: Option<&str>,
-    times: Option<&str>,
-    size: (u32, u32),
-    camera: Option<usize>,
-    backend: &str,
-    out: impl std::io::Write,
-) -> Result<Movie, String> {
-    let request = Request::new(asset, anim, times, size, camera, backend, |duration| {
+/// Draws `request` as an animated GIF into `out`, looping: by default the whole clip at 25
+/// frames a second (fewer for clips over 10 s), else one frame per `--times` entry shown for
+/// 1/25 s each. Frames are encoded as they are drawn, so memory holds one.
+pub fn render_gif(request: &Request, out: impl std::io::Write) -> Result<Movie, String> {
+    let times = request.times(|duration| {
         let n = ((duration * GIF_FPS).ceil() as usize).clamp(1, MAX_GIF_FRAMES);
         (0..n).map(|i| duration * i as f32 / n as f32).collect()
-    })?;
-    let frames = request.times.len();
+    });
+    let frames = times.len();
     if frames > MAX_GIF_FRAMES {
         return Err(format!(
             "--times: {frames} times; at most {MAX_GIF_FRAMES} frames"
         ));
     }
-    let duration = request.anim.map_or(0.0, |a| asset.animations[a].duration);
     // The clip's own pace when the times are the default ones, else 1/25 s a frame.
-    let delay = if times.is_none() && request.anim.is_some() && frames > 1 {
-        std::time::Duration::from_secs_f32(duration / frames as f32)
+    let delay = if request.asked.is_none() && request.anim.is_some() && frames > 1 {
+        std::time::Duration::from_secs_f32(request.duration() / frames as f32)
     } else {
         std::time::Duration::from_secs_f32(1.0 / GIF_FPS)
     };
@@ -437,16 +430,18 @@ pub fn render_gif(
     encoder
         .set_repeat(image::codecs::gif::Repeat::Infinite)
         .map_err(|e| format!("GIF: {e}"))?;
-    let adapter = request.draw(|_, picture| {
+    let adapter = request.draw(&times, |_, picture| {
         let frame =
             image::Frame::from_parts(picture, 0, 0, image::Delay::from_saturating_duration(delay));
         encoder.encode_frame(frame).map_err(|e| format!("GIF: {e}"))
     })?;
     Ok(Movie {
-        times: request.times.clone(),
         delay,
-        animation: request.animation(),
-        adapter,
+        drawn: Drawn {
+            times,
+            animation: request.animation(),
+            adapter,
+        },
     })
 }
 
@@ -512,7 +507,7 @@ fn gather(
             let material = binding.materials.get(index).copied().flatten();
             let texture = material
                 .and_then(|m| asset.materials.get(m))
-                .and_then(base_color_texture);
+                .and_then(|m| base_color(m).1);
             let uvs = texture.and_then(|t| {
                 let set = t.transform.and_then(|x| x.tex_coord).unwrap_or(t.tex_coord);
                 prim.texcoords.get(set as usize).map(|uv| (uv, t.transform))
@@ -563,12 +558,12 @@ fn gather(
     draws
 }
 
-/// The base colour texture the shader samples: the metallic-roughness one, or the diffuse
-/// texture of `KHR_materials_pbrSpecularGlossiness`.
-fn base_color_texture(material: &Material) -> Option<TextureRef> {
+/// The base colour factor and texture the shader multiplies: the metallic-roughness ones,
+/// or the diffuse ones of `KHR_materials_pbrSpecularGlossiness`.
+fn base_color(material: &Material) -> ([f32; 4], Option<TextureRef>) {
     match &material.specular_glossiness {
-        Some(sg) => sg.diffuse_texture,
-        None => material.base_color_texture,
+        Some(sg) => (sg.diffuse_factor, sg.diffuse_texture),
+        None => (material.base_color_factor, material.base_color_texture),
     }
 }
 
@@ -740,6 +735,29 @@ impl Bounds {
 mod tests {
     use super::*;
 
+    /// [`render`] of a [`Request`] from these arguments.
+    fn sheet(
+        asset: &GltfAsset,
+        anim: Option<&str>,
+        times: Option<&str>,
+        size: (u32, u32),
+        camera: Option<usize>,
+        backend: &str,
+    ) -> Result<Picture, String> {
+        render(&Request::new(asset, anim, times, size, camera, backend)?)
+    }
+
+    /// [`render_gif`] of a [`Request`] from these arguments.
+    fn gif(
+        asset: &GltfAsset,
+        anim: Option<&str>,
+        times: Option<&str>,
+        size: (u32, u32),
+        out: impl std::io::Write,
+    ) -> Result<Movie, String> {
+        render_gif(&Request::new(asset, anim, times, size, None, "cpu")?, out)
+    }
+
     fn primitive(mode: PrimitiveMode, vertices: usize, indices: Option<Vec<u32>>) -> Primitive {
         Primitive {
             mode,
@@ -881,7 +899,7 @@ mod tests {
     fn bad_requests_are_refused_before_any_drawing() {
         let demo = GltfAsset::demo();
         let err = |anim, times, size, camera| {
-            render(&demo, anim, times, size, camera, "cpu")
+            sheet(&demo, anim, times, size, camera, "cpu")
                 .err()
                 .unwrap()
         };
@@ -900,13 +918,13 @@ mod tests {
     #[test]
     fn the_demo_walks() {
         let demo = GltfAsset::demo();
-        let rendered = render(&demo, None, Some("0,0.45"), (96, 128), None, "cpu");
+        let rendered = sheet(&demo, None, Some("0,0.45"), (96, 128), None, "cpu");
         let Some(picture) = crate::unless_no_gpu("render", rendered) else {
             return;
         };
         let image = &picture.image;
         assert_eq!(image.dimensions(), (192, 128));
-        assert_eq!(picture.times, [0.0, 0.45]);
+        assert_eq!(picture.drawn.times, [0.0, 0.45]);
         let background = *image.get_pixel(0, 0);
         for (x, y) in [(95, 0), (96, 127), (191, 127)] {
             assert_eq!(*image.get_pixel(x, y), background);
@@ -938,7 +956,7 @@ mod tests {
     #[test]
     fn gpu_skinned_pictures_match_the_cpu_ones() {
         let demo = GltfAsset::demo();
-        let draw = |backend| render(&demo, None, Some("0.45"), (96, 128), None, backend);
+        let draw = |backend| sheet(&demo, None, Some("0.45"), (96, 128), None, backend);
         let Some(cpu) = crate::unless_no_gpu("render", draw("cpu")) else {
             return;
         };
@@ -955,7 +973,7 @@ mod tests {
                 "{backend}: {differing} pixels differ"
             );
         }
-        assert!(render(&demo, None, None, (8, 8), None, "metal")
+        assert!(sheet(&demo, None, None, (8, 8), None, "metal")
             .err()
             .unwrap()
             .contains("expected cpu, wgpu or vulkan"));
@@ -968,16 +986,16 @@ mod tests {
     fn the_demo_walks_in_a_gif() {
         use image::AnimationDecoder;
         let demo = GltfAsset::demo();
-        let mut gif = Vec::new();
-        let made = render_gif(&demo, None, None, (48, 64), None, "cpu", &mut gif);
+        let mut bytes = Vec::new();
+        let made = gif(&demo, None, None, (48, 64), &mut bytes);
         let Some(movie) = crate::unless_no_gpu("render", made) else {
             return;
         };
         let duration = demo.animations[0].duration;
         let expected = (duration * GIF_FPS).ceil() as usize;
-        assert_eq!(movie.times.len(), expected);
+        assert_eq!(movie.drawn.times.len(), expected);
         assert!((movie.delay.as_secs_f32() * expected as f32 - duration).abs() < 1e-3);
-        let decoder = image::codecs::gif::GifDecoder::new(std::io::Cursor::new(&gif)).unwrap();
+        let decoder = image::codecs::gif::GifDecoder::new(std::io::Cursor::new(&bytes)).unwrap();
         let frames = decoder.into_frames().collect_frames().unwrap();
         assert_eq!(frames.len(), expected);
         for f in &frames {
@@ -992,7 +1010,7 @@ mod tests {
         assert!(differing > 30, "the pose moved ({differing} pixels differ)");
 
         let many = vec!["0"; MAX_GIF_FRAMES + 1].join(",");
-        let err = render_gif(&demo, None, Some(&many), (8, 8), None, "cpu", Vec::new());
+        let err = gif(&demo, None, Some(&many), (8, 8), Vec::new());
         assert!(err.err().unwrap().contains("at most 250 frames"));
     }
 }
