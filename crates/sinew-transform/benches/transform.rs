@@ -30,7 +30,8 @@ use sinew_transform::{local_to_global, TransformPropagation};
 
 mod fox;
 use fox::{
-    animate, fox_parents, naive, pose, pose_locals, roots, spawn_fox_shaped, Paired, FOX_PARENTS,
+    animate, animate_serially, fox_parents, naive, pose, pose_locals, roots, spawn_fox_shaped,
+    Paired, FOX_PARENTS,
 };
 
 /// Fox.glb from `SINEW_ASSETS` (or `../shared/assets`), if present.
@@ -214,13 +215,19 @@ fn bench(c: &mut Criterion) {
     let instances = 10_000;
     let mut world = spawn_foxes(instances);
     let mut propagation = TransformPropagation::new();
-    let paired = Paired::measure(&mut world, &mut propagation, [&one, &all], 40);
-    println!(
-        "\npaired rounds, system at {instances} Foxes, {} threads against 1 ({} frames a round): {}",
-        all.current_num_threads(),
-        Paired::ROUND,
-        paired.summary(instances * FOX_PARENTS.len())
-    );
+    for (animate, after) in [
+        (animate as fn(&mut World, u32), "a parallel animate"),
+        (animate_serially, "a serial animate"),
+    ] {
+        let paired = Paired::measure(&mut world, &mut propagation, [&one, &all], 40, animate);
+        println!(
+            "\npaired rounds, system at {instances} Foxes after {after}, {} threads against 1 \
+             ({} frames a round): {}",
+            all.current_num_threads(),
+            Paired::ROUND,
+            paired.summary(instances * FOX_PARENTS.len())
+        );
+    }
 }
 
 criterion_group!(benches, bench);

@@ -16,7 +16,9 @@
 //! subtracted), then propagates. Prints the wall time per node of the propagation step alone:
 //! mean, median and best frame. Mode `scaling` runs `system` frames on one thread and on
 //! `threads` in alternating rounds of ten (`frames` in all) and prints both medians and their
-//! ratio.
+//! ratio; its sixth argument says how the rotations are written, `parallel` (the default, on
+//! the round's pool, as `sinew-animation` does) or `serial` (then the pool's other workers
+//! fall asleep before each propagation and have to be woken).
 
 use std::time::{Duration, Instant};
 
@@ -26,7 +28,10 @@ use sinew_transform::{local_to_global, Prefetch, TransformPropagation};
 
 #[path = "../benches/fox/mod.rs"]
 mod fox;
-use fox::{animate, fox_parents, naive, pose_locals, roots, spawn_fox_shaped, Paired, FOX_PARENTS};
+use fox::{
+    animate, animate_serially, fox_parents, naive, pose_locals, roots, spawn_fox_shaped, Paired,
+    FOX_PARENTS,
+};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -75,7 +80,12 @@ fn main() {
             .build()
             .unwrap();
         let rounds = (frames as usize / (2 * Paired::ROUND)).max(1);
-        let paired = Paired::measure(&mut world, &mut propagation, [&one, &pool], rounds);
+        let animate = match args.get(6).map_or("parallel", String::as_str) {
+            "parallel" => animate,
+            "serial" => animate_serially,
+            other => panic!("unknown animate setting {other}"),
+        };
+        let paired = Paired::measure(&mut world, &mut propagation, [&one, &pool], rounds, animate);
         println!(
             "scaling instances={instances} threads={threads}: {}",
             paired.summary(nodes)

@@ -3,7 +3,9 @@
 
 use std::collections::BTreeMap;
 use std::ops::Range;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Mutex, PoisonError};
+use std::time::Instant;
 
 use hecs::{Entity, Or, World};
 use rayon::prelude::*;
@@ -132,10 +134,17 @@ pub enum Prefetch {
 /// after components were added to some roots) the parallel path computes into a buffer and
 /// then writes back in parallel in archetype order.
 ///
-/// [`run`](Self::run) uses the current rayon pool. Call it from inside the pool that runs
-/// the engine's systems (`ThreadPool::install`, or from a rayon task): a call from a thread
-/// outside the pool blocks that thread and wakes every worker (measured: about 80 µs more
-/// per call on the 2-vCPU benchmark VM, a third of a 1,000-Fox propagation).
+/// [`run`](Self::run) uses the current rayon pool: the calling thread takes chunks itself,
+/// beside one helper job per other worker, each with a contiguous share of the chunks that
+/// the others take from the back once theirs is done, and at the end it
+/// waits for the helpers' last chunks running other pool work or spinning, for at most twice
+/// its own mean chunk time, rather than falling asleep and having to be woken. Call it from
+/// inside the pool that runs the engine's systems (`ThreadPool::install`, or from a rayon
+/// task), right after a system that ran in parallel on it (as `sinew-animation`'s does): the
+/// other workers are then still awake. After a serial step they sleep, and waking one cost
+/// the caller about 50 µs on the 2-vCPU benchmark VM (5 % of a 10,000-Fox frame on two
+/// threads). A call from a thread outside any pool works beside every worker of the global
+/// pool.
 ///
 /// In an engine's frame, where skinning or rendering run between two propagations, build it
 /// with [`with_prefetch`](Self::with_prefetch)`(`[`Prefetch::Always`]`)`: the rows it writes
@@ -716,14 +725,11 @@ impl TransformPropagation {
                 }
             }
             let chunk_blocks = &self.chunk_blocks;
-            pieces
-                .into_par_iter()
-                .zip(self.buffers.par_iter_mut())
-                .enumerate()
-                .all(|(c, (mut piece, buffer))| {
-                    let first = &st.rows[c * kinds..(c + 1) * kinds];
-                    run_blocks(&frame, chunk_blocks[c].clone(), &mut piece, first, buffer)
-                })
+            let tasks = pieces.into_iter().zip(self.buffers.iter_mut()).collect();
+            run_chunks(tasks, |c, (mut piece, buffer)| {
+                let first = &st.rows[c * kinds..(c + 1) * kinds];
+                run_blocks(&frame, chunk_blocks[c].clone(), &mut piece, first, buffer)
+            })
         } else {
             // Every block in one go, in the largest chunk's buffer (one buffer stays in L1).
             let whole = vec![0..0; kinds];
@@ -847,6 +853,114 @@ fn insert_missing_globals(world: &mut World) {
     for e in missing {
         // The entity is alive: the query just returned it.
         let _ = world.insert_one(e, GlobalTransform::default());
+    }
+}
+
+/// Runs `run` once on every task, tasks in parallel; `false` when some run returned `false`
+/// (the tasks not started yet are then skipped).
+///
+/// The calling thread works too, beside one helper job for each other worker of the current
+/// pool (every worker, when called from outside one). Each of them owns a contiguous share of
+/// the tasks and takes them from its front; one that runs out takes the others' from their
+/// back. So, as with rayon's halving, each thread keeps the same rows from frame to frame
+/// (and those a parallel system before it split the same way left in its cache), while a
+/// worker that wakes late (tens of microseconds on a virtual machine) only does less. Once
+/// no task is left to take, the calling thread waits for the helpers' last tasks by running
+/// other pool work or spinning, for at most twice its own mean task time, rather than
+/// falling asleep at once and having to be woken (rayon's `join` does, which costs as much
+/// again on such a machine).
+fn run_chunks<T: Send>(tasks: Vec<T>, run: impl Fn(usize, T) -> bool + Sync) -> bool {
+    let count = tasks.len();
+    let slots: Vec<Mutex<Option<T>>> = tasks.into_iter().map(|t| Mutex::new(Some(t))).collect();
+    let others = match rayon::current_thread_index() {
+        Some(_) => rayon::current_num_threads() - 1,
+        None => rayon::current_num_threads(),
+    };
+    let threads = (others + 1).min(count.max(1));
+    let shares: Vec<Share> = (0..threads)
+        .map(|p| Share::new(p * count / threads..(p + 1) * count / threads))
+        .collect();
+    let left = AtomicUsize::new(count);
+    let ok = AtomicBool::new(true);
+    // Participant `p`'s loop; returns how many tasks it ran.
+    let work = |p: usize| {
+        let mut ran = 0u32;
+        while ok.load(Ordering::Relaxed) {
+            let next = shares[p]
+                .take_front()
+                .or_else(|| (1..threads).find_map(|d| shares[(p + d) % threads].take_back()));
+            let Some(c) = next else { break };
+            // Each index is handed out once, so the lock is never contended.
+            let task = slots[c]
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .take();
+            if let Some(task) = task {
+                if !run(c, task) {
+                    ok.store(false, Ordering::Relaxed);
+                }
+                ran += 1;
+            }
+            left.fetch_sub(1, Ordering::Release);
+        }
+        ran
+    };
+    rayon::in_place_scope(|scope| {
+        let work = &work;
+        for p in 1..threads {
+            scope.spawn(move |_| {
+                work(p);
+            });
+        }
+        let start = Instant::now();
+        let ran = work(0);
+        let patience = start.elapsed() * 2 / ran.max(1);
+        let waiting = Instant::now();
+        while left.load(Ordering::Acquire) > 0
+            && ok.load(Ordering::Relaxed)
+            && waiting.elapsed() < patience
+        {
+            if rayon::yield_now() != Some(rayon::Yield::Executed) {
+                std::hint::spin_loop();
+            }
+        }
+    });
+    ok.load(Ordering::Relaxed)
+}
+
+/// One participant's share of [`run_chunks`]'s tasks: the indices `front..back` not handed
+/// out yet, both packed in one atomic so that the owner (from the front) and the others
+/// (from the back) never hand out the same index.
+struct Share(AtomicU64);
+
+impl Share {
+    fn new(tasks: Range<usize>) -> Self {
+        Share(AtomicU64::new(
+            tasks.start as u64 | (tasks.end as u64) << 32,
+        ))
+    }
+
+    /// Hands out the first index left, if any.
+    fn take_front(&self) -> Option<usize> {
+        self.take(|front, back| (front < back).then_some((front + 1, back, front)))
+    }
+
+    /// Hands out the last index left, if any.
+    fn take_back(&self) -> Option<usize> {
+        self.take(|front, back| (front < back).then_some((front, back - 1, back - 1)))
+    }
+
+    /// Applies `step` (front, back → new front, new back, index handed out) atomically.
+    fn take(&self, step: impl Fn(u64, u64) -> Option<(u64, u64, u64)>) -> Option<usize> {
+        let mut taken = 0;
+        self.0
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |bits| {
+                let (front, back, index) = step(bits & 0xffff_ffff, bits >> 32)?;
+                taken = index;
+                Some(front | back << 32)
+            })
+            .ok()
+            .map(|_| taken as usize)
     }
 }
 
@@ -1224,5 +1338,66 @@ mod tests {
             let got = world.get::<&GlobalTransform>(nodes[i]).unwrap().0;
             assert!(got.to_mat4().abs_diff_eq(want[i], 1e-5), "node {i}");
         }
+    }
+
+    /// `run_chunks` runs every task exactly once and reports a `false`, from inside pools of
+    /// one to four threads and from a thread outside any pool (the caller then works beside
+    /// every worker of the global pool).
+    #[test]
+    fn run_chunks_runs_every_task_once() {
+        use std::sync::atomic::AtomicU32;
+        let check = || {
+            for count in [0, 1, 2, 7, 64] {
+                let runs: Vec<AtomicU32> = (0..count).map(|_| AtomicU32::new(0)).collect();
+                let tasks: Vec<usize> = (0..count).collect();
+                let ok = run_chunks(tasks, |c, task| {
+                    assert_eq!(c, task);
+                    runs[task].fetch_add(1, Ordering::Relaxed);
+                    true
+                });
+                assert!(ok);
+                assert!(
+                    runs.iter().all(|r| r.load(Ordering::Relaxed) == 1),
+                    "{count}"
+                );
+                // One task fails: the result says so and no task runs twice.
+                let again: Vec<AtomicU32> = (0..count).map(|_| AtomicU32::new(0)).collect();
+                let ok = run_chunks((0..count).collect(), |c, _| {
+                    again[c].fetch_add(1, Ordering::Relaxed);
+                    c != count / 2
+                });
+                assert_eq!(ok, count == 0);
+                assert!(again.iter().all(|r| r.load(Ordering::Relaxed) <= 1));
+                if count > 0 {
+                    assert_eq!(again[count / 2].load(Ordering::Relaxed), 1);
+                }
+            }
+        };
+        check();
+        for threads in 1..=4 {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(check);
+        }
+    }
+
+    /// A share hands out each of its indices once, from the front to its owner and from the
+    /// back to the others, until the two meet.
+    #[test]
+    fn share_hands_out_each_index_once() {
+        let share = Share::new(3..9);
+        let mut got = vec![
+            share.take_front(),
+            share.take_back(),
+            share.take_back(),
+            share.take_front(),
+        ];
+        got.extend(std::iter::from_fn(|| share.take_front()).map(Some));
+        assert_eq!(got, [3, 8, 7, 4, 5, 6].map(Some));
+        assert_eq!((share.take_front(), share.take_back()), (None, None));
+        let empty = Share::new(5..5);
+        assert_eq!((empty.take_front(), empty.take_back()), (None, None));
     }
 }

@@ -5,6 +5,7 @@
 
 use glam::{Quat, Vec3};
 use hecs::{Entity, World};
+use rayon::prelude::*;
 use sinew_scene::{Affine3x4, Children, GlobalTransform, GltfNode, Name, Parent, Transform};
 use sinew_transform::NO_PARENT;
 
@@ -37,8 +38,25 @@ pub fn pose_locals(locals: &mut [Transform], frame: u32) {
     }
 }
 
-/// The "animation" of the ECS benchmarks: every `Transform` changes, by its glTF node.
+/// The "animation" of the ECS benchmarks: every `Transform` changes, by its glTF node, in
+/// batches in parallel on the current rayon pool, as `sinew-animation`'s system writes them.
+/// Then the pool's other workers are still awake when propagation starts, as in an engine's
+/// frame; after a serial step ([`animate_serially`]) they have to be woken first.
 pub fn animate(world: &mut World, frame: u32) {
+    let rotations = rotations(frame);
+    let batches: Vec<_> = world
+        .query_mut::<(&GltfNode, &mut Transform)>()
+        .into_iter_batched(4096)
+        .collect();
+    batches.into_par_iter().for_each(|batch| {
+        for (n, t) in batch {
+            t.rotation = rotations[n.0 % 26];
+        }
+    });
+}
+
+/// [`animate`] on the calling thread alone.
+pub fn animate_serially(world: &mut World, frame: u32) {
     let rotations = rotations(frame);
     for (n, t) in world.query_mut::<(&GltfNode, &mut Transform)>() {
         t.rotation = rotations[n.0 % 26];
@@ -130,8 +148,9 @@ impl Paired {
     /// moving the crowd between the cores' caches and the rounds' medians leave it out.
     pub const ROUND: usize = 10;
 
-    /// Alternates rounds of [`Self::ROUND`] frames, each after [`animate`], propagated in
-    /// `one` (a one-thread pool), then in `many`, `rounds` times over the same `world` and
+    /// Alternates rounds of [`Self::ROUND`] frames, each after `animate` (in the same pool),
+    /// propagated in `one` (a one-thread pool), then in `many`, `rounds` times over the same
+    /// `world` and
     /// the same `propagation` (its cached order stays valid; one untimed frame first builds
     /// it). On a host whose speed moves from minute to minute, both sides then see the same
     /// minutes, and the ratio of their medians measures the scaling rather than when each
@@ -141,6 +160,7 @@ impl Paired {
         propagation: &mut sinew_transform::TransformPropagation,
         pools: [&rayon::ThreadPool; 2],
         rounds: usize,
+        animate: fn(&mut World, u32),
     ) -> Self {
         // Untimed: builds the cached order if `propagation` is new.
         pools[0].install(|| propagation.run(world)).unwrap();
