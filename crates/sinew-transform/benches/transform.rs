@@ -1,6 +1,7 @@
 //! Transform propagation of 1,000 and 10,000 Fox-shaped hierarchies (Fox.glb's 26 nodes: a
 //! skeleton of 25 nodes — the 24 skin joints under a `root` node — plus the mesh node), every
-//! `Transform` changed before each frame (not timed).
+//! `Transform` changed before each frame (not timed), in parallel on the frame's pool as
+//! `sinew-animation` writes them (`fox::animate`).
 //!
 //! Reported per frame; divide by the node count (26 per instance) for ns per node:
 //! * `job`: the slice kernel alone (`local_to_global`), no ECS;
@@ -16,7 +17,8 @@
 //! slow frames from the host moves it; the median frame shows the typical frame. Last, the
 //! scaling at 10,000 Foxes once more, from `system` frames on one thread and on all in 40
 //! alternating pairs of ten-frame rounds (`fox::Paired`), so that both sides see the same
-//! minutes of the host.
+//! minutes of the host: after that parallel step, then after a serial one (the pool's other
+//! workers asleep when propagation starts).
 //!
 //! `cargo bench -p sinew-transform --bench transform -- --warm-up-time 1 --measurement-time 3`
 

@@ -930,7 +930,8 @@ fn run_chunks<T: Send>(tasks: Vec<T>, run: impl Fn(usize, T) -> bool + Sync) -> 
 
 /// One participant's share of [`run_chunks`]'s tasks: the indices `front..back` not handed
 /// out yet, both packed in one atomic so that the owner (from the front) and the others
-/// (from the back) never hand out the same index.
+/// (from the back) never hand out the same index. 32 bits each: there are fewer chunks than
+/// nodes, and `hecs` entity ids are 32-bit.
 struct Share(AtomicU64);
 
 impl Share {
