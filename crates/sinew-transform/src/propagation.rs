@@ -136,15 +136,14 @@ pub enum Prefetch {
 ///
 /// [`run`](Self::run) uses the current rayon pool: the calling thread takes chunks itself,
 /// beside one helper job per other worker, each with a contiguous share of the chunks that
-/// the others take from the back once theirs is done, and at the end it
-/// waits for the helpers' last chunks running other pool work or spinning, for at most twice
-/// its own mean chunk time, rather than falling asleep and having to be woken. Call it from
-/// inside the pool that runs the engine's systems (`ThreadPool::install`, or from a rayon
-/// task), right after a system that ran in parallel on it (as `sinew-animation`'s does): the
-/// other workers are then still awake. After a serial step they sleep, and waking one cost
-/// the caller about 50 µs on the 2-vCPU benchmark VM (5 % of a 10,000-Fox frame on two
-/// threads). A call from a thread outside any pool works beside every worker of the global
-/// pool.
+/// the others take from the back once theirs is done; at the end the caller waits for the
+/// helpers' last chunks running other pool work or spinning, for at most twice its own mean
+/// chunk time, rather than falling asleep and having to be woken. Call it from inside the
+/// pool that runs the engine's systems (`ThreadPool::install`, or from a rayon task), right
+/// after a system that ran in parallel on it (as `sinew-animation`'s does): the other workers
+/// are then still awake. After a serial step they sleep, and waking one cost the caller about
+/// 50 µs on the 2-vCPU benchmark VM (5 % of a 10,000-Fox frame on two threads). A call from a
+/// thread outside any pool works beside every worker of the global pool.
 ///
 /// In an engine's frame, where skinning or rendering run between two propagations, build it
 /// with [`with_prefetch`](Self::with_prefetch)`(`[`Prefetch::Always`]`)`: the rows it writes

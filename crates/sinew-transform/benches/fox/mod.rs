@@ -150,11 +150,10 @@ impl Paired {
 
     /// Alternates rounds of [`Self::ROUND`] frames, each after `animate` (in the same pool),
     /// propagated in `one` (a one-thread pool), then in `many`, `rounds` times over the same
-    /// `world` and
-    /// the same `propagation` (its cached order stays valid; one untimed frame first builds
-    /// it). On a host whose speed moves from minute to minute, both sides then see the same
-    /// minutes, and the ratio of their medians measures the scaling rather than when each
-    /// side ran.
+    /// `world` and the same `propagation` (its cached order stays valid; one untimed frame
+    /// first builds it). On a host whose speed moves from minute to minute, both sides then
+    /// see the same minutes, and the ratio of their medians measures the scaling rather than
+    /// when each side ran.
     pub fn measure(
         world: &mut World,
         propagation: &mut sinew_transform::TransformPropagation,
