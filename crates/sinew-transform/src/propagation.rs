@@ -906,11 +906,9 @@ fn run_chunks<T: Send>(tasks: Vec<T>, run: impl Fn(usize, T) -> bool + Sync) -> 
     };
     rayon::in_place_scope(|scope| {
         let work = &work;
-        for p in 1..threads {
-            scope.spawn(move |_| {
-                work(p);
-            });
-        }
+        // Participants 1.. start as a tree: the caller pays for waking about log2(threads)
+        // sleeping workers, not one per worker.
+        spawn_others(scope, work, 0..threads);
         let start = Instant::now();
         let ran = work(0);
         let patience = start.elapsed() * 2 / ran.max(1);
@@ -925,6 +923,27 @@ fn run_chunks<T: Send>(tasks: Vec<T>, run: impl Fn(usize, T) -> bool + Sync) -> 
         }
     });
     ok.load(Ordering::Relaxed)
+}
+
+/// Starts participants `ids.start + 1..ids.end` of [`run_chunks`]: hands the upper half of
+/// them to a new job, which starts its own half the same way and then works as the first of
+/// it, then the upper half of the rest, and so on. Each `spawn` may wake a sleeping worker
+/// (tens of microseconds on a virtual machine), so the wake-ups spread as a tree, the way
+/// rayon's own splitting spreads them.
+fn spawn_others<'scope, W: Fn(usize) -> u32 + Sync>(
+    scope: &rayon::Scope<'scope>,
+    work: &'scope W,
+    mut ids: Range<usize>,
+) {
+    while ids.len() > 1 {
+        let upper = ids.start + ids.len() / 2..ids.end;
+        ids.end = upper.start;
+        scope.spawn(move |scope| {
+            let first = upper.start;
+            spawn_others(scope, work, upper);
+            work(first);
+        });
+    }
 }
 
 /// One participant's share of [`run_chunks`]'s tasks: the indices `front..back` not handed
@@ -1399,5 +1418,19 @@ mod tests {
         assert_eq!((share.take_front(), share.take_back()), (None, None));
         let empty = Share::new(5..5);
         assert_eq!((empty.take_front(), empty.take_back()), (None, None));
+    }
+
+    /// `spawn_others` starts every participant but the first exactly once, for any count.
+    #[test]
+    fn spawn_others_starts_each_participant_once() {
+        use std::sync::atomic::AtomicU32;
+        for threads in 0..20 {
+            let started: Vec<AtomicU32> = (0..threads).map(|_| AtomicU32::new(0)).collect();
+            let work = |p: usize| started[p].fetch_add(1, Ordering::Relaxed);
+            rayon::in_place_scope(|scope| spawn_others(scope, &work, 0..threads));
+            let counts: Vec<u32> = started.iter().map(|s| s.load(Ordering::Relaxed)).collect();
+            let want: Vec<u32> = (0..threads).map(|p| u32::from(p > 0)).collect();
+            assert_eq!(counts, want, "{threads}");
+        }
     }
 }
