@@ -137,13 +137,14 @@ pub enum Prefetch {
 /// [`run`](Self::run) uses the current rayon pool: the calling thread takes chunks itself,
 /// beside one helper job per other worker, each with a contiguous share of the chunks that
 /// the others take from the back once theirs is done; at the end the caller waits for the
-/// helpers' last chunks running other pool work or spinning, for at most twice its own mean
-/// chunk time, rather than falling asleep and having to be woken. Call it from inside the
-/// pool that runs the engine's systems (`ThreadPool::install`, or from a rayon task), right
-/// after a system that ran in parallel on it (as `sinew-animation`'s does): the other workers
-/// are then still awake. After a serial step they sleep, and waking one cost the caller about
-/// 50 µs on the 2-vCPU benchmark VM (5 % of a 10,000-Fox frame on two threads). A call from a
-/// thread outside any pool works beside every worker of the global pool.
+/// helpers' last chunks spinning, for at most twice its own mean chunk time, rather than
+/// falling asleep and having to be woken. Call it from inside the pool that runs the engine's
+/// systems (`ThreadPool::install`, or from a rayon task), right after a system that ran in
+/// parallel on it (as `sinew-animation`'s does): the other workers are then still awake.
+/// After a serial step they sleep, and waking one cost the caller about 50 µs on the 2-vCPU
+/// benchmark VM (5 % of a 10,000-Fox frame on two threads). A call from a thread outside any
+/// pool takes the place of one of the global pool's workers; it then waits on a lock for the
+/// helper jobs to run, so a global pool busy with other jobs delays it.
 ///
 /// In an engine's frame, where skinning or rendering run between two propagations, build it
 /// with [`with_prefetch`](Self::with_prefetch)`(`[`Prefetch::Always`]`)`: the rows it writes
@@ -856,26 +857,23 @@ fn insert_missing_globals(world: &mut World) {
 }
 
 /// Runs `run` once on every task, tasks in parallel; `false` when some run returned `false`
-/// (the tasks not started yet are then skipped).
+/// (most tasks not taken yet are then skipped).
 ///
-/// The calling thread works too, beside one helper job for each other worker of the current
-/// pool (every worker, when called from outside one). Each of them owns a contiguous share of
-/// the tasks and takes them from its front; one that runs out takes the others' from their
-/// back. So, as with rayon's halving, each thread keeps the same rows from frame to frame
-/// (and those a parallel system before it split the same way left in its cache), while a
-/// worker that wakes late (tens of microseconds on a virtual machine) only does less. Once
-/// no task is left to take, the calling thread waits for the helpers' last tasks by running
-/// other pool work or spinning, for at most twice its own mean task time, rather than
-/// falling asleep at once and having to be woken (rayon's `join` does, which costs as much
-/// again on such a machine).
+/// As many participants as the current pool has threads (the global pool's, from outside
+/// one): the calling thread, and one helper job for each of the others. Each owns a
+/// contiguous share of the tasks and takes them from its front; one that runs out takes the
+/// others' from their back. So the caller keeps the first share frame after frame (with two
+/// threads, the other worker the second: the rows a parallel system before it, split the same
+/// way, left in its cache), while a worker that wakes late (tens of microseconds on a virtual
+/// machine) only does less. Once no task is left to take, the caller waits for the helpers'
+/// last tasks spinning (and running helper jobs of its own still queued), for at most twice
+/// its own mean task time, rather than entering rayon's wait at once, which soon sleeps and
+/// then has to be woken (as long again on such a machine). After that, like any rayon scope,
+/// it waits until every helper job has run.
 fn run_chunks<T: Send>(tasks: Vec<T>, run: impl Fn(usize, T) -> bool + Sync) -> bool {
     let count = tasks.len();
     let slots: Vec<Mutex<Option<T>>> = tasks.into_iter().map(|t| Mutex::new(Some(t))).collect();
-    let others = match rayon::current_thread_index() {
-        Some(_) => rayon::current_num_threads() - 1,
-        None => rayon::current_num_threads(),
-    };
-    let threads = (others + 1).min(count.max(1));
+    let threads = rayon::current_num_threads().clamp(1, count.max(1));
     let shares: Vec<Share> = (0..threads)
         .map(|p| Share::new(p * count / threads..(p + 1) * count / threads))
         .collect();
@@ -911,13 +909,13 @@ fn run_chunks<T: Send>(tasks: Vec<T>, run: impl Fn(usize, T) -> bool + Sync) -> 
         spawn_others(scope, work, 0..threads);
         let start = Instant::now();
         let ran = work(0);
-        let patience = start.elapsed() * 2 / ran.max(1);
-        let waiting = Instant::now();
+        let deadline = Instant::now() + start.elapsed() * 2 / ran.max(1);
         while left.load(Ordering::Acquire) > 0
             && ok.load(Ordering::Relaxed)
-            && waiting.elapsed() < patience
+            && Instant::now() < deadline
         {
-            if rayon::yield_now() != Some(rayon::Yield::Executed) {
+            // Local jobs only: a job stolen from elsewhere could take any time.
+            if rayon::yield_local() != Some(rayon::Yield::Executed) {
                 std::hint::spin_loop();
             }
         }
@@ -954,6 +952,7 @@ struct Share(AtomicU64);
 
 impl Share {
     fn new(tasks: Range<usize>) -> Self {
+        debug_assert!(tasks.end <= u32::MAX as usize);
         Share(AtomicU64::new(
             tasks.start as u64 | (tasks.end as u64) << 32,
         ))
@@ -961,12 +960,13 @@ impl Share {
 
     /// Hands out the first index left, if any.
     fn take_front(&self) -> Option<usize> {
-        self.take(|front, back| (front < back).then_some((front + 1, back, front)))
+        self.take(|front, back| (front < back).then(|| (front + 1, back, front)))
     }
 
     /// Hands out the last index left, if any.
     fn take_back(&self) -> Option<usize> {
-        self.take(|front, back| (front < back).then_some((front, back - 1, back - 1)))
+        // Lazily: `back - 1` must not be computed for an empty share ending at 0.
+        self.take(|front, back| (front < back).then(|| (front, back - 1, back - 1)))
     }
 
     /// Applies `step` (front, back → new front, new back, index handed out) atomically.
@@ -1360,8 +1360,9 @@ mod tests {
     }
 
     /// `run_chunks` runs every task exactly once and reports a `false`, from inside pools of
-    /// one to four threads and from a thread outside any pool (the caller then works beside
-    /// every worker of the global pool).
+    /// one to four threads (also two calls at once, nested in rayon tasks) and from a thread
+    /// outside any pool (the caller then takes the place
+    /// of one of the global pool's workers).
     #[test]
     fn run_chunks_runs_every_task_once() {
         use std::sync::atomic::AtomicU32;
@@ -1394,11 +1395,13 @@ mod tests {
         };
         check();
         for threads in 1..=4 {
-            rayon::ThreadPoolBuilder::new()
+            let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
-                .unwrap()
-                .install(check);
+                .unwrap();
+            pool.install(check);
+            // Nested: two calls at once, from inside rayon tasks.
+            pool.install(|| rayon::join(check, check));
         }
     }
 
@@ -1418,6 +1421,13 @@ mod tests {
         assert_eq!((share.take_front(), share.take_back()), (None, None));
         let empty = Share::new(5..5);
         assert_eq!((empty.take_front(), empty.take_back()), (None, None));
+        // Regression: an empty share at 0 once computed `0 - 1` (a panic with overflow
+        // checks), seen as a rare failure of `run_chunks_runs_every_task_once`.
+        let first = Share::new(0..1);
+        assert_eq!(first.take_back(), Some(0));
+        assert_eq!((first.take_back(), first.take_front()), (None, None));
+        let none = Share::new(0..0);
+        assert_eq!((none.take_back(), none.take_front()), (None, None));
     }
 
     /// `spawn_others` starts every participant but the first exactly once, for any count.
