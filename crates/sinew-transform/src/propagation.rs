@@ -725,7 +725,7 @@ impl TransformPropagation {
                 }
             }
             let chunk_blocks = &self.chunk_blocks;
-            let tasks = pieces.into_iter().zip(self.buffers.iter_mut()).collect();
+            let tasks = pieces.into_iter().zip(self.buffers.iter_mut());
             run_chunks(tasks, |c, (mut piece, buffer)| {
                 let first = &st.rows[c * kinds..(c + 1) * kinds];
                 run_blocks(&frame, chunk_blocks[c].clone(), &mut piece, first, buffer)
@@ -870,9 +870,12 @@ fn insert_missing_globals(world: &mut World) {
 /// its own mean task time, rather than entering rayon's wait at once, which soon sleeps and
 /// then has to be woken (as long again on such a machine). After that, like any rayon scope,
 /// it waits until every helper job has run.
-fn run_chunks<T: Send>(tasks: Vec<T>, run: impl Fn(usize, T) -> bool + Sync) -> bool {
-    let count = tasks.len();
+fn run_chunks<T: Send>(
+    tasks: impl IntoIterator<Item = T>,
+    run: impl Fn(usize, T) -> bool + Sync,
+) -> bool {
     let slots: Vec<Mutex<Option<T>>> = tasks.into_iter().map(|t| Mutex::new(Some(t))).collect();
+    let count = slots.len();
     let threads = rayon::current_num_threads().clamp(1, count.max(1));
     let shares: Vec<Share> = (0..threads)
         .map(|p| Share::new(p * count / threads..(p + 1) * count / threads))
@@ -1369,8 +1372,7 @@ mod tests {
         let check = || {
             for count in [0, 1, 2, 7, 64] {
                 let runs: Vec<AtomicU32> = (0..count).map(|_| AtomicU32::new(0)).collect();
-                let tasks: Vec<usize> = (0..count).collect();
-                let ok = run_chunks(tasks, |c, task| {
+                let ok = run_chunks(0..count, |c, task| {
                     assert_eq!(c, task);
                     runs[task].fetch_add(1, Ordering::Relaxed);
                     true
@@ -1382,7 +1384,7 @@ mod tests {
                 );
                 // One task fails: the result says so and no task runs twice.
                 let again: Vec<AtomicU32> = (0..count).map(|_| AtomicU32::new(0)).collect();
-                let ok = run_chunks((0..count).collect(), |c, _| {
+                let ok = run_chunks(0..count, |c, _| {
                     again[c].fetch_add(1, Ordering::Relaxed);
                     c != count / 2
                 });

@@ -201,25 +201,26 @@ impl<'a> Request<'a> {
                 Selection::Rest | Selection::All => None,
             },
         };
-        let duration = anim.map_or(0.0, |a| asset.animations[a].duration);
-        let asked = times
-            .map(parse_times)
-            .transpose()?
-            .map(|t| t.iter().map(|t| t.clamp(0.0, duration)).collect());
         if let Some(i) = camera.filter(|&i| i >= asset.cameras.len()) {
             return Err(format!(
                 "--camera {i}: the file has {} cameras",
                 asset.cameras.len()
             ));
         }
-        Ok(Self {
+        let mut request = Self {
             asset,
             anim,
-            asked,
+            asked: None,
             size,
             camera,
             backend,
-        })
+        };
+        let duration = request.duration();
+        request.asked = times
+            .map(parse_times)
+            .transpose()?
+            .map(|t| t.iter().map(|t| t.clamp(0.0, duration)).collect());
+        Ok(request)
     }
 
     /// The clip's duration (0 for the rest pose).
@@ -508,9 +509,14 @@ fn gather(
             let texture = material
                 .and_then(|m| asset.materials.get(m))
                 .and_then(|m| base_color(m).1);
+            // KHR_texture_transform's `uv' = T · R · S · uv`, with R the rotation matrix its
+            // spec gives ((cos, sin), (−sin, cos)): its sine and cosine once a primitive.
             let uvs = texture.and_then(|t| {
                 let set = t.transform.and_then(|x| x.tex_coord).unwrap_or(t.tex_coord);
-                prim.texcoords.get(set as usize).map(|uv| (uv, t.transform))
+                let transform = t
+                    .transform
+                    .map(|x| (x.rotation.sin_cos(), x.scale, x.offset));
+                prim.texcoords.get(set as usize).map(|uv| (uv, transform))
             });
             let vertices = (0..positions.len())
                 .map(|v| {
@@ -520,15 +526,9 @@ fn gather(
                     let uv = uvs.and_then(|(uv, transform)| {
                         let [u, w] = *uv.get(v)?;
                         Some(match transform {
-                            // KHR_texture_transform's `uv' = T · R · S · uv`, with R the
-                            // rotation matrix its spec gives ((cos, sin), (−sin, cos)).
-                            Some(x) => {
-                                let (s, c) = x.rotation.sin_cos();
-                                let (su, sv) = (x.scale[0] * u, x.scale[1] * w);
-                                [
-                                    c * su + s * sv + x.offset[0],
-                                    -s * su + c * sv + x.offset[1],
-                                ]
+                            Some(((s, c), scale, offset)) => {
+                                let (su, sv) = (scale[0] * u, scale[1] * w);
+                                [c * su + s * sv + offset[0], -s * su + c * sv + offset[1]]
                             }
                             None => [u, w],
                         })
