@@ -1,38 +1,18 @@
 //! GPU skinning inside an engine that drives Vulkan itself through ash: the engine owns the
-//! instance, device, queue and command buffer; sinew records its dispatch into the engine's
-//! command buffer, followed by the compute-write → vertex-read barrier, and the engine would
-//! then bind `batch.output_buffer()` as a vertex buffer in its render pass.
+//! instance, device, queue and command buffer; sinew's `GpuSkinningSystem` records the
+//! dispatches of a crowd of the built-in demo character (or FILE) into the engine's command
+//! buffer, followed by the compute-write → vertex-read barrier, and the engine then binds each
+//! mesh node's `GpuSkinnedMesh` buffer (at its offset) as a vertex buffer in its render pass.
+//! The example checks the GPU's vertices against the CPU back end's.
 //!
 //! ```sh
-//! cargo run --example gpu_skinning_vulkan --features vulkan
+//! cargo run --release --example gpu_skinning_vulkan --features vulkan [FILE.glb]
 //! ```
-use sinew::glam::{Mat4, Quat, Vec3};
-use sinew::scene::Primitive;
-use sinew::skinning::compute_joint_matrices;
+use sinew::hecs::World;
+use sinew::prelude::*;
 use sinew::skinning::gpu::ash::{self, vk};
-use sinew::skinning::gpu::vulkan::VulkanSkinner;
-use sinew::skinning::gpu::PackedMesh;
-
-/// A strip of `n` vertices along +Y bound to two joints, weights blending along its height.
-fn strip(n: usize) -> Primitive {
-    let mut p = Primitive {
-        vertex_count: n,
-        ..Default::default()
-    };
-    for i in 0..n {
-        let h = i as f32 / (n - 1) as f32;
-        p.positions.push([0.1 * (i % 2) as f32, 2.0 * h, 0.0]);
-    }
-    p.normals = Some(vec![[0.0, 0.0, 1.0]; n]);
-    p.joints = vec![vec![[0, 1, 0, 0]; n]];
-    p.weights = vec![(0..n)
-        .map(|i| {
-            let h = i as f32 / (n - 1) as f32;
-            [1.0 - h, h, 0.0, 0.0]
-        })
-        .collect()];
-    p
-}
+use sinew::skinning::gpu::vulkan::{VulkanSkinnedMesh, VulkanSkinner};
+use sinew::skinning::gpu::GpuSkinningSystem;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     // --- The engine's Vulkan objects (sinew does not create them). ---
@@ -101,51 +81,51 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
 
     {
-        // --- Start-up: sinew on the engine's device; static data uploaded once. ---
-        // SAFETY: the handles belong together, `family` supports compute, and the device
-        // outlives the skinner, the mesh and the batch (they are dropped at the end of this
-        // block, before the device is destroyed).
-        let mut skinner =
-            unsafe { VulkanSkinner::new(&instance, &device, physical, family, queue)? };
-        println!("device: {}", skinner.device_name());
-        let mesh = skinner.upload_mesh(&PackedMesh::from_primitive(&strip(32), 2)?)?;
-        let crowd_size = 100;
-        let mut crowd = skinner.create_batch(&mesh, crowd_size)?;
-        let layout = crowd.output_layout();
-        println!(
-            "output buffer {:?}: {} bytes per vertex, normals at +{:?}, instance stride {} bytes",
-            crowd.output_buffer(),
-            layout.stride,
-            layout.normal_offset,
-            layout.instance_stride
-        );
-
-        let ibms = [
-            Mat4::IDENTITY,
-            Mat4::from_translation(Vec3::new(0.0, -1.0, 0.0)),
-        ];
-        let mut matrices = vec![Mat4::IDENTITY; 2 * crowd_size as usize];
-        for frame in 0..3 {
-            // --- Per frame: every instance's joint matrices, written once... ---
-            for (i, instance) in matrices.chunks_exact_mut(2).enumerate() {
-                let top = Mat4::from_rotation_translation(
-                    Quat::from_rotation_z((frame as f32 * 0.2 + i as f32 * 0.01).sin()),
-                    Vec3::Y,
-                );
-                compute_joint_matrices(Mat4::IDENTITY, &[Mat4::IDENTITY, top], &ibms, instance)?;
+        // --- The scene, as with CPU skinning: a crowd at different phases. ---
+        let asset = match std::env::args().nth(1) {
+            Some(path) => GltfAsset::from_path(path)?,
+            None => GltfAsset::demo(),
+        };
+        let mut world = World::new();
+        let mut characters = Vec::new();
+        for i in 0..100 {
+            let character = asset.spawn(&mut world)?;
+            let mut player = AnimationPlayer::new(&character)?;
+            if !asset.animations.is_empty() {
+                let clip = player.play(0)?;
+                clip.set_loop_mode(LoopMode::Repeat);
+                clip.seek(0.01 * i as f32);
             }
-            skinner.write_pose(&mut crowd, &matrices, &[])?;
+            world.insert_one(character.roots[0], player)?;
+            characters.push(character);
+        }
 
-            // --- ...and one dispatch recorded into the engine's command buffer. ---
+        // --- Start-up: sinew on the engine's device. ---
+        // SAFETY: the handles belong together, `family` supports compute, and the device
+        // outlives the skinner and its batches (dropped at the end of this block, before the
+        // device is destroyed).
+        let skinner = unsafe { VulkanSkinner::new(&instance, &device, physical, family, queue)? };
+        println!("device: {}", skinner.device_name());
+        let mut skinning = GpuSkinningSystem::new(skinner);
+        let mut propagation = TransformPropagation::new();
+
+        for frame in 0..3 {
+            // --- Per frame: animate, propagate, sinew's upload... ---
+            animate(&mut world, 1.0 / 30.0);
+            propagation.run(&mut world)?;
+            let report = skinning.prepare(&mut world)?;
+            assert!(report.errors.is_empty(), "{:?}", report.errors);
+
+            // --- ...and its dispatches recorded into the engine's command buffer. ---
             // SAFETY: `cmd` is a primary command buffer of this device, not pending (we waited
-            // on its fence), recorded outside a render pass; `crowd` outlives the submission.
+            // on its fence before this frame's `prepare`), recorded outside a render pass; the
+            // batches outlive the submission.
             unsafe {
                 device.begin_command_buffer(cmd, &vk::CommandBufferBeginInfo::default())?;
-                skinner.record(cmd, &[&crowd]);
+                skinning.record(cmd);
                 // COMPUTE_SHADER/SHADER_WRITE → VERTEX_INPUT/VERTEX_ATTRIBUTE_READ
-                skinner.record_vertex_barrier(cmd);
-                // ... the engine's render pass would bind crowd.output_buffer() here with
-                // stride layout.stride and draw instance i from vertex i · vertex_count ...
+                skinning.backend().record_vertex_barrier(cmd);
+                // ... the engine's render pass binds each node's GpuSkinnedMesh buffer here ...
                 device.end_command_buffer(cmd)?;
                 let cmds = [cmd];
                 device.queue_submit(
@@ -157,14 +137,39 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 device.reset_fences(&[fence])?;
             }
             println!(
-                "frame {frame}: skinned {crowd_size} instances in the engine's command buffer"
+                "frame {frame}: skinned {} mesh nodes in the engine's command buffer",
+                skinning.node_count()
             );
         }
-        let result = skinner.read_back(&crowd)?;
+
+        // Where character 7's body is, as the engine's draw would bind it.
+        let body = characters[7]
+            .entities()
+            .find(|&e| world.get::<&VulkanSkinnedMesh>(e).is_ok())
+            .ok_or("no skinned mesh node")?;
+        let slot = world.get::<&VulkanSkinnedMesh>(body)?.primitives[0]
+            .clone()
+            .ok_or("primitive 0 is not skinned")?;
         println!(
-            "instance 7, top vertex: {:?}",
-            result.positions[result.instance_range(7).end - 1]
+            "character 7: buffer {:?} from byte {}, {} vertices, {} bytes a vertex",
+            slot.buffer,
+            slot.layout.base_offset,
+            slot.layout.vertex_count,
+            slot.layout.position.stride
         );
+
+        // The engine's own check: the GPU's vertices are the CPU back end's.
+        let gpu = skinning.read_back(body, 0)?;
+        SkinningSystem::new().run(&mut world);
+        let cpu = world.get::<&SkinnedMesh>(body)?;
+        let worst = gpu
+            .positions
+            .iter()
+            .zip(&cpu.primitives[0].positions)
+            .flat_map(|(g, c)| (0..3).map(move |k| (g[k] - c[k]).abs()))
+            .fold(0.0f32, f32::max);
+        println!("largest GPU - CPU difference: {worst:e}");
+        assert!(worst < 1e-3, "GPU and CPU disagree by {worst}");
     }
 
     // SAFETY: all work finished (fence waited); sinew's objects are dropped; destroyed once.

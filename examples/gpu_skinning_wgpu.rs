@@ -1,53 +1,30 @@
-//! GPU skinning inside a wgpu engine: the engine owns the device, queue and command encoder;
-//! sinew skins a crowd in one compute pass, and the engine's render pass draws sinew's output
-//! buffer directly as a vertex buffer.
+//! GPU skinning inside a wgpu engine: the engine owns the device, queue, command encoder and
+//! render pipeline; sinew's `GpuSkinningSystem` skins a crowd of the built-in demo character
+//! (or FILE) in one compute pass recorded into the engine's encoder, and the engine's render
+//! pass draws sinew's output buffer in place as its vertex buffer — no read-back. The example
+//! checks its own picture.
 //!
 //! ```sh
-//! cargo run --example gpu_skinning_wgpu --features wgpu
+//! cargo run --release --example gpu_skinning_wgpu --features wgpu [FILE.glb]
 //! ```
-use sinew::glam::{Mat4, Quat, Vec3};
-use sinew::scene::Primitive;
-use sinew::skinning::compute_joint_matrices;
+use sinew::glam::{Mat4, Vec3};
+use sinew::hecs::World;
+use sinew::prelude::*;
 use sinew::skinning::gpu::wgpu_backend::WgpuSkinner;
-use sinew::skinning::gpu::{wgpu, PackedMesh};
+use sinew::skinning::gpu::{wgpu, GpuSkinningSystem, OutputFormat, VertexFormat};
 
-/// A tube along +Y made of `rings` rings of 8 vertices, bound to two joints (bottom, top) with
-/// weights blending along its height.
-fn tube(rings: usize) -> Primitive {
-    let mut p = Primitive::default();
-    for r in 0..rings {
-        let h = r as f32 / (rings - 1) as f32;
-        for s in 0..8 {
-            let a = s as f32 * std::f32::consts::TAU / 8.0;
-            p.positions.push([a.cos() * 0.2, h * 2.0, a.sin() * 0.2]);
-            p.normals
-                .get_or_insert_with(Vec::new)
-                .push([a.cos(), 0.0, a.sin()]);
-        }
-        p.joints.resize(1, Vec::new());
-        p.weights.resize(1, Vec::new());
-        for _ in 0..8 {
-            p.joints[0].push([0, 1, 0, 0]);
-            p.weights[0].push([1.0 - h, h, 0.0, 0.0]);
-        }
-    }
-    let mut indices = Vec::new();
-    for r in 0..rings as u32 - 1 {
-        for s in 0..8 {
-            let (a, b) = (r * 8 + s, r * 8 + (s + 1) % 8);
-            indices.extend([a, b, a + 8, b, b + 8, a + 8]);
-        }
-    }
-    p.indices = Some(indices);
-    p.vertex_count = p.positions.len();
-    p
-}
-
+const SIZE: u32 = 256;
 const DRAW_WGSL: &str = r#"
-@vertex fn vs(@location(0) p: vec4<f32>, @location(1) n: vec4<f32>) -> @builtin(position) vec4<f32> {
-    return vec4<f32>(p.x * 0.3, p.y * 0.3 - 0.6, 0.5 + 0.1 * n.z, 1.0);
+@group(0) @binding(0) var<storage, read> models: array<mat4x4<f32>>; // per batch instance
+@group(0) @binding(1) var<uniform> view_projection: mat4x4<f32>;
+struct Out { @builtin(position) clip: vec4<f32>, @location(0) shade: f32 }
+@vertex fn vs(@location(0) p: vec3<f32>, @location(1) n: vec3<f32>,
+              @builtin(instance_index) i: u32) -> Out {
+    let model = models[i];
+    let normal = normalize((model * vec4<f32>(n, 0.0)).xyz);
+    return Out(view_projection * model * vec4<f32>(p, 1.0), 0.3 + 0.7 * max(normal.z, 0.0));
 }
-@fragment fn fs() -> @location(0) vec4<f32> { return vec4<f32>(1.0, 0.5, 0.2, 1.0); }
+@fragment fn fs(v: Out) -> @location(0) vec4<f32> { return vec4<f32>(v.shade, 0.5 * v.shade, 0.2, 1.0); }
 "#;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -57,40 +34,62 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let adapter = match pollster::block_on(instance.request_adapter(&Default::default())) {
         Ok(a) => a,
         Err(e) => {
-            eprintln!("no GPU adapter ({e}); an engine would fall back to CPU skinning here");
+            eprintln!("no GPU adapter ({e}); an engine would skin on the CPU (Runtime::new())");
             return Ok(());
         }
     };
     let (device, queue) = pollster::block_on(adapter.request_device(&Default::default()))?;
     println!("adapter: {}", adapter.get_info().name);
 
-    // --- Start-up: sinew's pipeline on the engine's device; static data uploaded once. ---
-    let skinner = WgpuSkinner::new(&device, &queue)?;
-    let primitive = tube(12);
-    let indices = primitive.indices.clone().unwrap_or_default();
-    let mesh = skinner.upload_mesh(&PackedMesh::from_primitive(&primitive, 2)?)?;
-    let crowd_size = 64;
-    let mut crowd = skinner.create_batch(&mesh, crowd_size)?;
-    let layout = crowd.output_layout();
+    // --- The scene, as with CPU skinning: a crowd of characters at different phases. ---
+    let asset = match std::env::args().nth(1) {
+        Some(path) => GltfAsset::from_path(path)?,
+        None => GltfAsset::demo(),
+    };
+    // The mesh's rest box sets the grid's spacing and the camera.
+    let (lo, hi) = asset.meshes[0].primitives[0]
+        .bounds()
+        .unwrap_or(([-1.0; 3], [1.0; 3]));
+    let (lo, hi) = (Vec3::from(lo), Vec3::from(hi));
+    let spacing = (hi - lo).max_element().max(1e-6);
+    let mut world = World::new();
+    let crowd = 16;
+    for i in 0..crowd {
+        let cell = Vec3::new((i % 4) as f32 - 1.5, (i / 4) as f32 - 1.5, 0.0);
+        let anchor = world.spawn((
+            Transform::from_translation(cell * spacing),
+            GlobalTransform::default(),
+        ));
+        let character = asset.spawn(&mut world)?;
+        for &root in &character.roots {
+            set_parent(&mut world, root, anchor)?;
+        }
+        let mut player = AnimationPlayer::new(&character)?;
+        if !asset.animations.is_empty() {
+            let clip = player.play(0)?;
+            clip.set_loop_mode(LoopMode::Repeat);
+            clip.seek(0.1 * i as f32);
+        }
+        world.insert_one(character.roots[0], player)?;
+    }
 
-    // --- The engine's render pipeline reads sinew's output as vertices. ---
+    // --- sinew on the engine's device, writing the engine's vertex format: packed
+    // position + normal, interleaved (24 bytes a vertex). ---
+    let format = OutputFormat {
+        format: VertexFormat::Float32x3,
+        tangents: false,
+        ..OutputFormat::default()
+    };
+    let mut skinning =
+        GpuSkinningSystem::new(WgpuSkinner::new(&device, &queue)?).with_output_format(format);
+    let mut propagation = TransformPropagation::new();
+
+    // --- The engine's render pipeline and target. ---
     let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some("draw"),
         source: wgpu::ShaderSource::Wgsl(DRAW_WGSL.into()),
     });
-    let attributes = [
-        wgpu::VertexAttribute {
-            format: wgpu::VertexFormat::Float32x4,
-            offset: layout.position_offset,
-            shader_location: 0,
-        },
-        wgpu::VertexAttribute {
-            format: wgpu::VertexFormat::Float32x4,
-            offset: layout.normal_offset.expect("the tube has normals"),
-            shader_location: 1,
-        },
-    ];
-    let format = wgpu::TextureFormat::Rgba8Unorm;
+    let color = wgpu::TextureFormat::Rgba8Unorm;
     let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some("draw skinned"),
         layout: None,
@@ -99,9 +98,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             entry_point: Some("vs"),
             compilation_options: Default::default(),
             buffers: &[Some(wgpu::VertexBufferLayout {
-                array_stride: layout.stride,
+                array_stride: 24,
                 step_mode: wgpu::VertexStepMode::Vertex,
-                attributes: &attributes,
+                attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3],
             })],
         },
         primitive: Default::default(),
@@ -111,7 +110,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             module: &shader,
             entry_point: Some("fs"),
             compilation_options: Default::default(),
-            targets: &[Some(format.into())],
+            targets: &[Some(color.into())],
         }),
         multiview_mask: None,
         cache: None,
@@ -119,47 +118,99 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let target = device.create_texture(&wgpu::TextureDescriptor {
         label: Some("frame"),
         size: wgpu::Extent3d {
-            width: 256,
-            height: 256,
+            width: SIZE,
+            height: SIZE,
             depth_or_array_layers: 1,
         },
         mip_level_count: 1,
         sample_count: 1,
         dimension: wgpu::TextureDimension::D2,
-        format,
-        usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+        format: color,
+        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
         view_formats: &[],
     });
     let view = target.create_view(&Default::default());
-    let index_buffer = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("tube indices"),
-        size: (indices.len() * 4) as u64,
-        usage: wgpu::BufferUsages::INDEX | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
-    let index_bytes: Vec<u8> = indices.iter().flat_map(|i| i.to_le_bytes()).collect();
-    queue.write_buffer(&index_buffer, 0, &index_bytes);
+    let storage = |label, bytes: &[u8], usage| {
+        let b = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: bytes.len().max(64) as u64,
+            usage: usage | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        queue.write_buffer(&b, 0, bytes);
+        b
+    };
+    // An orthographic camera on the 4 × 4 grid, depth inside wgpu's 0..1.
+    let k = 0.45 / spacing;
+    let view_projection = Mat4::from_translation(Vec3::new(0.0, 0.0, 0.5))
+        * Mat4::from_scale(Vec3::new(k, k, 0.1 / spacing))
+        * Mat4::from_translation(-0.5 * (lo + hi));
+    let camera = storage(
+        "camera",
+        bytemuck::bytes_of(&view_projection),
+        wgpu::BufferUsages::UNIFORM,
+    );
 
-    // The skin: joint 0 at the origin, joint 1 at the tube's middle (inverse bind matrices
-    // undo the bind pose), the tube node at the origin.
-    let ibms = [
-        Mat4::IDENTITY,
-        Mat4::from_translation(Vec3::new(0.0, -1.0, 0.0)),
-    ];
-    let mut matrices = vec![Mat4::IDENTITY; 2 * crowd_size as usize];
+    let mut drawn = 0;
     for frame in 0..3 {
-        // --- Per frame: all instances' joint matrices in one upload... ---
-        for (i, instance) in matrices.chunks_exact_mut(2).enumerate() {
-            let bend = (frame as f32 * 0.3 + i as f32 * 0.05).sin();
-            let root = Mat4::IDENTITY;
-            let top = Mat4::from_rotation_translation(Quat::from_rotation_z(bend), Vec3::Y);
-            compute_joint_matrices(Mat4::IDENTITY, &[root, top], &ibms, instance)?;
-        }
-        skinner.write_pose(&mut crowd, &matrices, &[])?;
-
-        // --- ...one compute pass in the engine's encoder, then the engine's draw. ---
+        // --- Per frame: animate, propagate, then sinew's upload and one compute pass... ---
+        animate(&mut world, 1.0 / 30.0);
+        propagation.run(&mut world)?;
+        let report = skinning.prepare(&mut world)?;
+        assert!(report.errors.is_empty(), "{:?}", report.errors);
         let mut encoder = device.create_command_encoder(&Default::default());
-        skinner.encode(&mut encoder, &[&crowd]);
+        skinning.encode(&mut encoder);
+
+        // --- ...and the engine's draw of every batch, its output bound as the vertex buffer. ---
+        let mut draws = Vec::new();
+        for batch in skinning.batches() {
+            let primitive = &batch.mesh.primitives[batch.primitive];
+            let Some(indices) = &primitive.indices else {
+                continue;
+            };
+            // Each instance's node matrix, in batch order (instance i draws batch.nodes[i]).
+            let models: Vec<Mat4> = batch
+                .nodes
+                .iter()
+                .map(|&n| {
+                    world
+                        .get::<&GlobalTransform>(n)
+                        .map_or(Mat4::IDENTITY, |g| g.0.to_mat4())
+                })
+                .collect();
+            let models = storage(
+                "models",
+                bytemuck::cast_slice(&models),
+                wgpu::BufferUsages::STORAGE,
+            );
+            let index = storage(
+                "indices",
+                bytemuck::cast_slice(indices),
+                wgpu::BufferUsages::INDEX,
+            );
+            let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: None,
+                layout: &pipeline.get_bind_group_layout(0),
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: models.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: camera.as_entire_binding(),
+                    },
+                ],
+            });
+            draws.push((
+                batch.buffer,
+                batch.layout,
+                index,
+                indices.len() as u32,
+                group,
+                batch.nodes.len() as u32,
+            ));
+        }
         {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("draw crowd"),
@@ -178,22 +229,61 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 multiview_mask: None,
             });
             pass.set_pipeline(&pipeline);
-            pass.set_vertex_buffer(0, crowd.output_buffer().slice(..));
-            pass.set_index_buffer(index_buffer.slice(..), wgpu::IndexFormat::Uint32);
-            for i in 0..crowd_size {
-                // Instance i's vertices start at i · vertex_count.
-                let base = (i * layout.vertex_count) as i32;
-                pass.draw_indexed(0..indices.len() as u32, base, 0..1);
+            for (buffer, layout, index, count, group, instances) in &draws {
+                pass.set_bind_group(0, group, &[]);
+                pass.set_vertex_buffer(0, buffer.slice(layout.base_offset..));
+                pass.set_index_buffer(index.slice(..), wgpu::IndexFormat::Uint32);
+                for i in 0..*instances {
+                    // Instance i's vertices start i · instance_stride bytes in: a base vertex of
+                    // i · vertex_count with the interleaved 24-byte stride.
+                    let base_vertex = (i * layout.vertex_count) as i32;
+                    pass.draw_indexed(0..*count, base_vertex, i..i + 1);
+                }
             }
         }
         queue.submit([encoder.finish()]);
-        skinner.wait()?;
-        println!("frame {frame}: skinned and drew {crowd_size} tubes");
+        drawn = draws.iter().map(|d| d.5).sum::<u32>();
+        println!(
+            "frame {frame}: skinned {} mesh nodes, drew {drawn} instances",
+            skinning.node_count()
+        );
     }
 
-    // Tools and tests can read the result back.
-    let result = skinner.read_back(&crowd)?;
-    let top = result.positions[result.instance_range(1).end - 1];
-    println!("instance 1, last vertex: {top:?}");
+    // The engine's own check: the characters cover part of the picture.
+    let lit = lit_pixels(&device, &queue, &target)?;
+    println!("{lit} of {} pixels drawn", SIZE * SIZE);
+    assert!(drawn > 0 && lit > 100, "nothing was drawn");
     Ok(())
+}
+
+/// Pixels of `target` that are not the black background.
+fn lit_pixels(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    target: &wgpu::Texture,
+) -> Result<usize, Box<dyn std::error::Error>> {
+    let bytes = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("picture"),
+        size: (SIZE * SIZE * 4) as u64,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut encoder = device.create_command_encoder(&Default::default());
+    encoder.copy_texture_to_buffer(
+        target.as_image_copy(),
+        wgpu::TexelCopyBufferInfo {
+            buffer: &bytes,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(SIZE * 4),
+                rows_per_image: None,
+            },
+        },
+        target.size(),
+    );
+    queue.submit([encoder.finish()]);
+    bytes.map_async(wgpu::MapMode::Read, .., |_| {});
+    device.poll(wgpu::PollType::wait_indefinitely())?;
+    let view = bytes.get_mapped_range(..)?;
+    Ok(view.chunks_exact(4).filter(|p| p[..3] != [0, 0, 0]).count())
 }

@@ -18,7 +18,7 @@
 #![warn(missing_docs)]
 
 mod runtime;
-pub use runtime::Runtime;
+pub use runtime::{Runtime, RuntimeError};
 
 pub use sinew_animation as animation;
 pub use sinew_gltf as gltf;
@@ -31,7 +31,7 @@ pub use sinew_scene::hecs;
 
 /// The types most programs need, in one `use sinew::prelude::*;`.
 pub mod prelude {
-    pub use crate::Runtime;
+    pub use crate::{Runtime, RuntimeError};
     pub use sinew_gltf::{GltfAsset, LoadOptions};
     pub use sinew_scene::{
         Affine3x4, AnimationClip, Camera, Children, GlobalTransform, GltfNode, Light, LocalMatrix,

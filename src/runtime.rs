@@ -4,6 +4,19 @@ use sinew_scene::hecs::World;
 use sinew_skinning::{SkinningReport, SkinningSystem};
 use sinew_transform::{Prefetch, TransformError, TransformPropagation};
 
+/// Why a [`Runtime::update`] stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum RuntimeError {
+    /// `Parent` links form a cycle; every other entity was still updated.
+    #[error(transparent)]
+    Transform(#[from] TransformError),
+    /// The GPU back end failed (device lost, out of memory): skin on the CPU or make a new
+    /// back end.
+    #[cfg(any(feature = "wgpu", feature = "vulkan"))]
+    #[error(transparent)]
+    Gpu(#[from] sinew_skinning::gpu::GpuError),
+}
+
 /// Runs sinew's per-frame systems on a world, in data-flow order:
 ///
 /// 1. [`sinew_animation::animate`]: advances every `AnimationPlayer`, writes `Transform` and
@@ -11,11 +24,13 @@ use sinew_transform::{Prefetch, TransformError, TransformPropagation};
 /// 2. [`TransformPropagation::run`]: writes `GlobalTransform` from `Transform` / `LocalMatrix`
 ///    and `Parent`;
 /// 3. [`SkinningSystem::run`] (CPU back end): writes `SkinnedMesh` from the mesh and skin
-///    bindings, `MorphWeights` and the fresh `GlobalTransform`s.
+///    bindings, `MorphWeights` and the fresh `GlobalTransform`s; or, in a runtime made with
+///    `Runtime::with_gpu` (features `wgpu`, `vulkan`), the `GpuSkinningSystem` given to it,
+///    which writes `GpuSkinnedMesh` and the GPU's output buffers and submits the dispatches.
 ///
-/// It owns the two systems' caches (the propagation order, the prepared meshes), so keep one
-/// `Runtime` per world. Engines that skin on the GPU, or interleave their own systems, call the
-/// three steps themselves instead.
+/// It owns the systems' caches (the propagation order, the prepared meshes or GPU batches),
+/// so keep one `Runtime` per world. Engines that interleave their own systems, or record the
+/// GPU dispatches into their own command encoder, call the three steps themselves instead.
 ///
 /// ```
 /// use sinew::prelude::*;
@@ -39,14 +54,27 @@ use sinew_transform::{Prefetch, TransformError, TransformPropagation};
 /// assert_eq!(skinned.primitives[0].positions.len(), asset.meshes[0].primitives[0].vertex_count);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
-#[derive(Debug)]
 pub struct Runtime {
     /// The transform propagation system and its cached order. It prefetches the rows it
     /// writes ([`Prefetch::Always`]): skinning has streamed through the caches since the last
     /// frame's propagation.
     pub propagation: TransformPropagation,
-    /// The CPU skinning system and its prepared-mesh cache.
+    /// The CPU skinning system and its prepared-mesh cache (unused with a GPU system).
     pub skinning: SkinningSystem,
+    /// The GPU skinning system, when skinning runs on the GPU.
+    #[cfg(any(feature = "wgpu", feature = "vulkan"))]
+    gpu: Option<Box<dyn sinew_skinning::gpu::GpuSkinningStep>>,
+}
+
+impl std::fmt::Debug for Runtime {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut d = f.debug_struct("Runtime");
+        d.field("propagation", &self.propagation)
+            .field("skinning", &self.skinning);
+        #[cfg(any(feature = "wgpu", feature = "vulkan"))]
+        d.field("gpu", &self.gpu.is_some());
+        d.finish()
+    }
 }
 
 impl Default for Runtime {
@@ -54,14 +82,64 @@ impl Default for Runtime {
         Self {
             propagation: TransformPropagation::new().with_prefetch(Prefetch::Always),
             skinning: SkinningSystem::new(),
+            #[cfg(any(feature = "wgpu", feature = "vulkan"))]
+            gpu: None,
         }
     }
 }
 
 impl Runtime {
-    /// A runtime with empty caches (they fill on the first [`update`](Self::update)).
+    /// A runtime with empty caches (they fill on the first [`update`](Self::update)),
+    /// skinning on the CPU.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// A runtime that skins with `gpu` (a `GpuSkinningSystem` on the wgpu or Vulkan back end):
+    /// each [`update`](Self::update) runs animate → propagate → GPU skinning, submitting the
+    /// dispatches on the back end's queue.
+    ///
+    /// ```
+    /// use sinew::prelude::*;
+    /// use sinew::hecs::World;
+    /// use sinew::skinning::gpu::{wgpu_backend::{WgpuSkinnedMesh, WgpuSkinner}, GpuError, GpuSkinningSystem};
+    ///
+    /// let skinner = match WgpuSkinner::standalone() {
+    ///     Ok(s) => s,
+    ///     Err(GpuError::NoAdapter(_)) => return Ok(()), // no GPU: Runtime::new() skins on the CPU
+    ///     Err(e) => return Err(e.into()),
+    /// };
+    /// let asset = GltfAsset::demo();
+    /// let mut world = World::new();
+    /// let instance = asset.spawn(&mut world)?;
+    /// let mut runtime = Runtime::with_gpu(GpuSkinningSystem::new(skinner));
+    /// runtime.update(&mut world, 1.0 / 60.0)?;
+    /// // Where the body's skinned vertices are: a buffer to bind as the vertex buffer.
+    /// let body = instance.entity(1).unwrap();
+    /// let out = world.get::<&WgpuSkinnedMesh>(body)?;
+    /// assert!(out.primitives[0].is_some());
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    #[cfg(any(feature = "wgpu", feature = "vulkan"))]
+    pub fn with_gpu<B>(gpu: sinew_skinning::gpu::GpuSkinningSystem<B>) -> Self
+    where
+        sinew_skinning::gpu::GpuSkinningSystem<B>: sinew_skinning::gpu::GpuSkinningStep,
+        B: sinew_skinning::gpu::GpuSkinningBackend + 'static,
+    {
+        Self {
+            gpu: Some(Box::new(gpu)),
+            ..Self::default()
+        }
+    }
+
+    /// The GPU skinning system given to [`with_gpu`](Self::with_gpu), if its back end is `B`
+    /// (for its batches, read-back and recording calls).
+    #[cfg(any(feature = "wgpu", feature = "vulkan"))]
+    pub fn gpu<B>(&mut self) -> Option<&mut sinew_skinning::gpu::GpuSkinningSystem<B>>
+    where
+        B: sinew_skinning::gpu::GpuSkinningBackend + 'static,
+    {
+        self.gpu.as_mut()?.as_any_mut().downcast_mut()
     }
 
     /// Advances animation by `dt` seconds, propagates transforms and skins every mesh node.
@@ -71,12 +149,17 @@ impl Runtime {
     /// block the calling thread and wake every worker.
     ///
     /// # Errors
-    /// [`TransformError`] when `Parent` links form a cycle (made with plain `hecs` calls);
-    /// every other entity was still updated. Skinning problems of single nodes (a despawned
-    /// joint, say) are listed in the returned report instead, and those nodes are skipped.
-    pub fn update(&mut self, world: &mut World, dt: f32) -> Result<SkinningReport, TransformError> {
+    /// [`RuntimeError::Transform`] when `Parent` links form a cycle (made with plain `hecs`
+    /// calls); every other entity was still updated. With a GPU system, its device errors.
+    /// Skinning problems of single nodes (a despawned joint, say) are listed in the returned
+    /// report instead, and those nodes are skipped.
+    pub fn update(&mut self, world: &mut World, dt: f32) -> Result<SkinningReport, RuntimeError> {
         sinew_animation::animate(world, dt);
         self.propagation.run(world)?;
+        #[cfg(any(feature = "wgpu", feature = "vulkan"))]
+        if let Some(gpu) = &mut self.gpu {
+            return Ok(gpu.run(world)?);
+        }
         Ok(self.skinning.run(world))
     }
 }

@@ -3,6 +3,10 @@
 // the Vulkan back end translates it to SPIR-V with naga. Buffer layouts are documented in
 // `src/gpu/mod.rs` (`PackedMesh`, `OutputLayout`); keep the two in sync.
 //
+// Where the output goes is the engine's choice (`OutputLayout`): each stream of instance i,
+// vertex v starts at word out_base + i * out_instance_stride + offset + v * stride and holds
+// `components` (3 or 4) floats; 0 components = that stream is not written.
+//
 // Semantics (glTF 2.0 §3.7.2.2 "Morph Targets", §3.7.3 "Skins"):
 //   morphed = base + Σ_k w_k · Δ_k                    (POSITION, NORMAL, TANGENT.xyz)
 //   M       = Σ_i w_i · jointMatrix[joint_i]          (all influence sets, weights renormalized
@@ -22,7 +26,20 @@ struct Params {
     attr_stride: u32,
     // bit 0: normals present, bit 1: tangents present.
     flags: u32,
-    _pad: u32,
+    // The output layout, in 4-byte words.
+    out_base: u32,
+    out_instance_stride: u32,
+    position_offset: u32,
+    position_stride: u32,
+    position_components: u32,
+    normal_offset: u32,
+    normal_stride: u32,
+    normal_components: u32,
+    tangent_offset: u32,
+    tangent_stride: u32,
+    tangent_components: u32,
+    _pad0: u32,
+    _pad1: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -37,8 +54,18 @@ struct Params {
 @group(0) @binding(4) var<storage, read> joint_matrices: array<mat4x4<f32>>;
 // Instance i, target k at i * target_count + k.
 @group(0) @binding(5) var<storage, read> morph_weights: array<f32>;
-// Instance i, vertex v, attribute a at (i * vertex_count + v) * attr_stride + a.
-@group(0) @binding(6) var<storage, read_write> skinned: array<vec4<f32>>;
+// Laid out as the `out_*`, `position_*`, `normal_*` and `tangent_*` parameters say.
+@group(0) @binding(6) var<storage, read_write> skinned: array<f32>;
+
+// Writes the first `components` (3 or 4) floats of `value` from word `at`.
+fn store(at: u32, components: u32, value: vec4<f32>) {
+    skinned[at] = value.x;
+    skinned[at + 1u] = value.y;
+    skinned[at + 2u] = value.z;
+    if components == 4u {
+        skinned[at + 3u] = value.w;
+    }
+}
 
 // Normalizes, leaving a zero vector zero (never NaN).
 fn safe_normalize(v: vec3<f32>) -> vec3<f32> {
@@ -119,12 +146,15 @@ fn main(
         t = vec4<f32>(m3 * t.xyz, t.w);
     }
 
-    let o = index * stride;
-    skinned[o] = vec4<f32>(p, 1.0);
-    if has_normals {
-        skinned[o + 1u] = vec4<f32>(safe_normalize(n), 0.0);
+    let o = params.out_base + instance * params.out_instance_stride;
+    store(o + params.position_offset + v * params.position_stride, params.position_components,
+          vec4<f32>(p, 1.0));
+    if has_normals && params.normal_components != 0u {
+        store(o + params.normal_offset + v * params.normal_stride, params.normal_components,
+              vec4<f32>(safe_normalize(n), 0.0));
     }
-    if has_tangents {
-        skinned[o + stride - 1u] = vec4<f32>(safe_normalize(t.xyz), t.w);
+    if has_tangents && params.tangent_components != 0u {
+        store(o + params.tangent_offset + v * params.tangent_stride, params.tangent_components,
+              vec4<f32>(safe_normalize(t.xyz), t.w));
     }
 }

@@ -42,4 +42,10 @@ pub enum SkinningError {
     /// has not run).
     #[error("joint {0} of the skin has no GlobalTransform")]
     MissingJointTransform(usize),
+    /// The mesh node itself has no [`GlobalTransform`](sinew_scene::GlobalTransform).
+    #[error("the mesh node has no GlobalTransform")]
+    MissingNodeTransform,
+    /// A GPU back end cannot take the primitive (too large for its indices or limits).
+    #[error("GPU back end: {0}")]
+    Gpu(String),
 }

@@ -594,3 +594,65 @@ fn wgpu_device_lost_is_an_error_not_a_panic() {
         Err(GpuError::DeviceLost(_))
     ));
 }
+
+/// Several frames submitted without waiting each read their own copy of the pose (the
+/// Vulkan back end keeps `FRAMES_IN_FLIGHT` copies, wgpu stages each write), and a pose for
+/// fewer instances than the batch holds skins only those: the others keep their last output.
+#[test]
+fn frames_in_flight_and_partial_batches() {
+    let prim = Primitive {
+        vertex_count: 1,
+        positions: vec![[1.0, 0.0, 0.0]],
+        joints: vec![vec![[0, 0, 0, 0]]],
+        weights: vec![vec![[1.0, 0.0, 0.0, 0.0]]],
+        ..Default::default()
+    };
+    let packed = PackedMesh::from_primitive(&prim, 1).unwrap();
+    let pose = |frame: usize, instances: usize| -> Vec<Mat4> {
+        (0..instances)
+            .map(|i| Mat4::from_translation(Vec3::new(frame as f32, i as f32, 0.0)))
+            .collect()
+    };
+    let check = |r: ReadBack, backend: &str| {
+        // Instance 0 has the last frame (9); instance 1 stopped at frame 8.
+        assert_eq!(
+            r.positions,
+            [[10.0, 0.0, 0.0], [9.0, 1.0, 0.0]],
+            "{backend}"
+        );
+    };
+    #[cfg(feature = "wgpu")]
+    if let Some(s) = available(
+        "wgpu",
+        sinew_skinning::gpu::wgpu_backend::WgpuSkinner::standalone(),
+    ) {
+        let mesh = s.upload_mesh(&packed).unwrap();
+        let mut b = s.create_batch(&mesh, 2).unwrap();
+        for frame in 0..9 {
+            s.write_pose(&mut b, &pose(frame, 2), &[]).unwrap();
+            s.skin(&[&b]).unwrap();
+        }
+        s.write_pose(&mut b, &pose(9, 1), &[]).unwrap();
+        assert_eq!(b.active_instances(), 1);
+        s.skin(&[&b]).unwrap();
+        s.wait().unwrap();
+        check(s.read_back(&b).unwrap(), "wgpu");
+    }
+    #[cfg(feature = "vulkan")]
+    if let Some(mut s) = available(
+        "vulkan",
+        sinew_skinning::gpu::vulkan::VulkanSkinner::standalone(),
+    ) {
+        let mesh = s.upload_mesh(&packed).unwrap();
+        let mut b = s.create_batch(&mesh, 2).unwrap();
+        for frame in 0..9 {
+            s.write_pose(&mut b, &pose(frame, 2), &[]).unwrap();
+            s.submit(&[&b]).unwrap();
+        }
+        s.write_pose(&mut b, &pose(9, 1), &[]).unwrap();
+        assert_eq!(b.active_instances(), 1);
+        s.submit(&[&b]).unwrap();
+        s.wait().unwrap();
+        check(s.read_back(&b).unwrap(), "vulkan");
+    }
+}

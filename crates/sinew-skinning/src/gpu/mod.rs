@@ -23,8 +23,18 @@
 //!   instances;
 //! * per frame: only the joint matrices and morph weights of *all* instances travel, in one
 //!   upload each, and all instances are skinned by one dispatch;
-//! * the output stays on the GPU in a buffer usable as a vertex buffer, laid out as
-//!   [`OutputLayout`] says; read-back ([`ReadBack`]) is for tests and tools.
+//! * the output stays on the GPU in a buffer usable as a vertex buffer, laid out as the
+//!   batch's [`OutputLayout`] says; read-back ([`ReadBack`]) is for tests and tools.
+//!
+//! # Two levels
+//! * [`GpuSkinningSystem`]: the ECS system an engine drops in. Each frame it finds every
+//!   skinned or morphed mesh node of a `hecs::World`, keeps the instances of each mesh in one
+//!   batch per primitive (growing and shrinking as entities come and go), computes all joint
+//!   matrices in parallel, uploads them, and records the dispatches into the engine's command
+//!   encoder / command buffer or submits them itself; every mesh node gets a
+//!   [`GpuSkinnedMesh`] saying where its vertices are.
+//! * The back ends' own calls (`upload_mesh`, `create_batch`, `write_pose`, `encode` /
+//!   `record`, `skin`), for engines that gather poses themselves.
 //!
 //! # Choosing a back end
 //! Start-up asks for the GPU back end it wants: `wgpu_backend::WgpuSkinner::new` /
@@ -35,23 +45,34 @@
 //! (also returned by any later call once the device is lost; never a panic).
 //!
 //! # Output layout
-//! Instance `i`, vertex `v` starts at byte `(i · vertex_count + v) · stride` with
-//! `stride = 16 · (1 + has_normals + has_tangents)`: position as `vec4<f32>` (`w = 1`), then the
-//! normal as `vec4<f32>` (`w = 0`) if the primitive has normals, then the tangent as
-//! `vec4<f32>` (`w` = handedness) if it has tangents. Bind it as a vertex buffer with
-//! `array_stride = stride`, attributes `Float32x3`/`Float32x4` at offsets
-//! [`OutputLayout::position_offset`], [`OutputLayout::normal_offset`],
-//! [`OutputLayout::tangent_offset`], and draw instance `i` with base vertex
-//! `i · vertex_count` (or a buffer offset of [`OutputLayout::instance_stride`] · `i`).
+//! The engine chooses it, per system or per batch, with an [`OutputFormat`]: which streams
+//! (position always, normal and tangent when the primitive has them), `Float32x3` or
+//! `Float32x4`, interleaved or separate streams. The batch's [`OutputLayout`] gives the exact
+//! bytes (stream `s` of instance `i`, vertex `v` starts at byte
+//! `base_offset + i · instance_stride + s.offset + v · s.stride`), so the output can be exactly
+//! the engine's vertex format, and UVs and colours stay in the engine's static buffers. The
+//! engine may also hand in its own buffer (and a base offset in it) for a batch's output. The
+//! layout is a uniform of the one shader, not a shader variant, so one pipeline serves every
+//! layout.
 
 use glam::Mat4;
 use sinew_scene::Primitive;
 
+mod layout;
+mod system;
 #[cfg(feature = "vulkan")]
 #[allow(unsafe_code)]
 pub mod vulkan;
 #[cfg(feature = "wgpu")]
 pub mod wgpu_backend;
+
+pub use layout::{
+    Arrangement, OutputFormat, OutputLayout, ReadBack, StreamPlacement, VertexFormat,
+};
+pub use system::{
+    BatchInfo, GpuBatchSlot, GpuSkinnedMesh, GpuSkinningBackend, GpuSkinningStep,
+    GpuSkinningSystem, OutputRequest, PrepareTimes,
+};
 
 /// The `ash` crate the Vulkan back end is built with (engines use it to match versions).
 #[cfg(feature = "vulkan")]
@@ -96,7 +117,8 @@ pub enum GpuError {
 /// Shorthand for results of the GPU back ends.
 pub type Result<T, E = GpuError> = std::result::Result<T, E>;
 
-/// The uniform block of [`SKINNING_WGSL`] (binding 0), 32 bytes.
+/// The uniform block of [`SKINNING_WGSL`] (binding 0), 80 bytes: the primitive's counts and
+/// flags, then where the output goes ([`OutputLayout::shader_params`], in 4-byte words).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
 pub(crate) struct Params {
@@ -107,7 +129,10 @@ pub(crate) struct Params {
     pub set_count: u32,
     pub attr_stride: u32,
     pub flags: u32,
-    pub _pad: u32,
+    /// Output: base offset, instance stride, then (offset, stride, components) for position,
+    /// normal and tangent; 0 components = not written.
+    pub output: [u32; 11],
+    pub _pad: [u32; 2],
 }
 
 /// A primitive's static streams packed for the GPU, built once per primitive on the CPU and
@@ -123,7 +148,7 @@ pub(crate) struct Params {
 /// | 3 | [`morph_deltas`](Self::morph_deltas): target `k`, vertex `v`, attribute `a` at `(k · vertex_count + v) · attr_stride + a` | no |
 /// | 4 | joint matrices, `mat4x4<f32>` column-major, instance `i` joint `j` at `i · joint_count + j` | yes |
 /// | 5 | morph weights, `f32`, instance `i` target `k` at `i · target_count + k` | yes |
-/// | 6 | output, see [`OutputLayout`] | written |
+/// | 6 | output (`array<f32>`), see [`OutputLayout`] | written |
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct PackedMesh {
     /// Vertices of the primitive.
@@ -317,55 +342,43 @@ impl PackedMesh {
         1 + self.has_normals as u32 + self.has_tangents as u32
     }
 
-    pub(crate) fn params(&self, instance_count: u32) -> Params {
+    pub(crate) fn params(&self, layout: &OutputLayout) -> Params {
         Params {
             vertex_count: self.vertex_count,
-            instance_count,
+            instance_count: layout.instance_count,
             joint_count: self.joint_count,
             target_count: self.target_count,
             set_count: self.set_count,
             attr_stride: self.attr_stride(),
             flags: self.has_normals as u32 | (self.has_tangents as u32) << 1,
-            _pad: 0,
+            output: layout.shader_params(),
+            _pad: [0; 2],
         }
     }
 
-    /// The layout of the output buffer of `instance_count` instances.
-    pub fn output_layout(&self, instance_count: u32) -> OutputLayout {
-        let stride = 16 * self.attr_stride() as u64;
-        OutputLayout {
-            vertex_count: self.vertex_count,
-            instance_count,
-            stride,
-            position_offset: 0,
-            normal_offset: self.has_normals.then_some(16),
-            tangent_offset: self.has_tangents.then_some(stride - 16),
-            instance_stride: stride * self.vertex_count as u64,
-        }
-    }
-
-    /// Checks a batch size: the output of `instance_count` instances must be addressable with
-    /// 32-bit indices and fit `max_binding_bytes`.
-    pub(crate) fn check_instances(
+    /// Checks a batch: `layout` must suit this mesh and an output buffer of `buffer_size`
+    /// bytes, and its per-frame inputs must fit `max_binding_bytes` and 32-bit indices.
+    pub(crate) fn check_batch(
         &self,
-        instance_count: u32,
+        layout: &OutputLayout,
+        buffer_size: u64,
         max_binding_bytes: u64,
     ) -> Result<()> {
+        let instance_count = layout.instance_count;
         if instance_count == 0 {
             return Err(GpuError::InvalidInput("instance_count is 0".into()));
         }
-        let layout = self.output_layout(instance_count);
-        let vec4s = self.vertex_count as u64 * instance_count as u64 * self.attr_stride() as u64;
-        let joints = self.joint_count as u64 * instance_count as u64 * 64;
-        let weights = self.target_count as u64 * instance_count as u64 * 4;
-        if vec4s > u32::MAX as u64 {
+        if self.vertex_count as u64 * instance_count as u64 > u32::MAX as u64 {
             return Err(GpuError::InvalidInput(format!(
                 "{instance_count} instances of {} vertices exceed 32-bit indexing",
                 self.vertex_count
             )));
         }
+        layout.validate(self, buffer_size)?;
+        let joints = self.joint_count as u64 * instance_count as u64 * 64;
+        let weights = self.target_count as u64 * instance_count as u64 * 4;
         for (what, bytes) in [
-            ("output", layout.total_bytes()),
+            ("output", buffer_size),
             ("joint matrices", joints),
             ("morph weights", weights),
         ] {
@@ -380,134 +393,45 @@ impl PackedMesh {
         Ok(())
     }
 
-    /// Checks the per-frame input of `instance_count` instances.
+    /// Checks the per-frame input of `instances` of the `capacity` instances of a batch, and
+    /// returns how many instances it holds.
     pub(crate) fn check_pose(
         &self,
-        instance_count: u32,
+        capacity: u32,
         joint_matrices: usize,
         morph_weights: usize,
-    ) -> Result<()> {
-        let want_j = self.joint_count as usize * instance_count as usize;
-        let want_w = self.target_count as usize * instance_count as usize;
+    ) -> Result<u32> {
+        let (per, len, what) = if self.joint_count > 0 {
+            (self.joint_count as usize, joint_matrices, "joint matrices")
+        } else {
+            (self.target_count as usize, morph_weights, "morph weights")
+        };
+        let instances = len.checked_div(per).unwrap_or(0);
+        let want_j = self.joint_count as usize * instances;
+        let want_w = self.target_count as usize * instances;
+        if per == 0 || len % per != 0 || instances > capacity as usize {
+            return Err(GpuError::InvalidInput(format!(
+                "{len} {what}: expected a multiple of {per} for at most {capacity} instances"
+            )));
+        }
         if joint_matrices != want_j {
             return Err(GpuError::InvalidInput(format!(
-                "{joint_matrices} joint matrices, expected {want_j} ({} joints × {instance_count} instances)",
+                "{joint_matrices} joint matrices, expected {want_j} ({} joints × {instances} instances)",
                 self.joint_count
             )));
         }
         if morph_weights != want_w {
             return Err(GpuError::InvalidInput(format!(
-                "{morph_weights} morph weights, expected {want_w} ({} targets × {instance_count} instances)",
+                "{morph_weights} morph weights, expected {want_w} ({} targets × {instances} instances)",
                 self.target_count
             )));
         }
-        Ok(())
+        Ok(instances as u32)
     }
 
     /// Bytes uploaded once for this primitive (bindings 1–3).
     pub fn static_bytes(&self) -> u64 {
         16 * (self.base.len() + self.morph_deltas.len()) as u64 + 4 * self.influences.len() as u64
-    }
-}
-
-/// How skinned vertices are laid out in a back end's output buffer (see the
-/// [module documentation](self#output-layout)). All sizes in bytes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct OutputLayout {
-    /// Vertices per instance.
-    pub vertex_count: u32,
-    /// Instances in the buffer.
-    pub instance_count: u32,
-    /// Bytes from one vertex to the next (`array_stride`): 16, 32 or 48.
-    pub stride: u64,
-    /// Offset of the position (`vec4<f32>`, w = 1) inside a vertex: 0.
-    pub position_offset: u64,
-    /// Offset of the normal (`vec4<f32>`, w = 0), if the primitive has normals.
-    pub normal_offset: Option<u64>,
-    /// Offset of the tangent (`vec4<f32>`, w = handedness), if the primitive has tangents.
-    pub tangent_offset: Option<u64>,
-    /// Bytes from one instance's vertices to the next: `stride · vertex_count`.
-    pub instance_stride: u64,
-}
-
-impl OutputLayout {
-    /// Size of the whole output buffer.
-    pub fn total_bytes(&self) -> u64 {
-        self.instance_stride * self.instance_count as u64
-    }
-
-    /// Unpacks read-back bytes (the whole buffer, as laid out) into streams.
-    ///
-    /// # Errors
-    /// [`GpuError::InvalidInput`] if `bytes` is not [`total_bytes`](Self::total_bytes) long.
-    pub fn unpack(&self, bytes: &[u8]) -> Result<ReadBack> {
-        if bytes.len() as u64 != self.total_bytes() {
-            return Err(GpuError::InvalidInput(format!(
-                "read back {} bytes, expected {}",
-                bytes.len(),
-                self.total_bytes()
-            )));
-        }
-        let floats: Vec<f32> = bytes
-            .chunks_exact(4)
-            .map(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]]))
-            .collect();
-        let per = (self.stride / 4) as usize;
-        let count = self.vertex_count as usize * self.instance_count as usize;
-        let at = |off: u64, v: usize| &floats[v * per + off as usize / 4..];
-        let positions = (0..count)
-            .map(|v| {
-                let f = at(0, v);
-                [f[0], f[1], f[2]]
-            })
-            .collect();
-        let normals = self.normal_offset.map(|o| {
-            (0..count)
-                .map(|v| {
-                    let f = at(o, v);
-                    [f[0], f[1], f[2]]
-                })
-                .collect()
-        });
-        let tangents = self.tangent_offset.map(|o| {
-            (0..count)
-                .map(|v| {
-                    let f = at(o, v);
-                    [f[0], f[1], f[2], f[3]]
-                })
-                .collect()
-        });
-        Ok(ReadBack {
-            vertex_count: self.vertex_count,
-            instance_count: self.instance_count,
-            positions,
-            normals,
-            tangents,
-        })
-    }
-}
-
-/// Skinned vertices read back from the GPU (for tests and tools), instance-major: instance
-/// `i`'s vertices are `i · vertex_count .. (i + 1) · vertex_count` of every stream.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct ReadBack {
-    /// Vertices per instance.
-    pub vertex_count: u32,
-    /// Instances.
-    pub instance_count: u32,
-    /// Skinned positions, in the mesh node's space.
-    pub positions: Vec<[f32; 3]>,
-    /// Skinned unit normals, if the primitive has normals.
-    pub normals: Option<Vec<[f32; 3]>>,
-    /// Skinned unit tangents with their handedness, if the primitive has tangents.
-    pub tangents: Option<Vec<[f32; 4]>>,
-}
-
-impl ReadBack {
-    /// The index range of instance `i` in every stream.
-    pub fn instance_range(&self, i: u32) -> std::ops::Range<usize> {
-        let n = self.vertex_count as usize;
-        i as usize * n..(i as usize + 1) * n
     }
 }
 
@@ -679,10 +603,16 @@ mod tests {
         assert!(PackedMesh::from_primitive(&bad, 4).is_err());
         assert!(PackedMesh::from_primitive(&Primitive::default(), 4).is_err());
         let p = PackedMesh::from_primitive(&prim(), 4).unwrap();
-        assert!(p.check_pose(2, 8, 2).is_ok());
+        assert_eq!(p.check_pose(2, 8, 2), Ok(2));
+        assert_eq!(p.check_pose(3, 4, 1), Ok(1));
         assert!(p.check_pose(2, 7, 2).is_err());
-        assert!(p.check_instances(0, 1 << 20).is_err());
-        assert!(p.check_instances(1 << 20, 1 << 20).is_err());
+        assert!(p.check_pose(2, 8, 1).is_err());
+        assert!(p.check_pose(1, 8, 2).is_err());
+        let layout = |n| OutputFormat::default().layout(&p, n);
+        assert!(p.check_batch(&layout(0), 1 << 20, 1 << 20).is_err());
+        assert!(p.check_batch(&layout(4), 1 << 20, 1 << 20).is_ok());
+        assert!(p.check_batch(&layout(4), 8, 1 << 20).is_err());
+        assert!(p.check_batch(&layout(1 << 20), 1 << 26, 1 << 20).is_err());
     }
 
     #[test]
@@ -693,21 +623,5 @@ mod tests {
             assert!(x as u64 * y as u64 * 64 >= n);
             assert!((x as u64 * (y as u64 - 1)) * 64 < n);
         }
-    }
-
-    #[test]
-    fn unpack_layout() {
-        let p = PackedMesh::from_primitive(&prim(), 4).unwrap();
-        let l = p.output_layout(3);
-        assert_eq!(
-            (l.stride, l.normal_offset, l.tangent_offset),
-            (32, Some(16), None)
-        );
-        let floats: Vec<f32> = (0..(3 * 2 * 8)).map(|x| x as f32).collect();
-        let r = l.unpack(bytemuck::cast_slice(&floats)).unwrap();
-        assert_eq!(r.positions[5], [40.0, 41.0, 42.0]);
-        assert_eq!(r.normals.as_ref().unwrap()[5], [44.0, 45.0, 46.0]);
-        assert_eq!(r.instance_range(2), 4..6);
-        assert!(l.unpack(&[0u8; 4]).is_err());
     }
 }

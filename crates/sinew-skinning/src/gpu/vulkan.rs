@@ -18,9 +18,15 @@
 //!   `srcStage = COMPUTE_SHADER, srcAccess = SHADER_WRITE → dstStage = VERTEX_INPUT,
 //!   dstAccess = VERTEX_ATTRIBUTE_READ` — [`VulkanSkinner::record_vertex_barrier`] records
 //!   exactly that. The per-frame inputs ([`VulkanSkinner::write_pose`]) live in host-visible
-//!   memory written directly, so the engine must not call `write_pose` on a batch whose
-//!   previous frame is still executing (use one batch per frame in flight).
-//! * [`VulkanSkinner::skin`] records, submits on the skinner's queue and waits.
+//!   memory written directly, [`FRAMES_IN_FLIGHT`] copies per batch used in turn, so the
+//!   engine may have up to that many frames on the GPU (and must wait for older ones before
+//!   writing a new frame's poses, as for its own per-frame buffers).
+//! * [`VulkanSkinner::submit`] records and submits on the skinner's queue without waiting
+//!   (command buffers and fences of its own, one per frame in flight);
+//!   [`VulkanSkinner::skin`] also waits.
+//! * [`GpuSkinningSystem`](super::GpuSkinningSystem) drives all of it from a `hecs::World`:
+//!   its `record` (on `GpuSkinningSystem<VulkanSkinner>`) records into the engine's command
+//!   buffer, its `submit` uses the skinner's own.
 //!
 //! [`VulkanSkinner::standalone`] creates its own instance and device for tools, tests and
 //! benchmarks. All errors are `Err`s: a lost device is [`GpuError::DeviceLost`].
@@ -35,10 +41,60 @@ use gpu_allocator::vulkan::{
 };
 use gpu_allocator::MemoryLocation;
 
-use super::{dispatch_size, GpuError, OutputLayout, PackedMesh, ReadBack, Result};
+use super::{
+    dispatch_size, GpuError, GpuSkinnedMesh, GpuSkinningBackend, OutputFormat, OutputLayout,
+    PackedMesh, ReadBack, Result,
+};
+
+/// The component [`GpuSkinningSystem`](super::GpuSkinningSystem) writes with this back end.
+pub type VulkanSkinnedMesh = GpuSkinnedMesh<vk::Buffer>;
+
+/// An engine's buffer handed to [`VulkanSkinner::create_batch_with`] for a batch's output.
+#[derive(Clone, Copy, Debug)]
+pub struct VulkanEngineBuffer {
+    buffer: vk::Buffer,
+    size: u64,
+    copy_src: bool,
+}
+
+impl VulkanEngineBuffer {
+    /// Wraps the engine's `buffer` of `size` bytes; `copy_src` says whether it was created
+    /// with `TRANSFER_SRC` (needed only by [`VulkanSkinner::read_back`]).
+    ///
+    /// # Safety
+    /// `buffer` must be a buffer of the skinner's device, created with `STORAGE_BUFFER` usage
+    /// (and `VERTEX_BUFFER` to draw from it), at least `size` bytes, bound to memory, and
+    /// outlive every batch made with it and the GPU work that uses them.
+    pub unsafe fn new(buffer: vk::Buffer, size: u64, copy_src: bool) -> Self {
+        Self {
+            buffer,
+            size,
+            copy_src,
+        }
+    }
+}
+
+/// A batch's output: a buffer of the skinner's, or the engine's.
+enum Output {
+    Own(GpuBuffer),
+    Engine(VulkanEngineBuffer),
+}
+
+impl Output {
+    fn buffer(&self) -> vk::Buffer {
+        match self {
+            Self::Own(b) => b.buffer,
+            Self::Engine(e) => e.buffer,
+        }
+    }
+}
 
 /// How long [`VulkanSkinner`] waits for its own submissions before reporting an error.
 const FENCE_TIMEOUT_NS: u64 = 120_000_000_000;
+
+/// Copies of each batch's per-frame inputs, and of the skinner's own command buffer: frames
+/// that may be on the GPU while the CPU writes the next one.
+pub const FRAMES_IN_FLIGHT: usize = 3;
 
 /// The SPIR-V of [`SKINNING_WGSL`](super::SKINNING_WGSL), translated by naga on first use
 /// (bounds checks: out-of-range indices are clamped, so a bad input can never read or write
@@ -241,14 +297,29 @@ impl VulkanMesh {
 /// skinned output (device-local). Drop it only when no submitted work uses it.
 pub struct VulkanBatch {
     mesh: VulkanMesh,
-    instance_count: u32,
+    layout: OutputLayout,
+    /// Instances written by the last `write_pose` (dispatched by `record` / `skin`).
+    active: u32,
     // Field order = drop order: the descriptor pool goes before the buffers it points at.
     _pool: DescriptorPool,
+    /// One set of per-frame inputs per frame in flight; `write_pose` moves to the next.
+    poses: Vec<PoseSlot>,
+    current: usize,
+    /// The counts and layout, with `instance_count` the batch's capacity.
+    params: super::Params,
+    output: Output,
+}
+
+/// One frame's inputs of a batch, in host-visible memory, and the descriptor set that binds
+/// them.
+struct PoseSlot {
     set: vk::DescriptorSet,
-    _params: GpuBuffer,
+    /// `Params` with this frame's active instance count.
+    params: GpuBuffer,
     joints: GpuBuffer,
     weights: GpuBuffer,
-    output: GpuBuffer,
+    /// The skinner's submission that last read it (0: none).
+    last_used: std::sync::atomic::AtomicU64,
 }
 
 struct DescriptorPool {
@@ -264,21 +335,35 @@ impl Drop for DescriptorPool {
 }
 
 impl VulkanBatch {
-    /// The skinned vertices (`VERTEX_BUFFER | STORAGE_BUFFER | TRANSFER_SRC`), laid out as
-    /// [`output_layout`](Self::output_layout) says, from offset 0.
+    /// The skinned vertices, laid out as [`output_layout`](Self::output_layout) says: a
+    /// buffer of the skinner's (`VERTEX_BUFFER | STORAGE_BUFFER | TRANSFER_SRC`) or the
+    /// engine's own.
     pub fn output_buffer(&self) -> vk::Buffer {
-        self.output.buffer
+        self.output.buffer()
     }
 
     /// The layout of [`output_buffer`](Self::output_buffer).
     pub fn output_layout(&self) -> OutputLayout {
-        self.mesh.packed().output_layout(self.instance_count)
+        self.layout
     }
 
-    /// Instances in the batch.
+    /// Instances the batch has room for.
     pub fn instance_count(&self) -> u32 {
-        self.instance_count
+        self.layout.instance_count
     }
+
+    /// Instances written by the last [`VulkanSkinner::write_pose`] and dispatched by
+    /// [`VulkanSkinner::record`] / [`VulkanSkinner::skin`].
+    pub fn active_instances(&self) -> u32 {
+        self.active
+    }
+}
+
+/// A command buffer and fence of [`VulkanSkinner::submit`], and the submission it holds.
+struct FrameSlot {
+    cmd: vk::CommandBuffer,
+    fence: vk::Fence,
+    serial: u64,
 }
 
 /// Compute skinning on a Vulkan device (see the [module documentation](self)).
@@ -289,8 +374,13 @@ pub struct VulkanSkinner {
     pipeline_layout: vk::PipelineLayout,
     pipeline: vk::Pipeline,
     command_pool: vk::CommandPool,
+    /// For uploads and read-backs, which wait.
     command_buffer: vk::CommandBuffer,
     fence: vk::Fence,
+    /// For `submit`, which does not: one per frame in flight.
+    frames: Vec<FrameSlot>,
+    /// The serial of the next `submit` (from 1).
+    next_serial: u64,
     max_binding: u64,
     device_name: String,
     /// Set once a call saw `VK_ERROR_DEVICE_LOST` (sticky: every later call reports it).
@@ -305,6 +395,10 @@ impl Drop for VulkanSkinner {
         unsafe {
             let _ = d.wait_for_fences(&[self.fence], true, FENCE_TIMEOUT_NS);
             d.destroy_fence(self.fence, None);
+            for f in &self.frames {
+                let _ = d.wait_for_fences(&[f.fence], true, FENCE_TIMEOUT_NS);
+                d.destroy_fence(f.fence, None);
+            }
             d.destroy_command_pool(self.command_pool, None);
             d.destroy_pipeline(self.pipeline, None);
             d.destroy_pipeline_layout(self.pipeline_layout, None);
@@ -500,6 +594,8 @@ impl VulkanSkinner {
             command_pool: vk::CommandPool::null(),
             command_buffer: vk::CommandBuffer::null(),
             fence: vk::Fence::null(),
+            frames: Vec::new(),
+            next_serial: 1,
             max_binding: props.limits.max_storage_buffer_range as u64,
             device_name,
             lost: None,
@@ -553,14 +649,25 @@ impl VulkanSkinner {
         let info = vk::CommandBufferAllocateInfo::default()
             .command_pool(skinner.command_pool)
             .level(vk::CommandBufferLevel::PRIMARY)
-            .command_buffer_count(1);
+            .command_buffer_count(1 + FRAMES_IN_FLIGHT as u32);
         // SAFETY: as above.
-        skinner.command_buffer = unsafe { d.allocate_command_buffers(&info) }
-            .map_err(|e| vk_err("vkAllocateCommandBuffers", e))?[0];
+        let buffers = unsafe { d.allocate_command_buffers(&info) }
+            .map_err(|e| vk_err("vkAllocateCommandBuffers", e))?;
+        skinner.command_buffer = buffers[0];
         let info = vk::FenceCreateInfo::default().flags(vk::FenceCreateFlags::SIGNALED);
         // SAFETY: as above.
         skinner.fence =
             unsafe { d.create_fence(&info, None) }.map_err(|e| vk_err("vkCreateFence", e))?;
+        for &cmd in &buffers[1..] {
+            // SAFETY: as above.
+            let fence =
+                unsafe { d.create_fence(&info, None) }.map_err(|e| vk_err("vkCreateFence", e))?;
+            skinner.frames.push(FrameSlot {
+                cmd,
+                fence,
+                serial: 0,
+            });
+        }
         Ok(skinner)
     }
 
@@ -712,62 +819,90 @@ impl VulkanSkinner {
         })
     }
 
-    /// Creates the buffers and descriptor set for `instance_count` instances of `mesh`.
+    /// Creates the buffers and descriptor set for `instance_count` instances of `mesh`, the
+    /// output in its own buffer laid out by [`OutputFormat::default`].
     ///
     /// # Errors
     /// [`GpuError::InvalidInput`] when `instance_count` is 0 or a buffer would exceed the
     /// device's storage buffer range (split the crowd into several batches).
     pub fn create_batch(&mut self, mesh: &VulkanMesh, instance_count: u32) -> Result<VulkanBatch> {
+        let layout = OutputFormat::default().layout(mesh.packed(), instance_count);
+        self.create_batch_with(mesh, layout, None)
+    }
+
+    /// Creates the buffers and descriptor set for `layout.instance_count` instances of `mesh`
+    /// whose output is written as `layout` says: into a device-local buffer of the skinner's
+    /// (`output` = `None`, `layout.end()` bytes) or into the engine's `output`. Bytes of the
+    /// buffer outside the layout's streams are never written.
+    ///
+    /// # Errors
+    /// [`GpuError::InvalidInput`] when the layout does not suit the mesh or the buffer (see
+    /// [`OutputLayout::validate`]) or a buffer would exceed the device's storage buffer range.
+    pub fn create_batch_with(
+        &mut self,
+        mesh: &VulkanMesh,
+        layout: OutputLayout,
+        output: Option<VulkanEngineBuffer>,
+    ) -> Result<VulkanBatch> {
         self.check_lost()?;
         let packed = mesh.packed();
-        packed.check_instances(instance_count, self.max_binding)?;
-        let layout = packed.output_layout(instance_count);
+        let size = output.map_or(layout.end().next_multiple_of(4), |e| e.size);
+        packed.check_batch(&layout, size, self.max_binding)?;
+        let instance_count = layout.instance_count;
         let host = MemoryLocation::CpuToGpu;
-        let mut params = GpuBuffer::new(
-            &self.shared,
-            "sinew skinning params",
-            32,
-            vk::BufferUsageFlags::UNIFORM_BUFFER,
-            host,
-        )?;
-        params.mapped_mut()?[..32]
-            .copy_from_slice(bytemuck::bytes_of(&packed.params(instance_count)));
+        let params = packed.params(&layout);
         let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
         let n = instance_count as u64;
-        let joints = GpuBuffer::new(
-            &self.shared,
-            "sinew joint matrices",
-            64 * packed.joint_count as u64 * n,
-            storage,
-            host,
-        )?;
-        let weights = GpuBuffer::new(
-            &self.shared,
-            "sinew morph weights",
-            4 * packed.target_count as u64 * n,
-            storage,
-            host,
-        )?;
-        let output = GpuBuffer::new(
-            &self.shared,
-            "sinew skinned vertices",
-            layout.total_bytes(),
-            vk::BufferUsageFlags::VERTEX_BUFFER | storage | vk::BufferUsageFlags::TRANSFER_SRC,
-            MemoryLocation::GpuOnly,
-        )?;
+        let mut inputs = Vec::with_capacity(FRAMES_IN_FLIGHT);
+        for _ in 0..FRAMES_IN_FLIGHT {
+            let mut params_buffer = GpuBuffer::new(
+                &self.shared,
+                "sinew skinning params",
+                std::mem::size_of::<super::Params>() as u64,
+                vk::BufferUsageFlags::UNIFORM_BUFFER,
+                host,
+            )?;
+            params_buffer.mapped_mut()?[..std::mem::size_of::<super::Params>()]
+                .copy_from_slice(bytemuck::bytes_of(&params));
+            let joints = GpuBuffer::new(
+                &self.shared,
+                "sinew joint matrices",
+                64 * packed.joint_count as u64 * n,
+                storage,
+                host,
+            )?;
+            let weights = GpuBuffer::new(
+                &self.shared,
+                "sinew morph weights",
+                4 * packed.target_count as u64 * n,
+                storage,
+                host,
+            )?;
+            inputs.push((params_buffer, joints, weights));
+        }
+        let output = match output {
+            Some(engine) => Output::Engine(engine),
+            None => Output::Own(GpuBuffer::new(
+                &self.shared,
+                "sinew skinned vertices",
+                size,
+                vk::BufferUsageFlags::VERTEX_BUFFER | storage | vk::BufferUsageFlags::TRANSFER_SRC,
+                MemoryLocation::GpuOnly,
+            )?),
+        };
         let d = &self.shared.device;
         let sizes = [
             vk::DescriptorPoolSize {
                 ty: vk::DescriptorType::UNIFORM_BUFFER,
-                descriptor_count: 1,
+                descriptor_count: FRAMES_IN_FLIGHT as u32,
             },
             vk::DescriptorPoolSize {
                 ty: vk::DescriptorType::STORAGE_BUFFER,
-                descriptor_count: 6,
+                descriptor_count: 6 * FRAMES_IN_FLIGHT as u32,
             },
         ];
         let info = vk::DescriptorPoolCreateInfo::default()
-            .max_sets(1)
+            .max_sets(FRAMES_IN_FLIGHT as u32)
             .pool_sizes(&sizes);
         // SAFETY: valid create info on a valid device.
         let pool = unsafe { d.create_descriptor_pool(&info, None) }
@@ -776,89 +911,121 @@ impl VulkanSkinner {
             pool,
             shared: self.shared.clone(),
         };
-        let layouts = [self.set_layout];
+        let layouts = [self.set_layout; FRAMES_IN_FLIGHT];
         let info = vk::DescriptorSetAllocateInfo::default()
             .descriptor_pool(pool.pool)
             .set_layouts(&layouts);
-        // SAFETY: the pool has room for exactly this one set.
-        let set = unsafe { d.allocate_descriptor_sets(&info) }
-            .map_err(|e| vk_err("vkAllocateDescriptorSets", e))?[0];
+        // SAFETY: the pool has room for exactly these sets.
+        let sets = unsafe { d.allocate_descriptor_sets(&info) }
+            .map_err(|e| vk_err("vkAllocateDescriptorSets", e))?;
         let m = &mesh.inner;
-        let buffers = [
-            &params,
-            &m.base,
-            &m.influences,
-            &m.morph_deltas,
-            &joints,
-            &weights,
-            &output,
-        ];
-        let infos: Vec<[vk::DescriptorBufferInfo; 1]> = buffers
-            .iter()
-            .map(|b| {
-                [vk::DescriptorBufferInfo {
-                    buffer: b.buffer,
-                    offset: 0,
-                    range: vk::WHOLE_SIZE,
-                }]
-            })
-            .collect();
-        let writes: Vec<_> = infos
-            .iter()
-            .enumerate()
-            .map(|(b, info)| {
-                vk::WriteDescriptorSet::default()
-                    .dst_set(set)
-                    .dst_binding(b as u32)
-                    .descriptor_type(if b == 0 {
-                        vk::DescriptorType::UNIFORM_BUFFER
-                    } else {
-                        vk::DescriptorType::STORAGE_BUFFER
-                    })
-                    .buffer_info(info)
-            })
-            .collect();
-        // SAFETY: the set and every buffer are alive; the set is not in use by the GPU.
-        unsafe { d.update_descriptor_sets(&writes, &[]) };
+        let mut poses = Vec::with_capacity(FRAMES_IN_FLIGHT);
+        for (set, (params_buffer, joints, weights)) in sets.into_iter().zip(inputs) {
+            let buffers = [
+                params_buffer.buffer,
+                m.base.buffer,
+                m.influences.buffer,
+                m.morph_deltas.buffer,
+                joints.buffer,
+                weights.buffer,
+                output.buffer(),
+            ];
+            let infos: Vec<[vk::DescriptorBufferInfo; 1]> = buffers
+                .iter()
+                .map(|&buffer| {
+                    [vk::DescriptorBufferInfo {
+                        buffer,
+                        offset: 0,
+                        range: vk::WHOLE_SIZE,
+                    }]
+                })
+                .collect();
+            let writes: Vec<_> = infos
+                .iter()
+                .enumerate()
+                .map(|(b, info)| {
+                    vk::WriteDescriptorSet::default()
+                        .dst_set(set)
+                        .dst_binding(b as u32)
+                        .descriptor_type(if b == 0 {
+                            vk::DescriptorType::UNIFORM_BUFFER
+                        } else {
+                            vk::DescriptorType::STORAGE_BUFFER
+                        })
+                        .buffer_info(info)
+                })
+                .collect();
+            // SAFETY: the set and every buffer are alive; the set is not in use by the GPU.
+            unsafe { d.update_descriptor_sets(&writes, &[]) };
+            poses.push(PoseSlot {
+                set,
+                params: params_buffer,
+                joints,
+                weights,
+                last_used: Default::default(),
+            });
+        }
         Ok(VulkanBatch {
             mesh: mesh.clone(),
-            instance_count,
+            layout,
+            active: instance_count,
             _pool: pool,
-            set,
-            _params: params,
-            joints,
-            weights,
+            poses,
+            current: 0,
+            params,
             output,
         })
     }
 
-    /// Writes this frame's input of every instance of `batch` straight into its host-visible
-    /// buffers: `joint_matrices` holds `joint_count` matrices per instance (instance-major),
-    /// `morph_weights` `target_count` weights per instance. The batch's previous dispatch must
-    /// have finished (always true after [`skin`](Self::skin)).
+    /// Writes this frame's input of the first instances of `batch` straight into its
+    /// host-visible buffers: `joint_matrices` holds `joint_count` matrices per instance
+    /// (instance-major), `morph_weights` `target_count` weights per instance, for as many
+    /// instances as the batch should skin (at most its capacity).
+    ///
+    /// Each batch keeps [`FRAMES_IN_FLIGHT`] copies of its inputs and writes the next one
+    /// each call, so the GPU may still be reading the previous frames'. The skinner waits
+    /// here only for its own submission ([`submit`](Self::submit)) that read this copy
+    /// `FRAMES_IN_FLIGHT` frames ago; after [`record`](Self::record) into the engine's
+    /// command buffers, the engine must keep at most `FRAMES_IN_FLIGHT` frames in flight
+    /// (wait for frame `n - FRAMES_IN_FLIGHT` before writing frame `n`), as it does for its
+    /// own per-frame buffers.
     ///
     /// # Errors
     /// [`GpuError::InvalidInput`] on wrong lengths.
     pub fn write_pose(
-        &self,
+        &mut self,
         batch: &mut VulkanBatch,
         joint_matrices: &[Mat4],
         morph_weights: &[f32],
     ) -> Result<()> {
         self.check_lost()?;
-        batch.mesh.packed().check_pose(
-            batch.instance_count,
+        let active = batch.mesh.packed().check_pose(
+            batch.layout.instance_count,
             joint_matrices.len(),
             morph_weights.len(),
         )?;
+        // The next frame's copy of the inputs; the skinner's own submission that last read it
+        // was FRAMES_IN_FLIGHT submissions ago, so this rarely waits.
+        batch.current = (batch.current + 1) % FRAMES_IN_FLIGHT;
+        let slot = &mut batch.poses[batch.current];
+        self.wait_serial(slot.last_used.load(std::sync::atomic::Ordering::Relaxed))?;
+        // The shader's bound: the last workgroup must not skin instances past the active
+        // ones with poses they were not given.
+        let params = super::Params {
+            instance_count: active,
+            ..batch.params
+        };
+        slot.params.mapped_mut()?[..std::mem::size_of::<super::Params>()]
+            .copy_from_slice(bytemuck::bytes_of(&params));
+        batch.active = active;
         if !joint_matrices.is_empty() {
             // glam's `Mat4` is column-major `[f32; 16]`, the shader's `mat4x4<f32>` layout.
             let bytes: &[u8] = bytemuck::cast_slice(joint_matrices);
-            batch.joints.mapped_mut()?[..bytes.len()].copy_from_slice(bytes);
+            slot.joints.mapped_mut()?[..bytes.len()].copy_from_slice(bytes);
         }
         if !morph_weights.is_empty() {
             let bytes: &[u8] = bytemuck::cast_slice(morph_weights);
-            batch.weights.mapped_mut()?[..bytes.len()].copy_from_slice(bytes);
+            slot.weights.mapped_mut()?[..bytes.len()].copy_from_slice(bytes);
         }
         Ok(())
     }
@@ -879,15 +1046,17 @@ impl VulkanSkinner {
         unsafe {
             d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, self.pipeline);
             for batch in batches {
-                let (x, y) = dispatch_size(
-                    batch.mesh.packed().vertex_count as u64 * batch.instance_count as u64,
-                );
+                if batch.active == 0 {
+                    continue;
+                }
+                let (x, y) =
+                    dispatch_size(batch.mesh.packed().vertex_count as u64 * batch.active as u64);
                 d.cmd_bind_descriptor_sets(
                     cmd,
                     vk::PipelineBindPoint::COMPUTE,
                     self.pipeline_layout,
                     0,
-                    &[batch.set],
+                    &[batch.poses[batch.current].set],
                     &[],
                 );
                 d.cmd_dispatch(cmd, x, y, 1);
@@ -913,39 +1082,133 @@ impl VulkanSkinner {
     /// [`GpuError::DeviceLost`] when the device is lost (or the work does not finish within
     /// two minutes), [`GpuError::Backend`] on other Vulkan errors.
     pub fn skin(&mut self, batches: &[&VulkanBatch]) -> Result<()> {
-        let pipeline = self.pipeline;
-        let layout = self.pipeline_layout;
-        self.one_shot(|d, cmd| {
-            // SAFETY: `cmd` is recording (one_shot); pipeline, layout and sets are alive.
-            unsafe {
-                d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipeline);
-                for batch in batches {
-                    let (x, y) = dispatch_size(
-                        batch.mesh.packed().vertex_count as u64 * batch.instance_count as u64,
-                    );
-                    d.cmd_bind_descriptor_sets(
-                        cmd,
-                        vk::PipelineBindPoint::COMPUTE,
-                        layout,
-                        0,
-                        &[batch.set],
-                        &[],
-                    );
-                    d.cmd_dispatch(cmd, x, y, 1);
-                }
-            }
-            // SAFETY: `cmd` is recording on this device, outside a render pass.
-            unsafe { memory_barrier(d, cmd, SHADER_WRITE, both(VERTEX_READ, TRANSFER_READ)) };
-        })
+        self.submit(batches)?;
+        self.wait_own()
     }
 
-    /// Copies `batch`'s output back to the CPU (waits). For tests and tools.
+    /// Skins every batch in one submission on the skinner's queue (one dispatch per batch,
+    /// then the vertex-input barrier) without waiting for it; [`write_pose`](Self::write_pose)
+    /// and [`wait`](Self::wait) wait for it.
+    ///
+    /// # Errors
+    /// As [`skin`](Self::skin).
+    pub fn submit(&mut self, batches: &[&VulkanBatch]) -> Result<()> {
+        self.check_lost()?;
+        let r = self.submit_inner(batches);
+        if let Err(e @ GpuError::DeviceLost(_)) = &r {
+            self.lost = Some(e.clone());
+        }
+        r
+    }
+
+    fn submit_inner(&mut self, batches: &[&VulkanBatch]) -> Result<()> {
+        let serial = self.next_serial;
+        let frame = (serial % FRAMES_IN_FLIGHT as u64) as usize;
+        // The slot's previous submission (FRAMES_IN_FLIGHT ago) must be done before its
+        // command buffer is re-recorded.
+        self.wait_serial(self.frames[frame].serial)?;
+        let d = &self.shared.device;
+        let FrameSlot { cmd, fence, .. } = self.frames[frame];
+        // SAFETY: the fence was waited on, so the command buffer is not pending; it is reset,
+        // recorded (pipeline, layout and sets alive) and submitted with the fence.
+        unsafe {
+            d.reset_command_buffer(cmd, vk::CommandBufferResetFlags::empty())
+                .map_err(|e| vk_err("vkResetCommandBuffer", e))?;
+            let begin = vk::CommandBufferBeginInfo::default()
+                .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
+            d.begin_command_buffer(cmd, &begin)
+                .map_err(|e| vk_err("vkBeginCommandBuffer", e))?;
+            self.record(cmd, batches);
+            memory_barrier(d, cmd, SHADER_WRITE, both(VERTEX_READ, TRANSFER_READ));
+            d.end_command_buffer(cmd)
+                .map_err(|e| vk_err("vkEndCommandBuffer", e))?;
+            d.reset_fences(&[fence])
+                .map_err(|e| vk_err("vkResetFences", e))?;
+            let cmds = [cmd];
+            let submit = [vk::SubmitInfo::default().command_buffers(&cmds)];
+            d.queue_submit(self.queue, &submit, fence)
+                .map_err(|e| vk_err("vkQueueSubmit", e))?;
+        }
+        self.frames[frame].serial = serial;
+        self.next_serial += 1;
+        for batch in batches {
+            batch.poses[batch.current]
+                .last_used
+                .store(serial, std::sync::atomic::Ordering::Relaxed);
+        }
+        Ok(())
+    }
+
+    /// Waits for the skinner's submission `serial` (0, or one already known done: no wait).
+    fn wait_serial(&mut self, serial: u64) -> Result<()> {
+        if serial == 0 {
+            return Ok(());
+        }
+        let frame = &self.frames[(serial % FRAMES_IN_FLIGHT as u64) as usize];
+        // A slot holding a later submission was waited on before that one was recorded.
+        if frame.serial != serial {
+            return Ok(());
+        }
+        let fence = frame.fence;
+        self.wait_fences(&[fence])
+    }
+
+    /// Waits for every submission of the skinner's.
+    fn wait_own(&mut self) -> Result<()> {
+        let mut fences: Vec<vk::Fence> = self.frames.iter().map(|f| f.fence).collect();
+        fences.push(self.fence);
+        self.wait_fences(&fences)
+    }
+
+    fn wait_fences(&mut self, fences: &[vk::Fence]) -> Result<()> {
+        // SAFETY: the fences are ours.
+        let r = unsafe {
+            self.shared
+                .device
+                .wait_for_fences(fences, true, FENCE_TIMEOUT_NS)
+        };
+        let r = match r {
+            Ok(()) => Ok(()),
+            Err(vk::Result::TIMEOUT) => Err(GpuError::DeviceLost(
+                "GPU work did not finish within 120 s".into(),
+            )),
+            Err(e) => Err(vk_err("vkWaitForFences", e)),
+        };
+        if let Err(e @ GpuError::DeviceLost(_)) = &r {
+            self.lost = Some(e.clone());
+        }
+        r
+    }
+
+    /// Waits until the skinner's submissions have finished.
+    ///
+    /// # Errors
+    /// [`GpuError::DeviceLost`] when the device was lost or the work did not finish.
+    pub fn wait(&mut self) -> Result<()> {
+        self.check_lost()?;
+        self.wait_own()
+    }
+
+    /// Copies `batch`'s output back to the CPU (waits). For tests and tools; an engine's
+    /// output buffer needs `TRANSFER_SRC` for it.
     ///
     /// # Errors
     /// Device errors, as [`skin`](Self::skin).
     pub fn read_back(&mut self, batch: &VulkanBatch) -> Result<ReadBack> {
-        let layout = batch.output_layout();
-        let size = layout.total_bytes();
+        if let Output::Engine(e) = &batch.output {
+            if !e.copy_src {
+                return Err(GpuError::InvalidInput(
+                    "the engine's output buffer has no TRANSFER_SRC usage to read it back".into(),
+                ));
+            }
+        }
+        // Only the layout's bytes are copied; the unpacked layout then starts at 0.
+        let start = batch.layout.base_offset;
+        let size = batch.layout.end() - start;
+        let layout = OutputLayout {
+            base_offset: 0,
+            ..batch.layout
+        };
         let staging = GpuBuffer::new(
             &self.shared,
             "sinew read-back",
@@ -953,21 +1216,89 @@ impl VulkanSkinner {
             vk::BufferUsageFlags::TRANSFER_DST,
             MemoryLocation::GpuToCpu,
         )?;
-        let (src, dst) = (batch.output.buffer, staging.buffer);
+        let (src, dst) = (batch.output.buffer(), staging.buffer);
         self.one_shot(|d, cmd| {
             // SAFETY: `cmd` is recording on this device, outside a render pass.
             unsafe { memory_barrier(d, cmd, SHADER_WRITE, TRANSFER_READ) };
             let region = [vk::BufferCopy {
-                src_offset: 0,
+                src_offset: start,
                 dst_offset: 0,
                 size,
             }];
-            // SAFETY: both buffers are alive and at least `size` bytes; `cmd` records.
+            // SAFETY: both buffers are alive and hold the region; `cmd` records.
             unsafe { d.cmd_copy_buffer(cmd, src, dst, &region) };
             // SAFETY: `cmd` is recording on this device, outside a render pass.
             unsafe { memory_barrier(d, cmd, TRANSFER_WRITE, HOST_READ) };
         })?;
         layout.unpack(&staging.mapped()?[..size as usize])
+    }
+}
+
+impl GpuSkinningBackend for VulkanSkinner {
+    type Mesh = VulkanMesh;
+    type Batch = VulkanBatch;
+    type Buffer = vk::Buffer;
+    type EngineBuffer = VulkanEngineBuffer;
+
+    fn describe(&self) -> String {
+        format!("vulkan ({})", self.device_name())
+    }
+
+    fn packed(mesh: &VulkanMesh) -> &PackedMesh {
+        mesh.packed()
+    }
+
+    fn upload_mesh(&mut self, packed: &PackedMesh) -> Result<VulkanMesh> {
+        VulkanSkinner::upload_mesh(self, packed)
+    }
+
+    fn create_batch_with(
+        &mut self,
+        mesh: &VulkanMesh,
+        layout: OutputLayout,
+        output: Option<VulkanEngineBuffer>,
+    ) -> Result<VulkanBatch> {
+        VulkanSkinner::create_batch_with(self, mesh, layout, output)
+    }
+
+    fn output_buffer(batch: &VulkanBatch) -> vk::Buffer {
+        batch.output_buffer()
+    }
+
+    fn write_pose(
+        &mut self,
+        batch: &mut VulkanBatch,
+        joint_matrices: &[Mat4],
+        morph_weights: &[f32],
+    ) -> Result<()> {
+        VulkanSkinner::write_pose(self, batch, joint_matrices, morph_weights)
+    }
+
+    fn submit(&mut self, batches: &[&VulkanBatch]) -> Result<()> {
+        VulkanSkinner::submit(self, batches)
+    }
+
+    fn wait(&mut self) -> Result<()> {
+        VulkanSkinner::wait(self)
+    }
+
+    fn read_back(&mut self, batch: &VulkanBatch) -> Result<ReadBack> {
+        VulkanSkinner::read_back(self, batch)
+    }
+}
+
+impl super::GpuSkinningSystem<VulkanSkinner> {
+    /// Records the dispatches of every batch into the engine's command buffer `cmd` (see
+    /// [`VulkanSkinner::record`]); follow it with
+    /// [`VulkanSkinner::record_vertex_barrier`] before drawing the outputs.
+    ///
+    /// # Safety
+    /// As [`VulkanSkinner::record`]; also, the engine must wait for this command buffer
+    /// before the next [`prepare`](Self::prepare) (which writes the batches' pose buffers).
+    pub unsafe fn record(&self, cmd: vk::CommandBuffer) {
+        let batches = self.backend_batches();
+        // SAFETY: the caller's contract.
+        unsafe { self.backend().record(cmd, &batches) };
     }
 }
 

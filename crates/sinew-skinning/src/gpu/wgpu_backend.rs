@@ -36,7 +36,13 @@ use std::sync::{Arc, Mutex};
 
 use glam::Mat4;
 
-use super::{dispatch_size, GpuError, OutputLayout, PackedMesh, ReadBack, Result};
+use super::{
+    dispatch_size, GpuError, GpuSkinnedMesh, GpuSkinningBackend, OutputFormat, OutputLayout,
+    PackedMesh, ReadBack, Result,
+};
+
+/// The component [`GpuSkinningSystem`](super::GpuSkinningSystem) writes with this back end.
+pub type WgpuSkinnedMesh = GpuSkinnedMesh<wgpu::Buffer>;
 
 /// Compute skinning on a wgpu device (see the [module documentation](self)).
 pub struct WgpuSkinner {
@@ -74,7 +80,10 @@ impl WgpuMesh {
 /// skinned output.
 pub struct WgpuBatch {
     mesh: WgpuMesh,
-    instance_count: u32,
+    layout: OutputLayout,
+    /// Instances written by the last `write_pose` (dispatched by `encode`), also in `params`.
+    active: u32,
+    params: wgpu::Buffer,
     joints: wgpu::Buffer,
     weights: wgpu::Buffer,
     output: wgpu::Buffer,
@@ -82,20 +91,26 @@ pub struct WgpuBatch {
 }
 
 impl WgpuBatch {
-    /// The skinned vertices: usage `VERTEX | STORAGE | COPY_SRC`, laid out as
-    /// [`output_layout`](Self::output_layout) says.
+    /// The skinned vertices, laid out as [`output_layout`](Self::output_layout) says: a
+    /// buffer of usage `VERTEX | STORAGE | COPY_SRC` made by the skinner, or the engine's own.
     pub fn output_buffer(&self) -> &wgpu::Buffer {
         &self.output
     }
 
     /// The layout of [`output_buffer`](Self::output_buffer).
     pub fn output_layout(&self) -> OutputLayout {
-        self.mesh.packed().output_layout(self.instance_count)
+        self.layout
     }
 
-    /// Instances in the batch.
+    /// Instances the batch has room for.
     pub fn instance_count(&self) -> u32 {
-        self.instance_count
+        self.layout.instance_count
+    }
+
+    /// Instances written by the last [`WgpuSkinner::write_pose`] and skinned by
+    /// [`WgpuSkinner::encode`] (all of them until the first `write_pose`).
+    pub fn active_instances(&self) -> u32 {
+        self.active
     }
 
     /// The mesh the batch skins.
@@ -129,7 +144,8 @@ impl WgpuSkinner {
     ///
     /// # Errors
     /// [`GpuError::MissingFeature`] when the device's limits are below what the shader needs
-    /// (7 storage buffers per stage, compute shaders), [`GpuError::Backend`] if pipeline
+    /// (compute shaders with 6 storage buffers and a uniform buffer per stage, 64 invocations
+    /// per workgroup), [`GpuError::Backend`] if pipeline
     /// creation fails.
     pub fn new(device: &wgpu::Device, queue: &wgpu::Queue) -> Result<Self> {
         Self::with_lost_flag(device, queue, Arc::new(Mutex::new(None)))
@@ -339,20 +355,53 @@ impl WgpuSkinner {
         })
     }
 
-    /// Creates the buffers for `instance_count` instances of `mesh`.
+    /// Creates the buffers for `instance_count` instances of `mesh`, the output in its own
+    /// buffer laid out by [`OutputFormat::default`].
     ///
     /// # Errors
     /// [`GpuError::InvalidInput`] when `instance_count` is 0 or the output would exceed the
     /// device's storage binding limit (split the crowd into several batches).
     pub fn create_batch(&self, mesh: &WgpuMesh, instance_count: u32) -> Result<WgpuBatch> {
+        let layout = OutputFormat::default().layout(mesh.packed(), instance_count);
+        self.create_batch_with(mesh, layout, None)
+    }
+
+    /// Creates the buffers for `layout.instance_count` instances of `mesh` whose output is
+    /// written as `layout` says: into a buffer of the skinner's (`output` = `None`; usage
+    /// `VERTEX | STORAGE | COPY_SRC`, `layout.end()` bytes) or into the engine's `output`,
+    /// which needs usage `STORAGE` (and `VERTEX` to draw from it, `COPY_SRC` for
+    /// [`read_back`](Self::read_back)) and at least `layout.end()` bytes. Bytes of the
+    /// buffer outside the layout's streams are never written.
+    ///
+    /// # Errors
+    /// [`GpuError::InvalidInput`] when the layout does not suit the mesh or the buffer (see
+    /// [`OutputLayout::validate`]), the engine's buffer lacks `STORAGE`, or a buffer would
+    /// exceed the device's storage binding limit.
+    pub fn create_batch_with(
+        &self,
+        mesh: &WgpuMesh,
+        layout: OutputLayout,
+        output: Option<wgpu::Buffer>,
+    ) -> Result<WgpuBatch> {
         let packed = mesh.packed();
-        packed.check_instances(instance_count, self.max_binding)?;
-        let params = packed.params(instance_count);
-        let layout = packed.output_layout(instance_count);
+        if let Some(buffer) = &output {
+            if !buffer.usage().contains(wgpu::BufferUsages::STORAGE) {
+                return Err(GpuError::InvalidInput(format!(
+                    "the engine's output buffer has usage {:?}, without STORAGE",
+                    buffer.usage()
+                )));
+            }
+        }
+        let size = output
+            .as_ref()
+            .map_or(layout.end().next_multiple_of(4), |b| b.size());
+        packed.check_batch(&layout, size, self.max_binding)?;
+        let instance_count = layout.instance_count;
+        let params = packed.params(&layout);
         self.scoped(|| {
             let params_buf = self.buffer(
                 "sinew skinning params",
-                32,
+                std::mem::size_of::<super::Params>() as u64,
                 wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             );
             self.queue
@@ -368,13 +417,15 @@ impl WgpuSkinner {
                 4 * packed.target_count as u64 * instance_count as u64,
                 input,
             );
-            let output = self.buffer(
-                "sinew skinned vertices",
-                layout.total_bytes(),
-                wgpu::BufferUsages::VERTEX
-                    | wgpu::BufferUsages::STORAGE
-                    | wgpu::BufferUsages::COPY_SRC,
-            );
+            let output = output.unwrap_or_else(|| {
+                self.buffer(
+                    "sinew skinned vertices",
+                    size,
+                    wgpu::BufferUsages::VERTEX
+                        | wgpu::BufferUsages::STORAGE
+                        | wgpu::BufferUsages::COPY_SRC,
+                )
+            });
             let m = &mesh.inner;
             fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
                 wgpu::BindGroupEntry {
@@ -397,7 +448,9 @@ impl WgpuSkinner {
             });
             WgpuBatch {
                 mesh: mesh.clone(),
-                instance_count,
+                layout,
+                active: instance_count,
+                params: params_buf,
                 joints,
                 weights,
                 output,
@@ -406,9 +459,11 @@ impl WgpuSkinner {
         })
     }
 
-    /// Uploads this frame's input of every instance of `batch`: `joint_matrices` holds
+    /// Uploads this frame's input of the first instances of `batch`: `joint_matrices` holds
     /// `joint_count` matrices per instance (instance-major, from [`compute_joint_matrices`](crate::compute_joint_matrices)),
-    /// `morph_weights` holds `target_count` weights per instance. Two queue writes in all.
+    /// `morph_weights` holds `target_count` weights per instance, for as many instances as
+    /// the batch should skin (at most its capacity). Two queue writes in all; wgpu stages
+    /// them and orders them before the next submission, so this never waits for the GPU.
     ///
     /// # Errors
     /// [`GpuError::InvalidInput`] on wrong lengths; [`GpuError::DeviceLost`] if the device is
@@ -421,11 +476,19 @@ impl WgpuSkinner {
     ) -> Result<()> {
         self.check_lost()?;
         let packed = batch.mesh.packed();
-        packed.check_pose(
-            batch.instance_count,
+        let active = packed.check_pose(
+            batch.layout.instance_count,
             joint_matrices.len(),
             morph_weights.len(),
         )?;
+        if active != batch.active {
+            // The shader's bound (`Params::instance_count`): the last workgroup must not skin
+            // instances past the active ones with poses they were not given.
+            let at = std::mem::offset_of!(super::Params, instance_count) as u64;
+            self.queue
+                .write_buffer(&batch.params, at, bytemuck::bytes_of(&active));
+            batch.active = active;
+        }
         if !joint_matrices.is_empty() {
             // glam's `Mat4` is column-major `[f32; 16]`, the shader's `mat4x4<f32>` layout.
             self.queue
@@ -439,7 +502,7 @@ impl WgpuSkinner {
     }
 
     /// Records the skinning of every batch into `encoder`: one compute pass, one dispatch
-    /// per batch. Submit the encoder before (or together with) the render pass that draws the
+    /// per batch (of its [`active_instances`](WgpuBatch::active_instances)). Submit the encoder before (or together with) the render pass that draws the
     /// output buffers; wgpu orders the storage writes before the vertex reads.
     pub fn encode(&self, encoder: &mut wgpu::CommandEncoder, batches: &[&WgpuBatch]) {
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -448,9 +511,11 @@ impl WgpuSkinner {
         });
         pass.set_pipeline(&self.pipeline);
         for batch in batches {
-            let (x, y) = dispatch_size(
-                batch.mesh.packed().vertex_count as u64 * batch.instance_count as u64,
-            );
+            if batch.active == 0 {
+                continue;
+            }
+            let (x, y) =
+                dispatch_size(batch.mesh.packed().vertex_count as u64 * batch.active as u64);
             pass.set_bind_group(0, &batch.bind_group, &[]);
             pass.dispatch_workgroups(x, y, 1);
         }
@@ -484,13 +549,24 @@ impl WgpuSkinner {
         self.check_lost()
     }
 
-    /// Copies `batch`'s output back to the CPU (waits for the GPU). For tests and tools.
+    /// Copies `batch`'s output back to the CPU (waits for the GPU). For tests and tools; an
+    /// engine's output buffer needs usage `COPY_SRC` for it.
     ///
     /// # Errors
     /// [`GpuError::DeviceLost`] / [`GpuError::Backend`] when the copy or mapping fails.
     pub fn read_back(&self, batch: &WgpuBatch) -> Result<ReadBack> {
-        let layout = batch.output_layout();
-        let size = layout.total_bytes();
+        // Only the layout's bytes are copied; the unpacked layout then starts at 0.
+        let start = batch.layout.base_offset;
+        let size = batch.layout.end() - start;
+        let layout = OutputLayout {
+            base_offset: 0,
+            ..batch.layout
+        };
+        if !batch.output.usage().contains(wgpu::BufferUsages::COPY_SRC) {
+            return Err(GpuError::InvalidInput(
+                "the output buffer has no COPY_SRC usage to read it back".into(),
+            ));
+        }
         let staging = self.scoped(|| {
             let staging = self.buffer(
                 "sinew read-back",
@@ -502,7 +578,7 @@ impl WgpuSkinner {
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                     label: Some("sinew read-back"),
                 });
-            encoder.copy_buffer_to_buffer(&batch.output, 0, &staging, 0, size);
+            encoder.copy_buffer_to_buffer(&batch.output, start, &staging, 0, size);
             self.queue.submit([encoder.finish()]);
             staging
         })?;
@@ -524,5 +600,70 @@ impl WgpuSkinner {
         };
         staging.unmap();
         result
+    }
+}
+
+impl GpuSkinningBackend for WgpuSkinner {
+    type Mesh = WgpuMesh;
+    type Batch = WgpuBatch;
+    type Buffer = wgpu::Buffer;
+    type EngineBuffer = wgpu::Buffer;
+
+    fn describe(&self) -> String {
+        format!("wgpu ({})", self.adapter_name())
+    }
+
+    fn packed(mesh: &WgpuMesh) -> &PackedMesh {
+        mesh.packed()
+    }
+
+    fn upload_mesh(&mut self, packed: &PackedMesh) -> Result<WgpuMesh> {
+        WgpuSkinner::upload_mesh(self, packed)
+    }
+
+    fn create_batch_with(
+        &mut self,
+        mesh: &WgpuMesh,
+        layout: OutputLayout,
+        output: Option<wgpu::Buffer>,
+    ) -> Result<WgpuBatch> {
+        WgpuSkinner::create_batch_with(self, mesh, layout, output)
+    }
+
+    fn output_buffer(batch: &WgpuBatch) -> wgpu::Buffer {
+        batch.output.clone()
+    }
+
+    fn write_pose(
+        &mut self,
+        batch: &mut WgpuBatch,
+        joint_matrices: &[Mat4],
+        morph_weights: &[f32],
+    ) -> Result<()> {
+        WgpuSkinner::write_pose(self, batch, joint_matrices, morph_weights)
+    }
+
+    fn submit(&mut self, batches: &[&WgpuBatch]) -> Result<()> {
+        self.skin(batches).map(drop)
+    }
+
+    fn wait(&mut self) -> Result<()> {
+        WgpuSkinner::wait(self)
+    }
+
+    fn read_back(&mut self, batch: &WgpuBatch) -> Result<ReadBack> {
+        WgpuSkinner::read_back(self, batch)
+    }
+}
+
+impl super::GpuSkinningSystem<WgpuSkinner> {
+    /// Records the dispatches of every batch into the engine's `encoder` (one compute pass);
+    /// call it after [`prepare`](Self::prepare), and submit the encoder before or with the
+    /// render pass that draws the outputs.
+    pub fn encode(&self, encoder: &mut wgpu::CommandEncoder) {
+        let batches = self.backend_batches();
+        if !batches.is_empty() {
+            self.backend().encode(encoder, &batches);
+        }
     }
 }

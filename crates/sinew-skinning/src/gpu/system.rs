@@ -1,0 +1,793 @@
+//! [`GpuSkinningSystem`]: GPU skinning of every mesh node of a `hecs::World`, on any back end
+//! that implements [`GpuSkinningBackend`] (wgpu's `WgpuSkinner`, Vulkan's `VulkanSkinner`).
+
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use glam::Mat4;
+use hecs::{Entity, World};
+use rayon::prelude::*;
+use sinew_scene::{GlobalTransform, Mesh, MeshBinding, MorphWeights, SkinBinding};
+
+use super::{GpuError, OutputFormat, OutputLayout, PackedMesh, ReadBack, Result};
+use crate::{joint_matrices_in_view, SkinningError, SkinningReport};
+
+/// What [`GpuSkinningSystem`] needs of a GPU back end. Implemented by
+/// `wgpu_backend::WgpuSkinner` and `vulkan::VulkanSkinner`; each method is the back end's
+/// own call of the same name.
+pub trait GpuSkinningBackend {
+    /// A primitive's static data on the device.
+    type Mesh;
+    /// Instances of one primitive: per-frame inputs and the output.
+    type Batch;
+    /// The output buffer as the engine binds it (`wgpu::Buffer`, `vk::Buffer`).
+    type Buffer: Clone + Send + Sync + 'static;
+    /// An engine-owned buffer handed in for a batch's output.
+    type EngineBuffer;
+
+    /// A name for the back end and its device, e.g. `wgpu (llvmpipe …)`.
+    fn describe(&self) -> String;
+    /// The packed streams a mesh was uploaded from.
+    fn packed(mesh: &Self::Mesh) -> &PackedMesh;
+    /// Uploads a primitive's static streams once.
+    fn upload_mesh(&mut self, packed: &PackedMesh) -> Result<Self::Mesh>;
+    /// Creates a batch of `layout.instance_count` instances whose output is laid out as
+    /// `layout`, in a buffer of its own or in `output`.
+    fn create_batch_with(
+        &mut self,
+        mesh: &Self::Mesh,
+        layout: OutputLayout,
+        output: Option<Self::EngineBuffer>,
+    ) -> Result<Self::Batch>;
+    /// The batch's output buffer.
+    fn output_buffer(batch: &Self::Batch) -> Self::Buffer;
+    /// Uploads the joint matrices and morph weights of the batch's first
+    /// `joint_matrices.len() / joint_count` instances (the others are not skinned this frame).
+    fn write_pose(
+        &mut self,
+        batch: &mut Self::Batch,
+        joint_matrices: &[Mat4],
+        morph_weights: &[f32],
+    ) -> Result<()>;
+    /// Skins `batches` in one submission on the back end's own queue, without waiting.
+    fn submit(&mut self, batches: &[&Self::Batch]) -> Result<()>;
+    /// Waits until every submission has finished.
+    fn wait(&mut self) -> Result<()>;
+    /// Copies a batch's output back (waits). For tests and tools.
+    fn read_back(&mut self, batch: &Self::Batch) -> Result<ReadBack>;
+}
+
+/// Where one primitive of one mesh node's skinned vertices are: a part of a batch's output
+/// buffer.
+#[derive(Clone, Debug)]
+pub struct GpuBatchSlot<Buffer> {
+    /// The batch's output buffer (shared by every instance of the batch).
+    pub buffer: Buffer,
+    /// This instance's vertices alone: `base_offset` is the byte of the buffer where they
+    /// start, `instance_count` is 1, the streams are where the layout says.
+    pub layout: OutputLayout,
+    /// The instance's index in the batch (its vertices start at
+    /// `batch base_offset + instance · instance_stride`).
+    pub instance: u32,
+}
+
+/// Component written by [`GpuSkinningSystem`] on every mesh node it skins: per primitive of
+/// the node's mesh (glTF order), where its skinned vertices are (`None` for a primitive the
+/// GPU leaves alone: no positions, or neither skinned nor morphed). The vertices are in the
+/// mesh node's space: draw them with its `GlobalTransform`.
+///
+/// It changes only when the system moves the instance (another instance of the same mesh was
+/// despawned, or the batch grew or shrank): read it each frame, or draw whole batches through
+/// [`GpuSkinningSystem::batches`].
+#[derive(Clone, Debug)]
+pub struct GpuSkinnedMesh<Buffer> {
+    /// One entry per primitive of the mesh.
+    pub primitives: Vec<Option<GpuBatchSlot<Buffer>>>,
+}
+
+/// What the engine is asked when the system needs an output buffer for a batch (see
+/// [`GpuSkinningSystem::with_output_allocator`]).
+#[derive(Clone, Copy, Debug)]
+pub struct OutputRequest<'a> {
+    /// The mesh.
+    pub mesh: &'a Arc<Mesh>,
+    /// Its index in the glTF document (`meshes[i]`).
+    pub mesh_index: usize,
+    /// The primitive's index in the mesh.
+    pub primitive: usize,
+    /// The layout sinew will write, from byte 0 (the engine's answer may move it by a base
+    /// offset); `end()` bytes are needed.
+    pub layout: OutputLayout,
+}
+
+/// One batch, for engines that draw every instance of a primitive at once.
+pub struct BatchInfo<'a, Buffer> {
+    /// The mesh.
+    pub mesh: &'a Arc<Mesh>,
+    /// The primitive's index in the mesh.
+    pub primitive: usize,
+    /// The output buffer.
+    pub buffer: Buffer,
+    /// Its layout for every instance the batch has room for.
+    pub layout: OutputLayout,
+    /// The mesh node of each skinned instance, in batch order: instance `i` is `nodes[i]`
+    /// (only these `nodes.len()` instances are written this frame).
+    pub nodes: &'a [Entity],
+}
+
+type Allocator<E> = Box<dyn FnMut(&OutputRequest<'_>) -> Option<(E, u64)> + Send>;
+
+struct Primitive<B: GpuSkinningBackend> {
+    mesh: B::Mesh,
+    skinned: bool,
+    morphed: bool,
+    batch: Option<(B::Batch, OutputLayout)>,
+}
+
+/// The mesh nodes that share one mesh (and joint count), and their pose buffers.
+struct Group<B: GpuSkinningBackend> {
+    mesh: Arc<Mesh>,
+    mesh_index: usize,
+    joint_count: usize,
+    nodes: Vec<Entity>,
+    capacity: u32,
+    /// `None` for a primitive the GPU leaves alone.
+    primitives: Vec<Option<Primitive<B>>>,
+    joint_matrices: Vec<Mat4>,
+    morph_weights: Vec<f32>,
+    /// Members or batches changed: the nodes' components need writing.
+    moved: bool,
+}
+
+/// Skins every skinned or morphed mesh node of a world on a GPU back end, every frame.
+///
+/// Run it **after transform propagation**, like the CPU [`SkinningSystem`](crate::SkinningSystem):
+///
+/// * Reads: [`MeshBinding`], [`SkinBinding`] (optional), [`MorphWeights`] (optional; else
+///   the mesh's default `weights`), [`GlobalTransform`] of each mesh node and of every joint.
+/// * Writes: [`GpuSkinnedMesh<B::Buffer>`](GpuSkinnedMesh) on each node it skins (inserted when
+///   the node first appears or moves within its batch, removed when its mesh stops being
+///   deformed); on the GPU, each batch's output buffer.
+///
+/// Instances of one mesh (`Arc` identity) with one joint count share a batch per primitive:
+/// one upload of all their joint matrices and morph weights and one dispatch per primitive
+/// each frame, whatever the number of instances. Batches grow (to the next power of two) when
+/// instances are spawned and shrink when fewer than a quarter remain; a despawned instance's
+/// slot is filled by the batch's last instance (whose [`GpuSkinnedMesh`] is rewritten), so
+/// no other instance's vertices move. Replaced buffers are dropped only after
+/// [`frames_in_flight`](Self::with_frames_in_flight) more frames, so a frame still on the GPU
+/// never loses its buffers.
+///
+/// A frame is [`prepare`](Self::prepare) (membership, poses, upload) then either the back
+/// end's recording call into the engine's own command encoder / command buffer
+/// (`encode` on wgpu, `record` on Vulkan) or [`submit`](Self::submit); [`run`](Self::run)
+/// does `prepare` + `submit`.
+///
+/// # Synchronization
+/// * wgpu: submit the encoder holding the skinning pass before (or in the same submission
+///   as) the render pass that reads the outputs; wgpu orders the storage writes before the
+///   vertex reads. Pose uploads go through `Queue::write_buffer`, which wgpu stages and
+///   orders with the submissions, so nothing waits on the GPU.
+/// * Vulkan: after `record`, record `VulkanSkinner::record_vertex_barrier` (compute shader
+///   write → vertex attribute read) before the draws; see the `vulkan` module for the
+///   frames-in-flight rule of the pose buffers.
+///
+/// ```
+/// use sinew_skinning::gpu::{wgpu_backend::WgpuSkinner, GpuError, GpuSkinnedMesh, GpuSkinningSystem};
+/// # fn main() -> Result<(), Box<dyn std::error::Error>> {
+/// let asset = sinew_gltf::GltfAsset::demo();
+/// let mut world = hecs::World::new();
+/// let instance = asset.spawn(&mut world)?;
+/// let skinner = match WgpuSkinner::standalone() {
+///     Ok(s) => s,
+///     Err(GpuError::NoAdapter(_)) => return Ok(()), // no GPU: skin on the CPU instead
+///     Err(e) => return Err(e.into()),
+/// };
+/// let mut skinning = GpuSkinningSystem::new(skinner);
+/// let report = skinning.run(&mut world)?;
+/// assert!(report.errors.is_empty());
+/// let body = instance.entity(1).unwrap();
+/// let out = world.get::<&GpuSkinnedMesh<wgpu::Buffer>>(body)?;
+/// let slot = out.primitives[0].as_ref().unwrap();
+/// assert_eq!(slot.layout.vertex_count as usize, asset.meshes[0].primitives[0].vertex_count);
+/// # Ok(()) }
+/// ```
+pub struct GpuSkinningSystem<B: GpuSkinningBackend> {
+    backend: B,
+    format: OutputFormat,
+    allocator: Option<Allocator<B::EngineBuffer>>,
+    groups: Vec<Group<B>>,
+    /// `(mesh address, joint count)` → group.
+    by_key: HashMap<(usize, usize), usize>,
+    /// Mesh node → (group, slot).
+    members: HashMap<Entity, (usize, u32)>,
+    /// Last frame's deformed mesh nodes in query order, to see cheaply that nothing changed.
+    seen: Vec<(Entity, usize, usize)>,
+    retired: Vec<(u64, B::Batch)>,
+    frame: u64,
+    frames_in_flight: u64,
+    /// Nodes that left the system but still exist: their component is removed.
+    left: Vec<Entity>,
+    times: PrepareTimes,
+}
+
+/// Where one [`GpuSkinningSystem::prepare`] spent its time on the CPU.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PrepareTimes {
+    /// Batches brought up to date, then every instance's joint matrices and morph weights.
+    pub poses: Duration,
+    /// Written to the back end's buffers.
+    pub upload: Duration,
+}
+
+impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
+    /// A system on `backend`, writing [`OutputFormat::default`] into buffers of its own.
+    pub fn new(backend: B) -> Self {
+        Self {
+            backend,
+            format: OutputFormat::default(),
+            allocator: None,
+            groups: Vec::new(),
+            by_key: HashMap::new(),
+            members: HashMap::new(),
+            seen: Vec::new(),
+            retired: Vec::new(),
+            frame: 0,
+            frames_in_flight: 3,
+            left: Vec::new(),
+            times: PrepareTimes::default(),
+        }
+    }
+
+    /// Writes every batch in `format` (the engine's vertex format for skinned streams).
+    /// Batches made before keep theirs until they are recreated; set it before the first
+    /// frame.
+    pub fn with_output_format(mut self, format: OutputFormat) -> Self {
+        self.format = format;
+        self
+    }
+
+    /// Asks `allocator` for each new batch's output buffer: it gets the request (mesh,
+    /// primitive, layout, bytes needed) and answers with a buffer of its own and the byte
+    /// offset in it where the batch starts (a multiple of 4), or `None` to let sinew allocate
+    /// one. A buffer that does not fit the request makes the batch fail with an error.
+    pub fn with_output_allocator(
+        mut self,
+        allocator: impl FnMut(&OutputRequest<'_>) -> Option<(B::EngineBuffer, u64)> + Send + 'static,
+    ) -> Self {
+        self.allocator = Some(Box::new(allocator));
+        self
+    }
+
+    /// Keeps replaced buffers alive for this many frames (default 3): at least the number of
+    /// frames the engine has in flight.
+    pub fn with_frames_in_flight(mut self, frames: u64) -> Self {
+        self.frames_in_flight = frames.max(1);
+        self
+    }
+
+    /// The back end.
+    pub fn backend(&self) -> &B {
+        &self.backend
+    }
+
+    /// The back end, mutably (for its recording calls and read-back).
+    pub fn backend_mut(&mut self) -> &mut B {
+        &mut self.backend
+    }
+
+    /// Every batch with at least one instance.
+    pub fn batches(&self) -> impl Iterator<Item = BatchInfo<'_, B::Buffer>> + '_ {
+        self.groups.iter().flat_map(|g| {
+            g.primitives
+                .iter()
+                .enumerate()
+                .filter_map(move |(p, prim)| {
+                    let (batch, layout) = prim.as_ref()?.batch.as_ref()?;
+                    Some(BatchInfo {
+                        mesh: &g.mesh,
+                        primitive: p,
+                        buffer: B::output_buffer(batch),
+                        layout: *layout,
+                        nodes: &g.nodes,
+                    })
+                })
+        })
+    }
+
+    /// The back end's batches with at least one instance (for its recording calls).
+    pub fn backend_batches(&self) -> Vec<&B::Batch> {
+        self.groups
+            .iter()
+            .filter(|g| !g.nodes.is_empty())
+            .flat_map(|g| g.primitives.iter())
+            .filter_map(|p| p.as_ref()?.batch.as_ref().map(|(b, _)| b))
+            .collect()
+    }
+
+    /// Where the last [`prepare`](Self::prepare) spent its time.
+    pub fn times(&self) -> PrepareTimes {
+        self.times
+    }
+
+    /// Mesh nodes skinned by the last [`prepare`](Self::prepare).
+    pub fn node_count(&self) -> usize {
+        self.members.len()
+    }
+
+    /// Brings the batches up to date with `world` (new, despawned and changed mesh nodes),
+    /// computes every instance's joint matrices (in parallel) and morph weights, and uploads
+    /// them: everything of a frame but the dispatches.
+    ///
+    /// # Errors
+    /// A [`GpuError`] of the back end (device lost, out of memory). Problems of single nodes
+    /// (a despawned joint, a mesh the GPU cannot take) are listed in the report instead; such
+    /// a node keeps its last output.
+    pub fn prepare(&mut self, world: &mut World) -> Result<SkinningReport> {
+        let start = Instant::now();
+        let mut report = SkinningReport::default();
+        self.update_batches(world, &mut report)?;
+        self.compute_poses(world, &mut report);
+        let posed = Instant::now();
+        self.upload()?;
+        self.times = PrepareTimes {
+            poses: posed - start,
+            upload: posed.elapsed(),
+        };
+        report.deformed = self.members.len() - report.errors.len().min(self.members.len());
+        Ok(report)
+    }
+
+    /// [`prepare`](Self::prepare), then [`submit`](Self::submit).
+    ///
+    /// # Errors
+    /// As the two.
+    pub fn run(&mut self, world: &mut World) -> Result<SkinningReport> {
+        let report = self.prepare(world)?;
+        self.submit()?;
+        Ok(report)
+    }
+
+    /// Dispatches every batch in one submission on the back end's own queue, without
+    /// waiting for the GPU.
+    ///
+    /// # Errors
+    /// The back end's device errors.
+    pub fn submit(&mut self) -> Result<()> {
+        let batches: Vec<&B::Batch> = self
+            .groups
+            .iter()
+            .filter(|g| !g.nodes.is_empty())
+            .flat_map(|g| g.primitives.iter())
+            .filter_map(|p| p.as_ref()?.batch.as_ref().map(|(b, _)| b))
+            .collect();
+        if batches.is_empty() {
+            return Ok(());
+        }
+        self.backend.submit(&batches)
+    }
+
+    /// The skinned vertices of `node`'s primitive `primitive`, copied back from the GPU
+    /// (waits). For tests and tools.
+    ///
+    /// # Errors
+    /// [`GpuError::InvalidInput`] when the system does not skin that node and primitive;
+    /// device errors otherwise.
+    pub fn read_back(&mut self, node: Entity, primitive: usize) -> Result<ReadBack> {
+        let &(g, slot) = self
+            .members
+            .get(&node)
+            .ok_or_else(|| GpuError::InvalidInput(format!("{node:?} is not skinned here")))?;
+        let (batch, _) = self.groups[g]
+            .primitives
+            .get(primitive)
+            .and_then(|p| p.as_ref()?.batch.as_ref())
+            .ok_or_else(|| {
+                GpuError::InvalidInput(format!("{node:?}: primitive {primitive} is not skinned"))
+            })?;
+        let all = self.backend.read_back(batch)?;
+        let range = all.instance_range(slot);
+        Ok(ReadBack {
+            vertex_count: all.vertex_count,
+            instance_count: 1,
+            positions: all.positions[range.clone()].to_vec(),
+            normals: all.normals.as_ref().map(|n| n[range.clone()].to_vec()),
+            tangents: all.tangents.as_ref().map(|t| t[range].to_vec()),
+        })
+    }
+
+    /// Every skinned node's vertices, per primitive, copied back from the GPU (waits; one
+    /// copy per batch). For tests and tools.
+    ///
+    /// # Errors
+    /// The back end's device errors.
+    pub fn read_back_all(&mut self) -> Result<Vec<(Entity, usize, ReadBack)>> {
+        let mut out = Vec::with_capacity(self.members.len());
+        for group in &self.groups {
+            for (p, prim) in group.primitives.iter().enumerate() {
+                let Some((batch, _)) = prim.as_ref().and_then(|p| p.batch.as_ref()) else {
+                    continue;
+                };
+                let all = self.backend.read_back(batch)?;
+                for (slot, &node) in group.nodes.iter().enumerate() {
+                    let range = all.instance_range(slot as u32);
+                    out.push((
+                        node,
+                        p,
+                        ReadBack {
+                            vertex_count: all.vertex_count,
+                            instance_count: 1,
+                            positions: all.positions[range.clone()].to_vec(),
+                            normals: all.normals.as_ref().map(|n| n[range.clone()].to_vec()),
+                            tangents: all.tangents.as_ref().map(|t| t[range].to_vec()),
+                        },
+                    ));
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Adds, removes and moves nodes, resizes batches and writes the moved nodes'
+    /// components.
+    fn update_batches(&mut self, world: &mut World, report: &mut SkinningReport) -> Result<()> {
+        self.frame += 1;
+        let frame = self.frame;
+        let keep = self.frames_in_flight;
+        self.retired.retain(|(at, _)| frame <= at + keep);
+
+        if self.scan_changed(world) {
+            self.rebuild_members(world);
+        }
+        for g in 0..self.groups.len() {
+            if self.groups[g].moved {
+                self.resize(g, report)?;
+            }
+        }
+        self.write_components(world);
+        Ok(())
+    }
+
+    /// Scans the mesh nodes in query order against last frame's; `true` when anything
+    /// differs (then `seen` is refreshed).
+    fn scan_changed(&mut self, world: &World) -> bool {
+        let mut query = world.query::<(Entity, &MeshBinding, Option<&SkinBinding>)>();
+        let mut changed = false;
+        let mut i = 0;
+        let mut current = Vec::new();
+        for (entity, binding, skin) in query.iter() {
+            let Some(key) = deformed_key(binding, skin) else {
+                continue;
+            };
+            let item = (entity, key.0, key.1);
+            if !changed {
+                if self.seen.get(i) == Some(&item) {
+                    i += 1;
+                    continue;
+                }
+                changed = true;
+                current.extend_from_slice(&self.seen[..i]);
+            }
+            current.push(item);
+        }
+        if !changed && i != self.seen.len() {
+            changed = true;
+            current.extend_from_slice(&self.seen[..i]);
+        }
+        if changed {
+            self.seen = current;
+        }
+        changed
+    }
+
+    /// Updates membership from `seen`: removed nodes leave (the batch's last instance takes
+    /// the slot), new ones join at the end of their group.
+    fn rebuild_members(&mut self, world: &World) {
+        let current: HashMap<Entity, (usize, usize)> =
+            self.seen.iter().map(|&(e, m, j)| (e, (m, j))).collect();
+        // Leave: nodes gone, or whose mesh or skin changed.
+        let leaving: Vec<Entity> = self
+            .members
+            .iter()
+            .filter(|(e, &(g, _))| {
+                let group = &self.groups[g];
+                current.get(e) != Some(&(Arc::as_ptr(&group.mesh) as usize, group.joint_count))
+            })
+            .map(|(&e, _)| e)
+            .collect();
+        for e in leaving {
+            let (g, slot) = self.members.remove(&e).expect("a member");
+            let group = &mut self.groups[g];
+            group.nodes.swap_remove(slot as usize);
+            if let Some(&moved) = group.nodes.get(slot as usize) {
+                self.members.insert(moved, (g, slot));
+            }
+            group.moved = true;
+            if world.contains(e) {
+                self.left.push(e);
+            }
+        }
+        // Join, in query order.
+        for &(entity, mesh_addr, joints) in &self.seen {
+            if self.members.contains_key(&entity) {
+                continue;
+            }
+            let g = match self.by_key.get(&(mesh_addr, joints)) {
+                Some(&g) => g,
+                None => {
+                    let Ok(binding) = world.get::<&MeshBinding>(entity) else {
+                        continue;
+                    };
+                    self.groups.push(Group {
+                        mesh: binding.mesh.clone(),
+                        mesh_index: binding.mesh_index,
+                        joint_count: joints,
+                        nodes: Vec::new(),
+                        capacity: 0,
+                        primitives: Vec::new(),
+                        joint_matrices: Vec::new(),
+                        morph_weights: Vec::new(),
+                        moved: true,
+                    });
+                    let g = self.groups.len() - 1;
+                    self.by_key.insert((mesh_addr, joints), g);
+                    g
+                }
+            };
+            let group = &mut self.groups[g];
+            self.members.insert(entity, (g, group.nodes.len() as u32));
+            group.nodes.push(entity);
+            group.moved = true;
+        }
+        // Groups left empty go (their meshes are no longer held); indices are renumbered.
+        if self.groups.iter().any(|g| g.nodes.is_empty()) {
+            let frame = self.frame;
+            let mut kept = Vec::with_capacity(self.groups.len());
+            for mut g in std::mem::take(&mut self.groups) {
+                if g.nodes.is_empty() {
+                    for p in g.primitives.iter_mut().flatten() {
+                        if let Some((b, _)) = p.batch.take() {
+                            self.retired.push((frame, b));
+                        }
+                    }
+                } else {
+                    kept.push(g);
+                }
+            }
+            self.groups = kept;
+            self.by_key.clear();
+            self.members.clear();
+            for (i, g) in self.groups.iter_mut().enumerate() {
+                self.by_key
+                    .insert((Arc::as_ptr(&g.mesh) as usize, g.joint_count), i);
+                for (slot, &e) in g.nodes.iter().enumerate() {
+                    self.members.insert(e, (i, slot as u32));
+                }
+                g.moved = true;
+            }
+        }
+    }
+
+    /// Uploads a new group's primitives and (re)creates its batches when its node count no
+    /// longer fits (or fits in a quarter of) their capacity.
+    fn resize(&mut self, g: usize, report: &mut SkinningReport) -> Result<()> {
+        let group = &mut self.groups[g];
+        if group.primitives.is_empty() {
+            for (i, primitive) in group.mesh.primitives.iter().enumerate() {
+                let skinned = group.joint_count > 0 && primitive.is_skinnable();
+                let morphed = !primitive.targets.is_empty();
+                if primitive.positions.is_empty() || (!skinned && !morphed) {
+                    group.primitives.push(None);
+                    continue;
+                }
+                let joints = if skinned { group.joint_count } else { 0 };
+                let packed = match PackedMesh::from_primitive(primitive, joints) {
+                    Ok(p) => p,
+                    Err(e) => {
+                        let e = SkinningError::Gpu(format!("primitives[{i}]: {e}"));
+                        report
+                            .errors
+                            .extend(group.nodes.iter().map(|&n| (n, e.clone())));
+                        group.primitives.push(None);
+                        continue;
+                    }
+                };
+                let mesh = self.backend.upload_mesh(&packed)?;
+                group.primitives.push(Some(Primitive {
+                    mesh,
+                    skinned,
+                    morphed,
+                    batch: None,
+                }));
+            }
+        }
+        let needed = group.nodes.len() as u32;
+        let fits = needed <= group.capacity && needed.saturating_mul(4) > group.capacity;
+        if fits && group.primitives.iter().flatten().all(|p| p.batch.is_some()) {
+            return Ok(());
+        }
+        let capacity = needed.max(1).next_power_of_two();
+        for (i, slot) in group.primitives.iter_mut().enumerate() {
+            let Some(prim) = slot else { continue };
+            let mut layout = self.format.layout(B::packed(&prim.mesh), capacity);
+            let engine = match &mut self.allocator {
+                Some(allocate) => allocate(&OutputRequest {
+                    mesh: &group.mesh,
+                    mesh_index: group.mesh_index,
+                    primitive: i,
+                    layout,
+                }),
+                None => None,
+            };
+            let engine = engine.map(|(buffer, offset)| {
+                layout.base_offset = offset;
+                buffer
+            });
+            let batch = self.backend.create_batch_with(&prim.mesh, layout, engine)?;
+            if let Some((old, _)) = prim.batch.replace((batch, layout)) {
+                self.retired.push((self.frame, old));
+            }
+        }
+        group.capacity = capacity;
+        Ok(())
+    }
+
+    /// Writes [`GpuSkinnedMesh`] on the nodes of moved groups and removes it from nodes that
+    /// left.
+    fn write_components(&mut self, world: &mut World) {
+        for e in self.left.drain(..) {
+            let _ = world.remove_one::<GpuSkinnedMesh<B::Buffer>>(e);
+        }
+        for group in &mut self.groups {
+            if !group.moved {
+                continue;
+            }
+            group.moved = false;
+            for (slot, &node) in group.nodes.iter().enumerate() {
+                let slot = slot as u32;
+                let primitives = group
+                    .primitives
+                    .iter()
+                    .map(|p| {
+                        let (batch, layout) = p.as_ref()?.batch.as_ref()?;
+                        Some(GpuBatchSlot {
+                            buffer: B::output_buffer(batch),
+                            layout: layout.instance(slot),
+                            instance: slot,
+                        })
+                    })
+                    .collect();
+                let _ = world.insert_one(node, GpuSkinnedMesh { primitives });
+            }
+        }
+    }
+
+    /// Every group's joint matrices (`inverse(mesh node global) · joint global · IBM`,
+    /// glTF 2.0 §3.7.3) and morph weights, instance-major, instances in parallel.
+    fn compute_poses(&mut self, world: &World, report: &mut SkinningReport) {
+        let nodes = world.view::<(
+            &GlobalTransform,
+            Option<&SkinBinding>,
+            Option<&MorphWeights>,
+        )>();
+        let joint_globals = world.view::<&GlobalTransform>();
+        for group in &mut self.groups {
+            let joints = group.joint_count;
+            let targets = group.mesh.morph_target_count();
+            let count = group.nodes.len();
+            // At least one slot an instance, so that each instance gets its own piece of
+            // both (`par_chunks_mut(0)` would panic); a group without joints or targets
+            // uploads none of them.
+            group
+                .joint_matrices
+                .resize(joints.max(1) * count, Mat4::IDENTITY);
+            group.morph_weights.resize(targets.max(1) * count, 0.0);
+            let default_weights = &group.mesh.weights;
+            let failed: Vec<(Entity, SkinningError)> = group
+                .nodes
+                .par_iter()
+                .zip(group.joint_matrices.par_chunks_mut(joints.max(1)))
+                .zip(group.morph_weights.par_chunks_mut(targets.max(1)))
+                .filter_map(|((&node, matrices), weights)| {
+                    let Some((global, skin, morph)) = nodes.get(node) else {
+                        return Some((node, SkinningError::MissingNodeTransform));
+                    };
+                    if joints > 0 {
+                        let skin = skin?;
+                        if let Err(e) = joint_matrices_in_view(
+                            &joint_globals,
+                            skin,
+                            global.0.to_mat4(),
+                            matrices,
+                        ) {
+                            return Some((node, e));
+                        }
+                    }
+                    if targets > 0 {
+                        match morph {
+                            Some(w) if w.0.len() == targets => weights.copy_from_slice(&w.0),
+                            _ if default_weights.len() == targets => {
+                                weights.copy_from_slice(default_weights)
+                            }
+                            _ => weights.fill(0.0),
+                        }
+                    }
+                    None
+                })
+                .collect();
+            report.errors.extend(failed);
+        }
+    }
+
+    /// Writes every group's poses to its primitives' batches (joint matrices only to skinned
+    /// primitives, weights only to morphed ones).
+    fn upload(&mut self) -> Result<()> {
+        for group in &mut self.groups {
+            let count = group.nodes.len();
+            if count == 0 {
+                continue;
+            }
+            for prim in group.primitives.iter_mut().flatten() {
+                let Some((batch, _)) = &mut prim.batch else {
+                    continue;
+                };
+                let joints: &[Mat4] = if prim.skinned {
+                    &group.joint_matrices[..group.joint_count * count]
+                } else {
+                    &[]
+                };
+                let targets = group.mesh.morph_target_count();
+                let weights: &[f32] = if prim.morphed {
+                    &group.morph_weights[..targets * count]
+                } else {
+                    &[]
+                };
+                self.backend.write_pose(batch, joints, weights)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The `(mesh address, joint count)` a mesh node is batched by, `None` when its mesh is not
+/// deformed (the rule of [`Mesh::is_deformed`], as the CPU system's).
+fn deformed_key(binding: &MeshBinding, skin: Option<&SkinBinding>) -> Option<(usize, usize)> {
+    let mesh = &binding.mesh;
+    if !mesh.is_deformed(skin.is_some()) {
+        return None;
+    }
+    let joints = skin
+        .filter(|_| mesh.primitives.iter().any(|p| p.is_skinnable()))
+        .map_or(0, |s| s.joints.len());
+    Some((Arc::as_ptr(mesh) as usize, joints))
+}
+
+/// A [`GpuSkinningSystem`] of any back end as one per-frame step, so that a caller (such as
+/// the `sinew` crate's `Runtime`) can hold one without naming the back end.
+pub trait GpuSkinningStep: Send {
+    /// [`GpuSkinningSystem::run`].
+    ///
+    /// # Errors
+    /// As [`GpuSkinningSystem::run`].
+    fn run(&mut self, world: &mut World) -> Result<SkinningReport>;
+
+    /// The system itself, to get its concrete type back with `downcast_mut`.
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any;
+}
+
+impl<B> GpuSkinningStep for GpuSkinningSystem<B>
+where
+    B: GpuSkinningBackend + Send + 'static,
+    B::Batch: Send,
+    B::Mesh: Send,
+    B::EngineBuffer: 'static,
+{
+    fn run(&mut self, world: &mut World) -> Result<SkinningReport> {
+        GpuSkinningSystem::run(self, world)
+    }
+
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        self
+    }
+}

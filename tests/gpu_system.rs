@@ -1,0 +1,378 @@
+//! `GpuSkinningSystem` against the CPU `SkinningSystem` (itself checked against
+//! `../shared/oracle` by `skinning_oracle.rs`): every deformed model of `../shared/assets`,
+//! posed as oracle samples say, skinned by both GPU back ends in several output layouts,
+//! matches the CPU vertices within the oracle's tolerances; instances spawned and despawned
+//! between frames keep their own vertices; an engine's buffer is written only where the
+//! layout says.
+//!
+//! Skips without a GPU adapter unless `SINEW_REQUIRE_GPU=1`; skips without the shared data
+//! unless `SINEW_REQUIRE_SHARED=1`.
+#![cfg(any(feature = "wgpu", feature = "vulkan"))]
+
+mod common;
+
+use std::collections::HashMap;
+
+use sinew::animation::{animate, AnimationPlayer, LoopMode};
+use sinew::gltf::GltfAsset;
+use sinew::hecs::{Entity, World};
+use sinew::skinning::gpu::{
+    Arrangement, GpuError, GpuSkinnedMesh, GpuSkinningBackend, GpuSkinningSystem, OutputFormat,
+    VertexFormat,
+};
+use sinew::skinning::{SkinnedMesh, SkinningSystem};
+use sinew::transform::TransformPropagation;
+
+/// The back ends this build has, each made on its own device; `None` (skipped) without an
+/// adapter unless `SINEW_REQUIRE_GPU=1`.
+fn available<B>(make: fn() -> Result<B, GpuError>) -> Option<B> {
+    match make() {
+        Ok(b) => Some(b),
+        Err(GpuError::NoAdapter(e)) if std::env::var("SINEW_REQUIRE_GPU").as_deref() != Ok("1") => {
+            eprintln!("skipping: no GPU adapter ({e})");
+            None
+        }
+        Err(e) => panic!("GPU back end: {e}"),
+    }
+}
+
+/// Formats every test runs: the default, and packed vec3 streams one after the other.
+fn formats() -> [OutputFormat; 2] {
+    [
+        OutputFormat::default(),
+        OutputFormat {
+            format: VertexFormat::Float32x3,
+            arrangement: Arrangement::Separate,
+            ..OutputFormat::default()
+        },
+    ]
+}
+
+/// The CPU's vertices of every deformed node, by (node, primitive).
+type Vertices = HashMap<(Entity, usize), (Vec<[f32; 3]>, Option<Vec<[f32; 3]>>)>;
+
+fn cpu_vertices(world: &mut World, cpu: &mut SkinningSystem) -> Vertices {
+    let report = cpu.run(world);
+    assert!(report.errors.is_empty(), "{:?}", report.errors);
+    let mut out = HashMap::new();
+    for (entity, skinned) in world.query::<(Entity, &SkinnedMesh)>().iter() {
+        for (p, v) in skinned.primitives.iter().enumerate() {
+            if !v.positions.is_empty() {
+                out.insert((entity, p), (v.positions.clone(), v.normals.clone()));
+            }
+        }
+    }
+    out
+}
+
+/// Skins `world` with `gpu`, reads every node back and compares it with the CPU's `expected`
+/// (positions within `pos_tol`, normals within 1e-3 per component); every GPU node must be
+/// one the CPU deformed and every CPU primitive with skinning or morphing must be on the GPU.
+fn compare<B: GpuSkinningBackend>(
+    gpu: &mut GpuSkinningSystem<B>,
+    world: &mut World,
+    expected: &Vertices,
+    pos_tol: f32,
+    label: &str,
+) {
+    let report = gpu.run(world).unwrap_or_else(|e| panic!("{label}: {e}"));
+    assert!(report.errors.is_empty(), "{label}: {:?}", report.errors);
+    assert_eq!(
+        gpu.read_back_all().unwrap().len(),
+        expected.len(),
+        "{label}: primitives skinned"
+    );
+    // Which node each batch instance belongs to (the order the poses are computed in).
+    let mut owner = HashMap::new();
+    for batch in gpu.batches() {
+        for (i, &node) in batch.nodes.iter().enumerate() {
+            owner.insert((node, batch.primitive), (i as u32, batch.layout));
+        }
+    }
+    for (&(node, p), (positions, normals)) in expected {
+        // The node's component says where its vertices are: its own instance of the batch.
+        let slot = {
+            let skinned = world
+                .get::<&GpuSkinnedMesh<B::Buffer>>(node)
+                .unwrap_or_else(|_| panic!("{label}: {node:?} has no GpuSkinnedMesh"));
+            skinned.primitives[p].clone().expect("a slot")
+        };
+        let (instance, batch_layout) = owner[&(node, p)];
+        assert_eq!(slot.instance, instance, "{label}: {node:?}");
+        assert_eq!(
+            slot.layout,
+            batch_layout.instance(instance),
+            "{label}: {node:?}"
+        );
+        let out = gpu
+            .read_back(node, p)
+            .unwrap_or_else(|e| panic!("{label}: {e}"));
+        assert_eq!(out.positions.len(), positions.len(), "{label}");
+        for (v, (g, c)) in out.positions.iter().zip(positions).enumerate() {
+            for k in 0..3 {
+                assert!(
+                    (g[k] - c[k]).abs() <= pos_tol,
+                    "{label}: {node:?} primitive {p} vertex {v}: GPU {g:?}, CPU {c:?}"
+                );
+            }
+        }
+        if let (Some(g), Some(c)) = (&out.normals, normals) {
+            for (v, (g, c)) in g.iter().zip(c).enumerate() {
+                for k in 0..3 {
+                    assert!(
+                        (g[k] - c[k]).abs() <= 1e-3,
+                        "{label}: {node:?} primitive {p} normal {v}: GPU {g:?}, CPU {c:?}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// Every deformed model, at up to four of its oracle samples, on back end `B` in each format.
+fn models_match_the_cpu<B: GpuSkinningBackend>(make: fn() -> Result<B, GpuError>, name: &str) {
+    let models = common::all_models();
+    let mut checked = 0;
+    for (rel, path) in &models {
+        let asset = match GltfAsset::from_path(path) {
+            Ok(a) => a,
+            Err(_) => continue, // models the loader refuses are the loader tests' business
+        };
+        if !common::is_deformed(&asset) {
+            continue;
+        }
+        let Some(oracle) = common::oracle_for(rel) else {
+            continue;
+        };
+        let pos_tol = 1e-4 * common::oracle_diagonal(&oracle).max(0.1);
+        let samples = oracle["samples"].as_array().expect("samples");
+        let step = samples.len().div_ceil(4).max(1);
+        for format in formats() {
+            let Some(backend) = available(make) else {
+                return;
+            };
+            let (mut world, _instance, player) = common::spawn_with_player(&asset, rel);
+            let mut propagation = TransformPropagation::new();
+            let mut cpu = SkinningSystem::new();
+            let mut gpu = GpuSkinningSystem::new(backend).with_output_format(format);
+            for sample in samples.iter().step_by(step) {
+                common::pose_oracle_sample(&mut world, player, &mut propagation, sample, rel);
+                let expected = cpu_vertices(&mut world, &mut cpu);
+                let label = format!("{name} {rel} {format:?} t={}", sample["time"]);
+                compare(&mut gpu, &mut world, &expected, pos_tol, &label);
+            }
+        }
+        checked += 1;
+    }
+    if !models.is_empty() {
+        assert!(
+            checked > 5,
+            "{name}: only {checked} deformed models checked"
+        );
+    }
+}
+
+/// A crowd of demo characters at different phases; instances are despawned and spawned
+/// between frames, and every remaining one keeps its own vertices (no stale slot, no shift).
+fn crowd_survives_spawns_and_despawns<B: GpuSkinningBackend>(
+    make: fn() -> Result<B, GpuError>,
+    name: &str,
+) {
+    let Some(backend) = available(make) else {
+        return;
+    };
+    let asset = GltfAsset::demo();
+    let mut world = World::new();
+    let spawn = |world: &mut World, phase: f32| {
+        let instance = asset.spawn(world).unwrap();
+        let mut player = AnimationPlayer::new(&instance).unwrap();
+        let clip = player.play_named("Walk").unwrap();
+        clip.set_loop_mode(LoopMode::Repeat);
+        clip.seek(phase);
+        world.insert_one(instance.roots[0], player).unwrap();
+        instance
+    };
+    let mut instances: Vec<_> = (0..6).map(|i| spawn(&mut world, 0.13 * i as f32)).collect();
+    let mut propagation = TransformPropagation::new();
+    let mut cpu = SkinningSystem::new();
+    let mut gpu = GpuSkinningSystem::new(backend).with_frames_in_flight(1);
+    let tol = 1e-4 * 2.0;
+    let mut frame = |world: &mut World, label: &str| {
+        animate(world, 1.0 / 30.0);
+        propagation.run(world).unwrap();
+        let expected = cpu_vertices(world, &mut cpu);
+        compare(&mut gpu, world, &expected, tol, &format!("{name}: {label}"));
+        gpu.node_count()
+    };
+    assert_eq!(frame(&mut world, "six"), 6);
+    // Despawn two in the middle, spawn three: the batch grows past its 8 slots.
+    for i in [3, 1] {
+        let gone = instances.remove(i);
+        gone.despawn(&mut world);
+    }
+    for i in 0..5 {
+        instances.push(spawn(&mut world, 0.07 * i as f32));
+    }
+    assert_eq!(frame(&mut world, "nine"), 9);
+    assert_eq!(frame(&mut world, "nine again"), 9);
+    // Down to one: the batch shrinks.
+    while instances.len() > 1 {
+        let gone = instances.remove(0);
+        gone.despawn(&mut world);
+    }
+    assert_eq!(frame(&mut world, "one"), 1);
+    let slots: Vec<u32> = world
+        .query::<&GpuSkinnedMesh<B::Buffer>>()
+        .iter()
+        .map(|s| s.primitives[0].as_ref().unwrap().instance)
+        .collect();
+    assert_eq!(slots, [0]);
+    // None left: nothing to skin, nothing fails.
+    instances.remove(0).despawn(&mut world);
+    assert_eq!(frame(&mut world, "none"), 0);
+    assert_eq!(gpu.batches().count(), 0);
+}
+
+#[cfg(feature = "wgpu")]
+mod wgpu_back_end {
+    use super::*;
+    use sinew::skinning::gpu::wgpu;
+    use sinew::skinning::gpu::wgpu_backend::WgpuSkinner;
+
+    #[test]
+    fn every_model_matches_the_cpu() {
+        models_match_the_cpu(WgpuSkinner::standalone, "wgpu");
+    }
+
+    #[test]
+    fn crowd_survives_spawns_and_despawns() {
+        super::crowd_survives_spawns_and_despawns(WgpuSkinner::standalone, "wgpu");
+    }
+
+    /// An engine's buffer: sinew writes the layout's streams at the engine's offset and no
+    /// other byte.
+    #[test]
+    fn engine_buffer_is_written_only_where_the_layout_says() {
+        let Some(skinner) = available(WgpuSkinner::standalone) else {
+            return;
+        };
+        let device = skinner.device().clone();
+        let queue = skinner.queue().clone();
+        let asset = GltfAsset::demo();
+        let mut world = World::new();
+        asset.spawn(&mut world).unwrap();
+        asset.spawn(&mut world).unwrap();
+        TransformPropagation::new().run(&mut world).unwrap();
+        let expected = cpu_vertices(&mut world, &mut SkinningSystem::new());
+
+        const BASE: u64 = 256;
+        const SIZE: u64 = 1 << 20;
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("engine vertices"),
+            size: SIZE,
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::VERTEX
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        queue.write_buffer(&buffer, 0, &vec![0xAB; SIZE as usize]);
+        let handed = buffer.clone();
+        let format = OutputFormat {
+            format: VertexFormat::Float32x3,
+            tangents: false,
+            ..OutputFormat::default()
+        };
+        let requests = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let seen = requests.clone();
+        let mut gpu = GpuSkinningSystem::new(skinner)
+            .with_output_format(format)
+            .with_output_allocator(move |request| {
+                seen.lock().unwrap().push(request.layout);
+                Some((handed.clone(), BASE))
+            });
+        compare(&mut gpu, &mut world, &expected, 2e-4, "wgpu engine buffer");
+        let requests = requests.lock().unwrap().clone();
+        assert_eq!(requests.len(), 1, "one primitive batch");
+        let mut layout = requests[0];
+        layout.base_offset = BASE;
+        assert_eq!(layout.position.stride, 24, "packed position + normal");
+        assert!(layout.tangent.is_none());
+
+        // The buffer, read back whole: bytes outside [BASE, end) are untouched.
+        let bytes = read_buffer(&device, &queue, &buffer, SIZE);
+        assert!(bytes[..BASE as usize].iter().all(|&b| b == 0xAB));
+        assert!(bytes[layout.end() as usize..].iter().all(|&b| b == 0xAB));
+        // The component points into the engine's buffer, each instance at its own offset.
+        let mut offsets: Vec<u64> = world
+            .query::<&GpuSkinnedMesh<wgpu::Buffer>>()
+            .iter()
+            .map(|s| {
+                let slot = s.primitives[0].as_ref().unwrap();
+                assert_eq!(slot.buffer, buffer);
+                slot.layout.base_offset
+            })
+            .collect();
+        offsets.sort_unstable();
+        assert_eq!(offsets, [BASE, BASE + layout.instance_stride]);
+    }
+
+    fn read_buffer(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        buffer: &wgpu::Buffer,
+        size: u64,
+    ) -> Vec<u8> {
+        let staging = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("read"),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut encoder = device.create_command_encoder(&Default::default());
+        encoder.copy_buffer_to_buffer(buffer, 0, &staging, 0, size);
+        queue.submit([encoder.finish()]);
+        staging.map_async(wgpu::MapMode::Read, .., |r| r.unwrap());
+        device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+        let view = staging.get_mapped_range(..).unwrap();
+        view.to_vec()
+    }
+
+    /// A buffer without STORAGE usage is refused with an error, not a panic.
+    #[test]
+    fn engine_buffer_without_storage_is_an_error() {
+        let Some(skinner) = available(WgpuSkinner::standalone) else {
+            return;
+        };
+        let buffer = skinner.device().create_buffer(&wgpu::BufferDescriptor {
+            label: Some("vertex only"),
+            size: 1 << 20,
+            usage: wgpu::BufferUsages::VERTEX,
+            mapped_at_creation: false,
+        });
+        let asset = GltfAsset::demo();
+        let mut world = World::new();
+        asset.spawn(&mut world).unwrap();
+        let mut gpu = GpuSkinningSystem::new(skinner)
+            .with_output_allocator(move |_| Some((buffer.clone(), 0)));
+        match gpu.run(&mut world) {
+            Err(GpuError::InvalidInput(e)) => assert!(e.contains("STORAGE"), "{e}"),
+            other => panic!("expected an error, got {other:?}"),
+        }
+    }
+}
+
+#[cfg(feature = "vulkan")]
+mod vulkan_back_end {
+    use sinew::skinning::gpu::vulkan::VulkanSkinner;
+
+    #[test]
+    fn every_model_matches_the_cpu() {
+        super::models_match_the_cpu(VulkanSkinner::standalone, "vulkan");
+    }
+
+    #[test]
+    fn crowd_survives_spawns_and_despawns() {
+        super::crowd_survives_spawns_and_despawns(VulkanSkinner::standalone, "vulkan");
+    }
+}
