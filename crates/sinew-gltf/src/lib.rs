@@ -36,6 +36,10 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
+//! With the cargo feature `gltf`, a document already parsed by the [`gltf`](https://docs.rs/gltf)
+//! crate goes through the same loader: `GltfAsset::from_gltf(&gltf::Gltf, &LoadOptions)` and
+//! `GltfAsset::from_document`.
+//!
 //! ## What is checked
 //!
 //! Before anything is spawned: the GLB container's lengths; every index; every buffer view
@@ -61,6 +65,8 @@
 mod accessor;
 pub mod demo;
 mod error;
+#[cfg(feature = "gltf")]
+mod interop;
 mod json;
 mod load;
 mod source;

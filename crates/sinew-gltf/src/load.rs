@@ -55,7 +55,15 @@ fn count(root: &Obj, key: &str) -> Result<usize> {
 }
 
 pub(crate) fn load(bytes: &[u8], options: &LoadOptions, fetcher: &Fetcher) -> Result<GltfAsset> {
-    let container = source::split(bytes)?;
+    load_container(source::split(bytes)?, options, fetcher)
+}
+
+/// [`load`] once the JSON and BIN chunks are apart (also the `gltf` crate's way in).
+pub(crate) fn load_container(
+    container: source::Container<'_>,
+    options: &LoadOptions,
+    fetcher: &Fetcher,
+) -> Result<GltfAsset> {
     let value: Value =
         serde_json::from_slice(container.json).map_err(|e| Error::Json(e.to_string()))?;
     let root = json::as_obj(&value, "(document)")?;

@@ -1,0 +1,126 @@
+//! `GltfAsset::from_gltf` against `GltfAsset::from_slice` on every sample model under
+//! `../shared/assets` (or `SINEW_ASSETS`) that the `gltf` crate parses: both paths must give
+//! the same asset, field by field.
+#![cfg(feature = "gltf")]
+
+use std::path::{Path, PathBuf};
+
+use sinew_gltf::{GltfAsset, LoadOptions};
+
+/// `SINEW_ASSETS`, else `../shared/assets` beside the repository; `None` skips (unless
+/// `SINEW_REQUIRE_SHARED=1`, as CI sets, which fails instead).
+fn assets_dir() -> Option<PathBuf> {
+    let dir = std::env::var_os("SINEW_ASSETS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets"));
+    if dir.is_dir() {
+        return Some(dir);
+    }
+    assert_ne!(
+        std::env::var("SINEW_REQUIRE_SHARED").as_deref(),
+        Ok("1"),
+        "{} does not exist, but SINEW_REQUIRE_SHARED=1",
+        dir.display()
+    );
+    eprintln!("skipping: {} not found (set SINEW_ASSETS)", dir.display());
+    None
+}
+
+fn models(root: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if matches!(
+                path.extension().and_then(|e| e.to_str()),
+                Some("gltf" | "glb")
+            ) {
+                out.push(path);
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Every public field of the two assets, compared one by one so that a failure names it.
+fn assert_same(name: &str, a: &GltfAsset, b: &GltfAsset) {
+    macro_rules! same {
+        ($($field:ident),*) => {$(
+            assert!(a.$field == b.$field, "{name}: `{}` differs between the paths", stringify!($field));
+        )*};
+    }
+    same!(
+        nodes,
+        scenes,
+        default_scene,
+        meshes,
+        skins,
+        animations,
+        materials,
+        textures,
+        samplers,
+        images,
+        cameras,
+        lights,
+        warnings
+    );
+    for i in 0..a.scenes.len() {
+        assert_eq!(a.scene_nodes(Some(i)), b.scene_nodes(Some(i)), "{name}");
+    }
+    assert_eq!(a.scene_nodes(None), b.scene_nodes(None), "{name}");
+}
+
+#[test]
+fn from_gltf_gives_the_asset_from_slice_gives_for_every_sample_model() {
+    let Some(root) = assets_dir() else { return };
+    let mut compared = Vec::new();
+    let mut refused = Vec::new();
+    for path in models(&root) {
+        let name = path.strip_prefix(&root).unwrap().display().to_string();
+        let bytes = std::fs::read(&path).unwrap();
+        let options = LoadOptions {
+            base_dir: path.parent().map(Path::to_path_buf),
+            ..LoadOptions::default()
+        };
+        let direct = GltfAsset::from_slice(&bytes, &options)
+            .unwrap_or_else(|e| panic!("{name}: from_slice: {e}"));
+        match gltf::Gltf::from_slice(&bytes) {
+            Ok(parsed) => {
+                let through = GltfAsset::from_gltf(&parsed, &options)
+                    .unwrap_or_else(|e| panic!("{name}: from_gltf: {e}"));
+                assert_same(&name, &direct, &through);
+                compared.push(name);
+            }
+            Err(e) => refused.push(format!("{name}: {e}")),
+        }
+    }
+    eprintln!(
+        "compared {} models; the gltf crate refused {}: {refused:#?}",
+        compared.len(),
+        refused.len()
+    );
+    // Every sample model here is spec-valid glTF 2.0; the gltf crate parses nearly all.
+    assert!(
+        compared.len() * 2 > compared.len() + refused.len(),
+        "compared only {compared:?}; refused {refused:#?}"
+    );
+    assert!(
+        compared.iter().any(|n| n.ends_with("Fox.glb")),
+        "{compared:?}"
+    );
+}
+
+/// The built-in demo (a GLB with morph targets, eight influences, CUBICSPLINE, textures,
+/// a light, a camera) through both paths.
+#[test]
+fn the_demo_asset_is_the_same_through_the_gltf_crate() {
+    let glb = sinew_gltf::demo::demo_glb();
+    let direct = GltfAsset::from_slice(&glb, &LoadOptions::default()).unwrap();
+    let parsed = gltf::Gltf::from_slice(&glb).unwrap();
+    let through = GltfAsset::from_gltf(&parsed, &LoadOptions::default()).unwrap();
+    assert_same("demo", &direct, &through);
+}
