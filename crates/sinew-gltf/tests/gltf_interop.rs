@@ -124,3 +124,40 @@ fn the_demo_asset_is_the_same_through_the_gltf_crate() {
     let through = GltfAsset::from_gltf(&parsed, &LoadOptions::default()).unwrap();
     assert_same("demo", &direct, &through);
 }
+
+/// Spec-valid documents the `gltf` crate refuses (one reason sinew reads the JSON itself):
+/// `animation.channel.target.node` is optional (glTF 2.0 §5.6.2; a channel without it is
+/// ignored, and `KHR_animation_pointer` targets through an extension instead).
+#[test]
+fn channels_without_a_target_node_load_in_sinew_not_in_the_gltf_crate() {
+    let doc = |target: &str| {
+        format!(
+            r#"{{
+          "asset": {{"version": "2.0"}},
+          "buffers": [{{"byteLength": 32,
+            "uri": "data:application/octet-stream;base64,AAAAAAAAgD8AAAAAAAAAAAAAAAAAAIA/AAAAAAAAAAA="}}],
+          "bufferViews": [{{"buffer": 0, "byteLength": 8}},
+                          {{"buffer": 0, "byteOffset": 8, "byteLength": 24}}],
+          "accessors": [
+            {{"bufferView": 0, "componentType": 5126, "count": 2, "type": "SCALAR",
+              "min": [0], "max": [1]}},
+            {{"bufferView": 1, "componentType": 5126, "count": 2, "type": "VEC3"}}],
+          "nodes": [{{"name": "a"}}],
+          "scenes": [{{"nodes": [0]}}],
+          "animations": [{{"samplers": [{{"input": 0, "output": 1}}],
+            "channels": [{{"sampler": 0, "target": {target}}}]}}]
+        }}"#
+        )
+    };
+    let plain = doc(r#"{"path": "translation"}"#);
+    let pointer = doc(
+        r#"{"path": "pointer", "extensions": {"KHR_animation_pointer":
+            {"pointer": "/nodes/0/translation"}}}"#,
+    );
+    for json in [plain, pointer] {
+        GltfAsset::from_slice(json.as_bytes(), &LoadOptions::default())
+            .unwrap_or_else(|e| panic!("sinew refused a spec-valid channel: {e}\n{json}"));
+        let err = gltf::Gltf::from_slice(json.as_bytes()).expect_err("the gltf crate accepts it");
+        assert!(err.to_string().contains("node"), "{err}");
+    }
+}
