@@ -66,7 +66,7 @@ pub(crate) trait Math: Copy {
     /// `T · R · S` of eight transforms into `out`, the same bits as
     /// [`trs_x4`](Self::trs_x4). Written in place rather than returned: returned, the eight
     /// matrices went through a copy on the stack when the crate was built as one codegen unit
-    /// (BENCHMARKS.md, session 5).
+    /// (as the bench profile builds it; BENCHMARKS.md, "Transform propagation").
     #[inline(always)]
     fn trs_x8(self, t: [&Transform; 8], out: &mut [Affine3x4; 8]) {
         let [a, b] = [
@@ -204,7 +204,7 @@ fn trs_x8_avx(s: pulp::x86::V3, t: [&Transform; 8], out: &mut [Affine3x4; 8]) {
 /// 16-byte stores (what the compiler does with three `Vec4`s), rows 0 and 1 could not be
 /// forwarded to the 32-byte load of [`mul_affine_avx`] when a child follows its parent
 /// closely: the load would wait for both stores to reach the cache (measured on 1,000 Foxes:
-/// 9.0 ns a node with two stores, 6.4 with one; BENCHMARKS.md, session 6).
+/// 9.0 ns a node with two stores, 6.4 with one; BENCHMARKS.md, "Transform propagation").
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn store_rows(
@@ -226,8 +226,8 @@ fn store_rows(
 /// Eight `Vec3`s as three registers, lane `j` of register `c` holding component `c` of vector
 /// `j`: vectors `i` and `i + 4` put together in one register from loads and blends (a `Vec3`
 /// made into a vector costs the compiler two shuffles, and the frame follows its instruction
-/// count: BENCHMARKS.md, session 4), then a 4×4 transpose in each half. Lanes 3 and 7 (a
-/// zero and whatever) only reach the fourth transposed register, which is dropped.
+/// count: BENCHMARKS.md, "Transform propagation"), then a 4×4 transpose in each half. Lanes 3
+/// and 7 (a zero and whatever) only reach the fourth transposed register, which is dropped.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn vec3_lanes(s: pulp::x86::V3, v: [&glam::Vec3; 8]) -> [core::arch::x86_64::__m256; 3] {
