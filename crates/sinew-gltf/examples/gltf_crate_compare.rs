@@ -5,7 +5,9 @@
 //! ```text
 //! cargo build --release -p sinew-gltf --features gltf --example gltf_crate_compare
 //! B=target/release/examples/gltf_crate_compare
-//! $B time FILE [RUNS]     # median wall time of each way, in one process, ways interleaved
+//! WAYS=sinew $B time FILE [RUNS]   # median wall time of the ways listed (default: all,
+//!                                  # interleaved; one way a process keeps each way's
+//!                                  # allocator state from disturbing the next)
 //! $B mem WAY FILE [WARM]  # peak resident memory that one load of WAY adds (run each fresh;
 //!                         # WARM, a tiny file loaded the same way first, pages the code in)
 //! $B hostile FILE         # what the gltf crate and sinew each do with the file
@@ -108,7 +110,9 @@ fn read_everything(document: &gltf::Document, buffers: &[gltf::buffer::Data]) ->
                 out.push(t.flatten().collect());
             }
             for set in 0.. {
-                let Some(uv) = r.read_tex_coords(set) else { break };
+                let Some(uv) = r.read_tex_coords(set) else {
+                    break;
+                };
                 out.push(uv.into_f32().flatten().collect());
             }
             for set in 0.. {
@@ -157,9 +161,15 @@ fn read_everything(document: &gltf::Document, buffers: &[gltf::buffer::Data]) ->
 }
 
 fn time(path: &Path, runs: usize) {
-    let mut samples: Vec<Vec<f64>> = vec![Vec::new(); WAYS.len()];
+    // `WAYS=sinew,gltf-parse` times only those.
+    let chosen = std::env::var("WAYS").ok();
+    let ways: Vec<&str> = match &chosen {
+        Some(list) => list.split(',').collect(),
+        None => WAYS.to_vec(),
+    };
+    let mut samples: Vec<Vec<f64>> = vec![Vec::new(); ways.len()];
     for round in 0..runs + 3 {
-        for (i, way) in WAYS.iter().enumerate() {
+        for (i, way) in ways.iter().enumerate() {
             let start = Instant::now();
             let result = load(way, path);
             let elapsed = start.elapsed().as_secs_f64();
@@ -170,7 +180,7 @@ fn time(path: &Path, runs: usize) {
         }
     }
     print!("{}", path.display());
-    for (way, s) in WAYS.iter().zip(&mut samples) {
+    for (way, s) in ways.iter().zip(&mut samples) {
         s.sort_by(f64::total_cmp);
         let ok = load(way, path).is_ok();
         let median = s[s.len() / 2] * 1e6;

@@ -139,8 +139,9 @@ pub enum Prefetch {
 /// the others take from the back once theirs is done; at the end the caller waits for the
 /// helpers' last chunks spinning, for at most twice its own mean chunk time, rather than
 /// falling asleep and having to be woken. Call it from inside the pool that runs the engine's
-/// systems (`ThreadPool::install`, or from a rayon task), right after a system that ran in
-/// parallel on it (as `sinew-animation`'s does): the other workers are then still awake.
+/// systems (rayon's `ThreadPool::install`, `sinew::rayon` in the umbrella crate, or from a
+/// rayon task), right after a system that ran in parallel on it (as `sinew-animation`'s
+/// does): the other workers are then still awake.
 /// After a serial step they sleep, and waking one cost the caller about 50 µs on the 2-vCPU
 /// benchmark VM (5 % of a 10,000-Fox frame on two threads). A call from a thread outside any
 /// pool takes the place of one of the global pool's workers; it then waits on a lock for the
