@@ -48,9 +48,12 @@ fn main() {
     }
 }
 
+/// What a way loaded (kept alive by its owner) and a count that depends on it, or why not.
+type Loaded = Result<(Box<dyn std::any::Any>, usize), String>;
+
 /// Loads `path` the given way and returns something that owns the result (so that `mem`
 /// measures it alive) and a count that depends on every decoded element.
-fn load(way: &str, path: &Path) -> Result<(Box<dyn std::any::Any>, usize), String> {
+fn load(way: &str, path: &Path) -> Loaded {
     let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
     let base = path.parent().unwrap_or(Path::new("."));
     let options = LoadOptions {
@@ -235,7 +238,7 @@ fn hostile(path: &Path) {
         eprintln!("PANIC {message} at {at}");
     }));
     let name = path.file_name().unwrap().to_string_lossy();
-    let show = |r: std::thread::Result<Result<(Box<dyn std::any::Any>, usize), String>>| match r {
+    let show = |r: std::thread::Result<Loaded>| match r {
         Ok(Ok(_)) => "ok".to_string(),
         Ok(Err(e)) => format!("error: {e}"),
         Err(_) => "PANICKED".to_string(),
