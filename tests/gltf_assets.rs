@@ -439,7 +439,7 @@ fn synthetic_sparse_and_normalized_model_decodes_like_the_reference() {
     let mut r = Lcg(7);
     let mut bin: Vec<u8> = Vec::new();
     let mark = |bin: &mut Vec<u8>| {
-        while bin.len() % 4 != 0 {
+        while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
         bin.len()

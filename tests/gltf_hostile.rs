@@ -825,12 +825,12 @@ fn random_byte_mutations_never_panic() {
             let mut bytes = input.clone();
             for _ in 0..1 + round % 3 {
                 let r = next() as usize;
-                let at = if r % 4 == 0 {
+                let at = if r.is_multiple_of(4) {
                     r / 4 % bytes.len()
                 } else {
                     r / 4 % json_end
                 };
-                bytes[at] = if r % 2 == 0 {
+                bytes[at] = if r.is_multiple_of(2) {
                     interesting[(r >> 8) % interesting.len()]
                 } else {
                     (r >> 16) as u8

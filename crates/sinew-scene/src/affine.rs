@@ -193,7 +193,7 @@ mod tests {
         let mut next = || {
             k = k.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
             let x = (k >> 8) as f32 / (1u32 << 24) as f32 * 6.0 - 3.0;
-            if k % 11 == 0 {
+            if k.is_multiple_of(11) {
                 -0.0
             } else {
                 x
