@@ -7,13 +7,17 @@
 //! (which this feature turns on) extensions it does not model itself are kept as raw JSON, so
 //! `KHR_texture_transform`, `KHR_materials_unlit` and the rest reach sinew as written.
 //!
-//! What is not read twice: the file (and the GLB container). What is: the JSON, once as text
-//! written from the typed document and parsed again, which costs about what parsing the
-//! original did (measured in `docs/ARCHITECTURE.md`, "Why the loader reads the JSON itself").
+//! What is not read twice: the file, the GLB container and, through
+//! [`GltfAsset::from_imported`], the buffers. What is: the JSON, written as text from the
+//! typed document and parsed again (about half of `from_slice`'s time once more: measured in
+//! `docs/ARCHITECTURE.md`, "Why the loader reads the JSON itself").
+
+use std::collections::HashMap;
+use std::sync::Arc;
 
 use crate::error::{Error, Result};
-use crate::source::{self, Fetcher};
-use crate::{load, GltfAsset, LoadOptions};
+use crate::source::{self, Fetcher, Uri};
+use crate::{load, GltfAsset, LoadOptions, Resolver};
 
 impl GltfAsset {
     /// Decodes a document the [`gltf`] crate has parsed ([`gltf::Gltf::from_slice`] or
@@ -58,6 +62,62 @@ impl GltfAsset {
             bin: blob,
         };
         load::load_container(container, options, &fetcher)
+    }
+
+    /// [`GltfAsset::from_document`] with the buffers already read, as `gltf::import` returns
+    /// them (`let (document, buffers, _) = gltf::import(path)?`): `buffers[i]` is the data of
+    /// the document's buffer `i`, so no buffer is read from disk again. The GLB's BIN chunk is
+    /// the data of the buffer without a `uri`; buffers with a `data:` URI are decoded again
+    /// (that is cheap next to everything else); images are read as `from_slice` reads them.
+    ///
+    /// # Errors
+    /// As [`GltfAsset::from_slice`]; a buffer the slice does not hold is `buffers[i]: …`.
+    pub fn from_imported<B>(
+        document: &gltf::Document,
+        buffers: &[B],
+        options: &LoadOptions,
+    ) -> Result<Self>
+    where
+        B: std::ops::Deref<Target = [u8]>,
+    {
+        let mut blob = None;
+        // Resolved path → data, for the buffers with a file URI.
+        let mut files: HashMap<String, Arc<[u8]>> = HashMap::new();
+        for buffer in document.buffers() {
+            let i = buffer.index();
+            let data = buffers.get(i).ok_or_else(|| {
+                Error::invalid(
+                    format!("buffers[{i}]"),
+                    format!("no data given (buffers has {} elements)", buffers.len()),
+                )
+            })?;
+            match buffer.source() {
+                gltf::buffer::Source::Bin => blob = Some(&data[..]),
+                gltf::buffer::Source::Uri(uri) => {
+                    // The key the loader asks for: the URI percent-decoded and checked.
+                    if let Ok(Uri::Path(path)) = source::parse_uri(uri, options.allow_outside_paths)
+                    {
+                        files.entry(path).or_insert_with(|| Arc::from(&data[..]));
+                    }
+                }
+            }
+        }
+        // Everything else (images) as `from_slice` would fetch it.
+        let fallback = match (&options.resolver, &options.base_dir) {
+            (Some(r), _) => Fetcher::Custom(r.clone()),
+            (None, Some(dir)) => Fetcher::Dir(dir.clone()),
+            (None, None) => Fetcher::None,
+        };
+        let cap = options.max_file_bytes;
+        let resolver: Resolver = Arc::new(move |path: &str| match files.get(path) {
+            Some(data) => Ok(data.to_vec()),
+            None => fallback.fetch(path, cap, false),
+        });
+        let options = LoadOptions {
+            resolver: Some(resolver),
+            ..options.clone()
+        };
+        Self::from_document(document, blob, &options)
     }
 }
 
@@ -128,5 +188,33 @@ mod tests {
         assert_eq!(transform.rotation, 0.125);
         assert!(direct.materials[0].unlit);
         assert_eq!(direct.materials, through.materials);
+    }
+
+    /// `from_imported` serves a buffer's file URI from the data given, percent-encoded
+    /// name and all, without touching the disk.
+    #[test]
+    fn imported_buffers_are_not_read_again() {
+        let json = r#"{
+          "asset": {"version": "2.0"},
+          "buffers": [{"byteLength": 36, "uri": "not%20on%20disk.bin"}],
+          "bufferViews": [{"buffer": 0, "byteLength": 36}],
+          "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+            "min": [0, 0, 0], "max": [1, 1, 0]}],
+          "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+          "nodes": [{"mesh": 0}]
+        }"#;
+        let positions: [f32; 9] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+        let data: Vec<u8> = positions.iter().flat_map(|f| f.to_le_bytes()).collect();
+        let parsed = gltf::Gltf::from_slice(json.as_bytes()).unwrap();
+        let options = LoadOptions {
+            base_dir: Some("/nonexistent-sinew-folder".into()),
+            ..LoadOptions::default()
+        };
+        assert!(
+            GltfAsset::from_gltf(&parsed, &options).is_err(),
+            "not on disk"
+        );
+        let asset = GltfAsset::from_imported(&parsed.document, &[data], &options).unwrap();
+        assert_eq!(asset.meshes[0].primitives[0].positions[2], [0.0, 1.0, 0.0]);
     }
 }

@@ -37,8 +37,9 @@
 //! ```
 //!
 //! With the cargo feature `gltf`, a document already parsed by the [`gltf`](https://docs.rs/gltf)
-//! crate goes through the same loader: `GltfAsset::from_gltf(&gltf::Gltf, &LoadOptions)` and
-//! `GltfAsset::from_document`.
+//! crate goes through the same loader: `GltfAsset::from_gltf(&gltf::Gltf, &LoadOptions)`,
+//! `GltfAsset::from_document` and, with the buffers `gltf::import` read,
+//! `GltfAsset::from_imported`.
 //!
 //! ## What is checked
 //!

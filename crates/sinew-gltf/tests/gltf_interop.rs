@@ -1,6 +1,6 @@
-//! `GltfAsset::from_gltf` against `GltfAsset::from_slice` on every sample model under
-//! `../shared/assets` (or `SINEW_ASSETS`) that the `gltf` crate parses: both paths must give
-//! the same asset, field by field.
+//! `GltfAsset::from_gltf` and `GltfAsset::from_imported` against `GltfAsset::from_slice` on
+//! every sample model under `../shared/assets` (or `SINEW_ASSETS`) that the `gltf` crate
+//! parses: every path must give the same asset, field by field.
 #![cfg(feature = "gltf")]
 
 use std::path::{Path, PathBuf};
@@ -75,7 +75,7 @@ fn assert_same(name: &str, a: &GltfAsset, b: &GltfAsset) {
 }
 
 #[test]
-fn from_gltf_gives_the_asset_from_slice_gives_for_every_sample_model() {
+fn from_gltf_and_from_imported_give_the_asset_from_slice_gives_for_every_sample_model() {
     let Some(root) = assets_dir() else { return };
     let mut compared = Vec::new();
     let mut refused = Vec::new();
@@ -93,6 +93,12 @@ fn from_gltf_gives_the_asset_from_slice_gives_for_every_sample_model() {
                 let through = GltfAsset::from_gltf(&parsed, &options)
                     .unwrap_or_else(|e| panic!("{name}: from_gltf: {e}"));
                 assert_same(&name, &direct, &through);
+                // And with the buffers gltf::import read (no buffer read twice).
+                let (document, buffers, _images) =
+                    gltf::import(&path).unwrap_or_else(|e| panic!("{name}: gltf::import: {e}"));
+                let imported = GltfAsset::from_imported(&document, &buffers, &options)
+                    .unwrap_or_else(|e| panic!("{name}: from_imported: {e}"));
+                assert_same(&name, &direct, &imported);
                 compared.push(name);
             }
             Err(e) => refused.push(format!("{name}: {e}")),
@@ -160,4 +166,20 @@ fn channels_without_a_target_node_load_in_sinew_not_in_the_gltf_crate() {
         let err = gltf::Gltf::from_slice(json.as_bytes()).expect_err("the gltf crate accepts it");
         assert!(err.to_string().contains("node"), "{err}");
     }
+}
+
+/// A buffer the slice given to `from_imported` lacks is an error naming it, not a panic.
+#[test]
+fn from_imported_names_a_missing_buffer() {
+    let glb = sinew_gltf::demo::demo_glb();
+    let parsed = gltf::Gltf::from_slice(&glb).unwrap();
+    let none: [&[u8]; 0] = [];
+    let err =
+        GltfAsset::from_imported(&parsed.document, &none, &LoadOptions::default()).unwrap_err();
+    assert_eq!(err.element_path(), Some("buffers[0]"), "{err}");
+    let blob = parsed.blob.as_deref().unwrap();
+    let asset =
+        GltfAsset::from_imported(&parsed.document, &[blob], &LoadOptions::default()).unwrap();
+    let direct = GltfAsset::from_slice(&glb, &LoadOptions::default()).unwrap();
+    assert_same("demo", &direct, &asset);
 }
