@@ -70,6 +70,16 @@ impl GltfAsset {
     /// the data of the buffer without a `uri`; buffers with a `data:` URI are decoded again
     /// (that is cheap next to everything else); images are read as `from_slice` reads them.
     ///
+    /// ```
+    /// use sinew_gltf::{GltfAsset, LoadOptions};
+    ///
+    /// let glb = sinew_gltf::demo::demo_glb();
+    /// let (document, buffers, _images) = gltf::import_slice(&glb)?; // the engine's own import
+    /// let asset = GltfAsset::from_imported(&document, &buffers, &LoadOptions::default())?;
+    /// assert_eq!(asset.skins, GltfAsset::demo().skins);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    ///
     /// # Errors
     /// As [`GltfAsset::from_slice`]; a buffer the slice does not hold is `buffers[i]: …`.
     pub fn from_imported<B>(
