@@ -20,7 +20,7 @@ use sinew::skinning::gpu::{
     Arrangement, GpuError, GpuSkinnedMesh, GpuSkinningBackend, GpuSkinningSystem, OutputFormat,
     VertexFormat,
 };
-use sinew::skinning::{SkinnedMesh, SkinningSystem};
+use sinew::skinning::{SkinnedBounds, SkinnedMesh, SkinningSystem};
 use sinew::transform::TransformPropagation;
 
 /// The back ends this build has, each made on its own device; `None` (skipped) without an
@@ -108,6 +108,16 @@ fn compare<B: GpuSkinningBackend>(
             .read_back(node, p)
             .unwrap_or_else(|e| panic!("{label}: {e}"));
         assert_eq!(out.positions.len(), positions.len(), "{label}");
+        // The system's box holds the node's vertices.
+        let bounds = *world
+            .get::<&SkinnedBounds>(node)
+            .unwrap_or_else(|_| panic!("{label}: {node:?} has no SkinnedBounds"));
+        for g in &out.positions {
+            assert!(
+                bounds.contains((*g).into(), pos_tol),
+                "{label}: {g:?} outside {bounds:?}"
+            );
+        }
         for (v, (g, c)) in out.positions.iter().zip(positions).enumerate() {
             for k in 0..3 {
                 assert!(
@@ -336,6 +346,253 @@ mod wgpu_back_end {
         device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
         let view = staging.get_mapped_range(..).unwrap();
         view.to_vec()
+    }
+
+    const DRAW_WGSL: &str = r#"
+        @group(0) @binding(0) var<uniform> view_projection: mat4x4<f32>;
+        @vertex fn vs(@location(0) p: vec3<f32>) -> @builtin(position) vec4<f32> {
+            return view_projection * vec4<f32>(p, 1.0);
+        }
+        @fragment fn fs() -> @location(0) vec4<f32> { return vec4<f32>(1.0); }
+    "#;
+    const SIDE: u32 = 128;
+
+    /// Draws `indices` of the positions in `vertices` (24-byte records, position first) from
+    /// byte `offset`, into a fresh picture; returns which pixels were drawn.
+    fn draw(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        encoder: wgpu::CommandEncoder,
+        vertices: &wgpu::Buffer,
+        offset: u64,
+        indices: &[u32],
+        view_projection: sinew::glam::Mat4,
+    ) -> Vec<bool> {
+        let mut encoder = encoder;
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: None,
+            source: wgpu::ShaderSource::Wgsl(DRAW_WGSL.into()),
+        });
+        let format = wgpu::TextureFormat::Rgba8Unorm;
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: None,
+            layout: None,
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs"),
+                compilation_options: Default::default(),
+                buffers: &[Some(wgpu::VertexBufferLayout {
+                    array_stride: 24,
+                    step_mode: wgpu::VertexStepMode::Vertex,
+                    attributes: &wgpu::vertex_attr_array![0 => Float32x3],
+                })],
+            },
+            primitive: Default::default(),
+            depth_stencil: None,
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs"),
+                compilation_options: Default::default(),
+                targets: &[Some(format.into())],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let target = device.create_texture(&wgpu::TextureDescriptor {
+            label: None,
+            size: wgpu::Extent3d {
+                width: SIDE,
+                height: SIDE,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let make = |bytes: &[u8], usage| {
+            let b = device.create_buffer(&wgpu::BufferDescriptor {
+                label: None,
+                size: bytes.len() as u64,
+                usage: usage | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            queue.write_buffer(&b, 0, bytes);
+            b
+        };
+        let index = make(bytemuck::cast_slice(indices), wgpu::BufferUsages::INDEX);
+        let camera = make(
+            bytemuck::bytes_of(&view_projection),
+            wgpu::BufferUsages::UNIFORM,
+        );
+        let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout: &pipeline.get_bind_group_layout(0),
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: camera.as_entire_binding(),
+            }],
+        });
+        let view = target.create_view(&Default::default());
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: None,
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&pipeline);
+            pass.set_bind_group(0, &group, &[]);
+            pass.set_vertex_buffer(0, vertices.slice(offset..));
+            pass.set_index_buffer(index.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..indices.len() as u32, 0, 0..1);
+        }
+        let read = device.create_buffer(&wgpu::BufferDescriptor {
+            label: None,
+            size: (SIDE * SIDE * 4) as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        encoder.copy_texture_to_buffer(
+            target.as_image_copy(),
+            wgpu::TexelCopyBufferInfo {
+                buffer: &read,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(SIDE * 4),
+                    rows_per_image: None,
+                },
+            },
+            target.size(),
+        );
+        queue.submit([encoder.finish()]);
+        read.map_async(wgpu::MapMode::Read, .., |r| r.unwrap());
+        device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+        let pixels = read.get_mapped_range(..).unwrap();
+        pixels.chunks_exact(4).map(|p| p[0] != 0).collect()
+    }
+
+    /// The engine's path: the compute pass and the draw in one encoder, the batch's output
+    /// bound in place as the vertex buffer (no read-back of vertices). The picture is the one
+    /// drawn from the CPU back end's vertices, and it changes as the character moves.
+    #[test]
+    fn output_buffer_draws_in_place() {
+        let Some(skinner) = available(WgpuSkinner::standalone) else {
+            return;
+        };
+        let (device, queue) = (skinner.device().clone(), skinner.queue().clone());
+        let asset = GltfAsset::demo();
+        let mut world = World::new();
+        let instance = asset.spawn(&mut world).unwrap();
+        let mut player = AnimationPlayer::new(&instance).unwrap();
+        player.play_named("Walk").unwrap();
+        world.insert_one(instance.roots[0], player).unwrap();
+        let body = instance.entity(1).unwrap();
+        let primitive = &asset.meshes[0].primitives[0];
+        let indices = primitive.indices.clone().expect("the demo is indexed");
+        let (lo, hi) = primitive.bounds().unwrap();
+        let (lo, hi) = (sinew::glam::Vec3::from(lo), sinew::glam::Vec3::from(hi));
+        let k = 1.6 / (hi - lo).max_element();
+        let view_projection =
+            sinew::glam::Mat4::from_translation(sinew::glam::Vec3::new(0.0, 0.0, 0.5))
+                * sinew::glam::Mat4::from_scale(sinew::glam::Vec3::new(k, k, 0.1 * k))
+                * sinew::glam::Mat4::from_translation(-0.5 * (lo + hi));
+        let format = OutputFormat {
+            format: VertexFormat::Float32x3,
+            tangents: false,
+            ..OutputFormat::default()
+        };
+        let mut gpu = GpuSkinningSystem::new(skinner).with_output_format(format);
+        let mut cpu = SkinningSystem::new();
+        let mut propagation = TransformPropagation::new();
+        let mut pictures = Vec::new();
+        for dt in [0.0, 0.4] {
+            animate(&mut world, dt);
+            propagation.run(&mut world).unwrap();
+            assert!(gpu.prepare(&mut world).unwrap().errors.is_empty());
+            let slot = world
+                .get::<&GpuSkinnedMesh<wgpu::Buffer>>(body)
+                .unwrap()
+                .primitives[0]
+                .clone()
+                .unwrap();
+            assert_eq!(slot.layout.position.stride, 24);
+            let mut encoder = device.create_command_encoder(&Default::default());
+            gpu.encode(&mut encoder);
+            let in_place = draw(
+                &device,
+                &queue,
+                encoder,
+                &slot.buffer,
+                slot.layout.base_offset,
+                &indices,
+                view_projection,
+            );
+
+            // The same draw from the CPU's vertices, uploaded in the same 24-byte records.
+            cpu.run(&mut world);
+            let records: Vec<f32> = {
+                let skinned = world.get::<&SkinnedMesh>(body).unwrap();
+                let v = &skinned.primitives[0];
+                v.positions
+                    .iter()
+                    .zip(v.normals.as_ref().unwrap())
+                    .flat_map(|(p, n)| [p[0], p[1], p[2], n[0], n[1], n[2]])
+                    .collect()
+            };
+            let upload = device.create_buffer(&wgpu::BufferDescriptor {
+                label: None,
+                size: (records.len() * 4) as u64,
+                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            queue.write_buffer(&upload, 0, bytemuck::cast_slice(&records));
+            let encoder = device.create_command_encoder(&Default::default());
+            let from_cpu = draw(
+                &device,
+                &queue,
+                encoder,
+                &upload,
+                0,
+                &indices,
+                view_projection,
+            );
+
+            let lit = in_place.iter().filter(|&&p| p).count();
+            let differ = in_place
+                .iter()
+                .zip(&from_cpu)
+                .filter(|(a, b)| a != b)
+                .count();
+            assert!(lit > 500, "only {lit} pixels drawn");
+            assert!(
+                differ * 200 < lit,
+                "{differ} of {lit} pixels differ from the CPU's picture"
+            );
+            pictures.push(in_place);
+        }
+        let moved = pictures[0]
+            .iter()
+            .zip(&pictures[1])
+            .filter(|(a, b)| a != b)
+            .count();
+        assert!(
+            moved > 50,
+            "the picture did not change as the character walked ({moved} pixels)"
+        );
     }
 
     /// A buffer without STORAGE usage is refused with an error, not a panic.

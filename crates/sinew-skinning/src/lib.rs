@@ -51,6 +51,7 @@
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+mod bounds;
 mod error;
 #[cfg(any(feature = "wgpu", feature = "vulkan"))]
 pub mod gpu;
@@ -63,6 +64,7 @@ mod system;
 #[cfg(test)]
 mod tests;
 
+pub use bounds::{JointBounds, SkinnedBounds};
 pub use error::SkinningError;
 pub use influences::{Influence4, Influences};
 pub use job::{MorphInput, SkinningJob, DEFAULT_CHUNK_VERTICES};

@@ -11,7 +11,8 @@ use sinew_scene::{GlobalTransform, Mesh, MeshBinding, MorphWeights, SkinBinding}
 
 use crate::joints::{check_lengths, joint_matrix};
 use crate::{
-    compute_joint_matrices, Influences, SkinningError, SkinningJob, DEFAULT_CHUNK_VERTICES,
+    compute_joint_matrices, Influences, JointBounds, SkinnedBounds, SkinningError, SkinningJob,
+    DEFAULT_CHUNK_VERTICES,
 };
 
 /// One primitive, prepared for deformation.
@@ -30,6 +31,8 @@ pub struct PreparedMesh {
     joint_count: usize,
     /// One entry per primitive of the mesh, in glTF order.
     pub primitives: Vec<PreparedPrimitive>,
+    /// The per-joint boxes each frame's [`SkinnedBounds`] comes from.
+    pub bounds: JointBounds,
 }
 
 impl PreparedMesh {
@@ -48,10 +51,12 @@ impl PreparedMesh {
                 })
             })
             .collect::<Result<_, SkinningError>>()?;
+        let bounds = JointBounds::new(&mesh, joint_count.unwrap_or(0));
         Ok(Self {
             mesh,
             joint_count: joint_count.unwrap_or(0),
             primitives,
+            bounds,
         })
     }
 
@@ -182,6 +187,20 @@ impl SkinnedMesh {
         &self.joint_matrices
     }
 
+    /// This frame's box: from the prepared joint boxes, or (`exact`) around the deformed
+    /// positions.
+    fn bounds(&self, weights: &[f32], exact: bool) -> Option<SkinnedBounds> {
+        if exact {
+            SkinnedBounds::around(
+                self.primitives
+                    .iter()
+                    .flat_map(|p| p.positions.iter().map(|&q| glam::Vec3::from(q))),
+            )
+        } else {
+            self.prepared.bounds.bounds(&self.joint_matrices, weights)
+        }
+    }
+
     /// Deforms every primitive with the current joint matrices and `weights`.
     fn deform(&mut self, weights: &[f32], chunk: usize) -> Result<(), SkinningError> {
         let mesh = &self.prepared.mesh;
@@ -236,6 +255,8 @@ pub struct SkinningReport {
 /// * Writes: [`SkinnedMesh`] on every node whose mesh has a skin with a skinned primitive or
 ///   has morph targets, inserting it on first run (and again if the node's mesh or skin
 ///   changes); nodes with static meshes get nothing. Vertices are in the mesh node's space.
+///   [`SkinnedBounds`] on the same nodes: the frame's box in that space (from per-joint boxes,
+///   or around the vertices with [`with_exact_bounds`](Self::with_exact_bounds)).
 ///
 /// Nodes are deformed in parallel with rayon, large primitives in chunks; the result does not
 /// depend on the thread count. A node whose input is invalid (bad joint indices, a despawned
@@ -270,6 +291,7 @@ pub struct SkinningReport {
 pub struct SkinningSystem {
     cache: SkinningCache,
     chunk_vertices: usize,
+    exact_bounds: bool,
 }
 
 impl Default for SkinningSystem {
@@ -284,12 +306,21 @@ impl SkinningSystem {
         Self {
             cache: SkinningCache::new(),
             chunk_vertices: DEFAULT_CHUNK_VERTICES,
+            exact_bounds: false,
         }
     }
 
     /// Primitives with more vertices than this are split into parallel chunks of this size.
     pub fn with_chunk_vertices(mut self, chunk_vertices: usize) -> Self {
         self.chunk_vertices = chunk_vertices.max(1);
+        self
+    }
+
+    /// Writes [`SkinnedBounds`] around the skinned vertices (one pass over the positions of
+    /// every deformed node) instead of from the per-joint boxes ([`JointBounds`]: cheaper,
+    /// conservative).
+    pub fn with_exact_bounds(mut self, exact: bool) -> Self {
+        self.exact_bounds = exact;
         self
     }
 
@@ -310,33 +341,38 @@ impl SkinningSystem {
             Option<&MorphWeights>,
             &GlobalTransform,
             &mut SkinnedMesh,
+            Option<&mut SkinnedBounds>,
         )>();
         let work: Vec<_> = query
             .iter()
-            .map(|(entity, binding, skin, weights, global, out)| {
+            .map(|(entity, binding, skin, weights, global, out, bounds)| {
                 let weights = weights.map_or(&binding.mesh.weights[..], |w| &w.0[..]);
-                (entity, skin, global, out, weights)
+                (entity, skin, global, out, weights, bounds)
             })
             .collect();
         // One view for every task: looking joints up through it touches no shared counter,
         // where each `World::get` would count a borrow of the column on a shared atomic.
         let joint_globals = world.view::<&GlobalTransform>();
         let chunk = self.chunk_vertices;
+        let exact = self.exact_bounds;
         let deformed = work.len();
         // Joint matrices in the tasks too: computed on one thread before, through `World::get`,
         // they took ~20 of the ~85 ms of skinning 10,000 Foxes and kept the other threads
         // waiting (BENCHMARKS.md, "Whole pipeline").
         let failed: Vec<(Entity, SkinningError)> = work
             .into_par_iter()
-            .filter_map(|(entity, skin, global, out, weights)| {
+            .filter_map(|(entity, skin, global, out, weights, bounds)| {
                 let skinned = match skin.filter(|_| out.prepared.joint_count > 0) {
                     Some(skin) => update_joint_matrices(&joint_globals, skin, global, out),
                     None => Ok(()),
                 };
-                skinned
-                    .and_then(|()| out.deform(weights, chunk))
-                    .err()
-                    .map(|e| (entity, e))
+                let result = skinned.and_then(|()| out.deform(weights, chunk));
+                if let (Ok(()), Some(bounds), Some(b)) =
+                    (&result, bounds, out.bounds(weights, exact))
+                {
+                    *bounds = b;
+                }
+                result.err().map(|e| (entity, e))
             })
             .collect();
         report.deformed = deformed - failed.len();
@@ -376,8 +412,17 @@ impl SkinningSystem {
             }
         }
         for (entity, skinned) in new {
+            // Filled by the first deformation; the rest-pose box until then.
+            let bounds = skinned
+                .prepared
+                .bounds
+                .bounds(&[], &skinned.prepared.mesh.weights)
+                .unwrap_or(SkinnedBounds {
+                    min: glam::Vec3::ZERO,
+                    max: glam::Vec3::ZERO,
+                });
             // The entity was just returned by a query, so it exists.
-            let _ = world.insert_one(entity, skinned);
+            let _ = world.insert(entity, (skinned, bounds));
         }
     }
 }

@@ -228,7 +228,7 @@ impl OutputLayout {
         if self.tangent.is_some() && !mesh.has_tangents {
             return invalid("tangents asked of a primitive without TANGENT".into());
         }
-        if self.base_offset % 4 != 0 || self.instance_stride % 4 != 0 {
+        if !self.base_offset.is_multiple_of(4) || !self.instance_stride.is_multiple_of(4) {
             return invalid("base offset and instance stride must be multiples of 4".into());
         }
         for s in self.streams() {

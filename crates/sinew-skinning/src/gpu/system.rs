@@ -11,7 +11,7 @@ use rayon::prelude::*;
 use sinew_scene::{GlobalTransform, Mesh, MeshBinding, MorphWeights, SkinBinding};
 
 use super::{GpuError, OutputFormat, OutputLayout, PackedMesh, ReadBack, Result};
-use crate::{joint_matrices_in_view, SkinningError, SkinningReport};
+use crate::{joint_matrices_in_view, JointBounds, SkinnedBounds, SkinningError, SkinningReport};
 
 /// What [`GpuSkinningSystem`] needs of a GPU back end. Implemented by
 /// `wgpu_backend::WgpuSkinner` and `vulkan::VulkanSkinner`; each method is the back end's
@@ -136,6 +136,9 @@ struct Group<B: GpuSkinningBackend> {
     primitives: Vec<Option<Primitive<B>>>,
     joint_matrices: Vec<Mat4>,
     morph_weights: Vec<f32>,
+    /// The per-joint boxes, and this frame's box of each instance.
+    joint_bounds: JointBounds,
+    bounds: Vec<SkinnedBounds>,
     /// Members or batches changed: the nodes' components need writing.
     moved: bool,
 }
@@ -148,7 +151,9 @@ struct Group<B: GpuSkinningBackend> {
 ///   the mesh's default `weights`), [`GlobalTransform`] of each mesh node and of every joint.
 /// * Writes: [`GpuSkinnedMesh<B::Buffer>`](GpuSkinnedMesh) on each node it skins (inserted when
 ///   the node first appears or moves within its batch, removed when its mesh stops being
-///   deformed); on the GPU, each batch's output buffer.
+///   deformed); [`SkinnedBounds`] on the same nodes, every frame (from the mesh's
+///   [`JointBounds`] and the frame's joint matrices, computed on the CPU); on the GPU, each
+///   batch's output buffer.
 ///
 /// Instances of one mesh (`Arc` identity) with one joint count share a batch per primitive:
 /// one upload of all their joint matrices and morph weights and one dispatch per primitive
@@ -520,6 +525,8 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
                         continue;
                     };
                     self.groups.push(Group {
+                        joint_bounds: JointBounds::new(&binding.mesh, joints),
+                        bounds: Vec::new(),
                         mesh: binding.mesh.clone(),
                         mesh_index: binding.mesh_index,
                         joint_count: joints,
@@ -637,7 +644,7 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
     /// left.
     fn write_components(&mut self, world: &mut World) {
         for e in self.left.drain(..) {
-            let _ = world.remove_one::<GpuSkinnedMesh<B::Buffer>>(e);
+            let _ = world.remove::<(GpuSkinnedMesh<B::Buffer>, SkinnedBounds)>(e);
         }
         for group in &mut self.groups {
             if !group.moved {
@@ -658,14 +665,35 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
                         })
                     })
                     .collect();
-                let _ = world.insert_one(node, GpuSkinnedMesh { primitives });
+                let rest = group
+                    .joint_bounds
+                    .bounds(&[], &group.mesh.weights)
+                    .unwrap_or(SkinnedBounds {
+                        min: glam::Vec3::ZERO,
+                        max: glam::Vec3::ZERO,
+                    });
+                let _ = world.insert(node, (GpuSkinnedMesh { primitives }, rest));
             }
         }
     }
 
     /// Every group's joint matrices (`inverse(mesh node global) · joint global · IBM`,
     /// glTF 2.0 §3.7.3) and morph weights, instance-major, instances in parallel.
-    fn compute_poses(&mut self, world: &World, report: &mut SkinningReport) {
+    fn compute_poses(&mut self, world: &mut World, report: &mut SkinningReport) {
+        self.compute_poses_in(world, report);
+        // This frame's boxes into the nodes' components, one cheap lookup each.
+        let mut query = world.query_mut::<&mut SkinnedBounds>();
+        let mut view = query.view();
+        for group in &self.groups {
+            for (&node, &b) in group.nodes.iter().zip(&group.bounds) {
+                if let Some(slot) = view.get_mut(node) {
+                    *slot = b;
+                }
+            }
+        }
+    }
+
+    fn compute_poses_in(&mut self, world: &World, report: &mut SkinningReport) {
         let nodes = world.view::<(
             &GlobalTransform,
             Option<&SkinBinding>,
@@ -683,13 +711,20 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
                 .joint_matrices
                 .resize(joints.max(1) * count, Mat4::IDENTITY);
             group.morph_weights.resize(targets.max(1) * count, 0.0);
+            let zero = SkinnedBounds {
+                min: glam::Vec3::ZERO,
+                max: glam::Vec3::ZERO,
+            };
+            group.bounds.resize(count, zero);
             let default_weights = &group.mesh.weights;
+            let joint_bounds = &group.joint_bounds;
             let failed: Vec<(Entity, SkinningError)> = group
                 .nodes
                 .par_iter()
                 .zip(group.joint_matrices.par_chunks_mut(joints.max(1)))
                 .zip(group.morph_weights.par_chunks_mut(targets.max(1)))
-                .filter_map(|((&node, matrices), weights)| {
+                .zip(group.bounds.par_iter_mut())
+                .filter_map(|(((&node, matrices), weights), bounds)| {
                     let Some((global, skin, morph)) = nodes.get(node) else {
                         return Some((node, SkinningError::MissingNodeTransform));
                     };
@@ -713,6 +748,9 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
                             _ => weights.fill(0.0),
                         }
                     }
+                    let matrices = if joints > 0 { &matrices[..] } else { &[] };
+                    let weights = if targets > 0 { &weights[..] } else { &[] };
+                    *bounds = joint_bounds.bounds(matrices, weights).unwrap_or(zero);
                     None
                 })
                 .collect();
