@@ -174,33 +174,15 @@ impl<'a> SkinningJob<'a> {
     }
 
     fn split(&mut self) -> (Src<'_>, Dst<'_>) {
-        let (mats, influences, groups): (&[Mat4], _, _) = match self.skin {
-            Some((m, inf)) => (m, inf.data(), inf.groups()),
-            None => (&[], &[][..], 1),
-        };
-        let morph = self
-            .morph
-            .filter(|m| m.targets.iter().zip(m.weights).any(|(_, &w)| w != 0.0))
-            .map(|m| (m.targets, m.weights));
         let want_n = self.out_normals.is_some();
         let want_t = self.out_tangents.is_some();
-        let src = Src {
-            mats,
-            influences,
-            groups,
-            morph,
-            positions: self.positions,
-            normals: if want_n {
-                self.normals.unwrap_or(&[])
-            } else {
-                &[]
-            },
-            tangents: if want_t {
-                self.tangents.unwrap_or(&[])
-            } else {
-                &[]
-            },
-        };
+        let src = source(
+            self.skin,
+            self.morph,
+            self.positions,
+            self.normals.filter(|_| want_n),
+            self.tangents.filter(|_| want_t),
+        );
         let dst = Dst {
             positions: &mut *self.out_positions,
             normals: self.out_normals.as_deref_mut().unwrap_or(&mut []),
@@ -231,6 +213,33 @@ impl<'a> SkinningJob<'a> {
         let (src, dst) = self.split();
         split_run(&src, 0, dst, chunk);
         Ok(())
+    }
+}
+
+/// The kernel's view of a job's inputs: absent streams (and streams with no output) empty,
+/// morph targets only when some weight is not zero.
+pub(crate) fn source<'a>(
+    skin: Option<(&'a [Mat4], &'a Influences)>,
+    morph: Option<MorphInput<'a>>,
+    positions: &'a [[f32; 3]],
+    normals: Option<&'a [[f32; 3]]>,
+    tangents: Option<&'a [[f32; 4]]>,
+) -> Src<'a> {
+    let (mats, influences, groups): (&[Mat4], _, _) = match skin {
+        Some((m, inf)) => (m, inf.data(), inf.groups()),
+        None => (&[], &[][..], 1),
+    };
+    let morph = morph
+        .filter(|m| m.targets.iter().zip(m.weights).any(|(_, &w)| w != 0.0))
+        .map(|m| (m.targets, m.weights));
+    Src {
+        mats,
+        influences,
+        groups,
+        morph,
+        positions,
+        normals: normals.unwrap_or(&[]),
+        tangents: tangents.unwrap_or(&[]),
     }
 }
 

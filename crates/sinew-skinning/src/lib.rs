@@ -60,6 +60,7 @@ mod job;
 mod joints;
 mod kernel;
 pub mod reference;
+mod strided;
 mod system;
 #[cfg(test)]
 mod tests;
@@ -70,7 +71,8 @@ pub use influences::{Influence4, Influences};
 pub use job::{MorphInput, SkinningJob, DEFAULT_CHUNK_VERTICES};
 pub use joints::compute_joint_matrices;
 pub use kernel::selected_target;
+pub use strided::{StridedOutput, StridedSkinningJob, StridedStream};
 pub use system::{
-    joint_matrices_in_view, joint_matrices_in_world, PreparedMesh, PreparedPrimitive, SkinnedMesh,
-    SkinnedVertices, SkinningCache, SkinningReport, SkinningSystem,
+    joint_matrices_in_view, joint_matrices_in_world, PreparedMesh, PreparedPrimitive, SkinTarget,
+    SkinnedMesh, SkinnedVertices, SkinningCache, SkinningReport, SkinningSystem,
 };

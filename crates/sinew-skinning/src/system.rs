@@ -236,6 +236,18 @@ impl SkinnedMesh {
     }
 }
 
+/// One destination of [`SkinningSystem::run_into`]: primitive `primitive` of mesh node
+/// `node`, deformed into `output`.
+#[derive(Debug)]
+pub struct SkinTarget<'a> {
+    /// The mesh node.
+    pub node: Entity,
+    /// The primitive's index in the node's mesh.
+    pub primitive: usize,
+    /// The engine's memory for it.
+    pub output: crate::StridedOutput<'a>,
+}
+
 /// What one [`SkinningSystem::run`] did.
 #[derive(Debug, Default)]
 pub struct SkinningReport {
@@ -376,6 +388,133 @@ impl SkinningSystem {
             })
             .collect();
         report.deformed = deformed - failed.len();
+        report.errors.extend(failed);
+        report
+    }
+
+    /// Deforms the primitives `targets` name straight into the engine's memory, in parallel,
+    /// instead of into [`SkinnedMesh`] components: the same vertices as [`run`](Self::run)
+    /// (the same kernels, the same bits), written to each target's [`StridedOutput`] in the
+    /// engine's vertex format.
+    ///
+    /// * Reads: as [`run`](Self::run), for the targets' nodes only.
+    /// * Writes: only the targets' memory (no component, no [`SkinnedBounds`]).
+    ///
+    /// ```
+    /// use sinew_skinning::{SkinTarget, SkinningSystem, StridedOutput, StridedStream};
+    ///
+    /// let asset = sinew_gltf::GltfAsset::demo();
+    /// let mut world = hecs::World::new();
+    /// let instance = asset.spawn(&mut world)?;
+    /// let body = instance.entity(1).unwrap();
+    /// let n = asset.meshes[0].primitives[0].vertex_count;
+    /// // The engine's buffer: position (3 floats) and normal (3) in 8-float records.
+    /// let mut vertices = vec![0.0f32; 8 * n];
+    /// let mut targets = [SkinTarget {
+    ///     node: body,
+    ///     primitive: 0,
+    ///     output: StridedOutput {
+    ///         data: &mut vertices,
+    ///         position: StridedStream { offset: 0, stride: 8, components: 3 },
+    ///         normal: Some(StridedStream { offset: 3, stride: 8, components: 3 }),
+    ///         tangent: None,
+    ///     },
+    /// }];
+    /// let mut skinning = SkinningSystem::new();
+    /// let report = skinning.run_into(&mut world, &mut targets);
+    /// assert!(report.errors.is_empty());
+    ///
+    /// // The same vertices as `run` writes into `SkinnedMesh`.
+    /// skinning.run(&mut world);
+    /// let skinned = world.get::<&sinew_skinning::SkinnedMesh>(body)?;
+    /// let own = &skinned.primitives[0];
+    /// for v in 0..n {
+    ///     assert_eq!(vertices[8 * v..8 * v + 3], own.positions[v]);
+    ///     assert_eq!(vertices[8 * v + 3..8 * v + 6], own.normals.as_ref().unwrap()[v]);
+    /// }
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn run_into(
+        &mut self,
+        world: &mut World,
+        targets: &mut [SkinTarget<'_>],
+    ) -> SkinningReport {
+        let mut report = SkinningReport::default();
+        // Prepared meshes, looked up once per target on this thread.
+        let prepared: Vec<Option<Arc<PreparedMesh>>> = {
+            let bindings = world.view::<(&MeshBinding, Option<&SkinBinding>)>();
+            targets
+                .iter()
+                .map(|t| {
+                    let (binding, skin) = bindings.get(t.node)?;
+                    let mesh = &binding.mesh;
+                    let joints = skin
+                        .map(|s| s.joints.len())
+                        .filter(|_| mesh.primitives.iter().any(|p| p.is_skinnable()));
+                    match self.cache.get_or_prepare(mesh, joints) {
+                        Ok(p) => Some(p),
+                        Err(e) => {
+                            report.errors.push((t.node, e));
+                            None
+                        }
+                    }
+                })
+                .collect()
+        };
+        let nodes = world.view::<(
+            &GlobalTransform,
+            Option<&SkinBinding>,
+            Option<&MorphWeights>,
+        )>();
+        let joint_globals = world.view::<&GlobalTransform>();
+        let failed: Vec<(Entity, SkinningError)> = targets
+            .par_iter_mut()
+            .zip(prepared)
+            .map_init(Vec::new, |matrices, (target, prepared)| {
+                let prepared = prepared?;
+                let node = target.node;
+                let fail = |e| Some((node, e));
+                let Some((global, skin, morph)) = nodes.get(node) else {
+                    return fail(SkinningError::MissingNodeTransform);
+                };
+                let mesh = prepared.mesh();
+                let Some((primitive, prep)) = mesh
+                    .primitives
+                    .get(target.primitive)
+                    .zip(prepared.primitives.get(target.primitive))
+                else {
+                    return fail(SkinningError::LengthMismatch {
+                        stream: "primitives",
+                        len: mesh.primitives.len(),
+                        expected: target.primitive + 1,
+                    });
+                };
+                let weights = morph.map_or(&mesh.weights[..], |w| &w.0[..]);
+                let mut job =
+                    crate::StridedSkinningJob::new(&primitive.positions, target.output.reborrow());
+                if let Some(n) = &primitive.normals {
+                    job = job.normals(n);
+                }
+                if let Some(t) = &primitive.tangents {
+                    job = job.tangents(t);
+                }
+                if let (Some(influences), Some(skin)) = (&prep.influences, skin) {
+                    matrices.resize(skin.joints.len(), Mat4::IDENTITY);
+                    if let Err(e) =
+                        joint_matrices_in_view(&joint_globals, skin, global.0.to_mat4(), matrices)
+                    {
+                        return fail(e);
+                    }
+                    job = job.skin(matrices, influences);
+                }
+                if !primitive.targets.is_empty() {
+                    job = job.morph(&primitive.targets, weights);
+                }
+                job.run().err().map(|e| (node, e))
+            })
+            .flatten()
+            .collect();
+        report.deformed = targets.len() - failed.len() - report.errors.len().min(targets.len());
         report.errors.extend(failed);
         report
     }
