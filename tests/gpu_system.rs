@@ -187,6 +187,7 @@ fn models_match_the_cpu<B: GpuSkinningBackend>(make: fn() -> Result<B, GpuError>
 fn crowd_survives_spawns_and_despawns<B: GpuSkinningBackend>(
     make: fn() -> Result<B, GpuError>,
     name: &str,
+    max_batch_instances: u32,
 ) {
     let Some(backend) = available(make) else {
         return;
@@ -205,7 +206,9 @@ fn crowd_survives_spawns_and_despawns<B: GpuSkinningBackend>(
     let mut instances: Vec<_> = (0..6).map(|i| spawn(&mut world, 0.13 * i as f32)).collect();
     let mut propagation = TransformPropagation::new();
     let mut cpu = SkinningSystem::new();
-    let mut gpu = GpuSkinningSystem::new(backend).with_frames_in_flight(1);
+    let mut gpu = GpuSkinningSystem::new(backend)
+        .with_frames_in_flight(1)
+        .with_max_batch_instances(max_batch_instances);
     let tol = 1e-4 * 2.0;
     let mut frame = |world: &mut World, label: &str| {
         animate(world, 1.0 / 30.0);
@@ -256,7 +259,9 @@ mod wgpu_back_end {
 
     #[test]
     fn crowd_survives_spawns_and_despawns() {
-        super::crowd_survives_spawns_and_despawns(WgpuSkinner::standalone, "wgpu");
+        super::crowd_survives_spawns_and_despawns(WgpuSkinner::standalone, "wgpu", u32::MAX);
+        // Three instances a batch: slots move between batches too.
+        super::crowd_survives_spawns_and_despawns(WgpuSkinner::standalone, "wgpu", 3);
     }
 
     /// An engine's buffer: sinew writes the layout's streams at the engine's offset and no
@@ -630,6 +635,7 @@ mod vulkan_back_end {
 
     #[test]
     fn crowd_survives_spawns_and_despawns() {
-        super::crowd_survives_spawns_and_despawns(VulkanSkinner::standalone, "vulkan");
+        super::crowd_survives_spawns_and_despawns(VulkanSkinner::standalone, "vulkan", u32::MAX);
+        super::crowd_survives_spawns_and_despawns(VulkanSkinner::standalone, "vulkan", 3);
     }
 }

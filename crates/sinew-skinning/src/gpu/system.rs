@@ -42,6 +42,9 @@ pub trait GpuSkinningBackend {
     ) -> Result<Self::Batch>;
     /// The batch's output buffer.
     fn output_buffer(batch: &Self::Batch) -> Self::Buffer;
+    /// The largest buffer one binding of the shader may cover (the device's storage binding
+    /// limit): larger crowds are split into several batches.
+    fn max_binding_size(&self) -> u64;
     /// Uploads the joint matrices and morph weights of the batch's first
     /// `joint_matrices.len() / joint_count` instances (the others are not skinned this frame).
     fn write_pose(
@@ -122,7 +125,33 @@ struct Primitive<B: GpuSkinningBackend> {
     mesh: B::Mesh,
     skinned: bool,
     morphed: bool,
-    batch: Option<(B::Batch, OutputLayout)>,
+    /// Batch `k` holds the group's slots `k · per_batch ..`; all have room for `per_batch`
+    /// instances (the device's binding limit decides how many fit one batch).
+    batches: Vec<(B::Batch, OutputLayout)>,
+    per_batch: u32,
+}
+
+impl<B: GpuSkinningBackend> Primitive<B> {
+    /// The batch and instance of group slot `slot`.
+    fn locate(&self, slot: u32) -> Option<(&B::Batch, &OutputLayout, u32)> {
+        let per = self.per_batch.max(1);
+        let (b, layout) = self.batches.get((slot / per) as usize)?;
+        Some((b, layout, slot % per))
+    }
+
+    /// Each batch with the range of group slots it holds among `count` instances (empty
+    /// ranges left out).
+    fn in_use(
+        &self,
+        count: usize,
+    ) -> impl Iterator<Item = (&(B::Batch, OutputLayout), std::ops::Range<usize>)> + '_ {
+        let per = self.per_batch.max(1) as usize;
+        self.batches
+            .iter()
+            .enumerate()
+            .map(move |(k, b)| (b, (k * per).min(count)..((k + 1) * per).min(count)))
+            .filter(|(_, r)| !r.is_empty())
+    }
 }
 
 /// The mesh nodes that share one mesh (and joint count), and their pose buffers.
@@ -157,7 +186,8 @@ struct Group<B: GpuSkinningBackend> {
 ///
 /// Instances of one mesh (`Arc` identity) with one joint count share a batch per primitive:
 /// one upload of all their joint matrices and morph weights and one dispatch per primitive
-/// each frame, whatever the number of instances. Batches grow (to the next power of two) when
+/// each frame, whatever the number of instances (a crowd larger than one storage binding of
+/// the device holds is split into as few batches as fit). Batches grow (to the next power of two) when
 /// instances are spawned and shrink when fewer than a quarter remain; a despawned instance's
 /// slot is filled by the batch's last instance (whose [`GpuSkinnedMesh`] is rewritten), so
 /// no other instance's vertices move. Replaced buffers are dropped only after
@@ -212,6 +242,7 @@ pub struct GpuSkinningSystem<B: GpuSkinningBackend> {
     retired: Vec<(u64, B::Batch)>,
     frame: u64,
     frames_in_flight: u64,
+    max_batch_instances: u32,
     /// Nodes that left the system but still exist: their component is removed.
     left: Vec<Entity>,
     times: PrepareTimes,
@@ -240,6 +271,7 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
             retired: Vec::new(),
             frame: 0,
             frames_in_flight: 3,
+            max_batch_instances: u32::MAX,
             left: Vec::new(),
             times: PrepareTimes::default(),
         }
@@ -272,6 +304,14 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
         self
     }
 
+    /// Puts at most `instances` instances in one batch (default: as many as the device's
+    /// storage binding limit allows, which splits large crowds already): smaller buffers for
+    /// an engine that sub-allocates them.
+    pub fn with_max_batch_instances(mut self, instances: u32) -> Self {
+        self.max_batch_instances = instances.max(1);
+        self
+    }
+
     /// The back end.
     pub fn backend(&self) -> &B {
         &self.backend
@@ -288,27 +328,23 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
             g.primitives
                 .iter()
                 .enumerate()
-                .filter_map(move |(p, prim)| {
-                    let (batch, layout) = prim.as_ref()?.batch.as_ref()?;
-                    Some(BatchInfo {
-                        mesh: &g.mesh,
-                        primitive: p,
-                        buffer: B::output_buffer(batch),
-                        layout: *layout,
-                        nodes: &g.nodes,
-                    })
+                .filter_map(|(p, prim)| Some((p, prim.as_ref()?)))
+                .flat_map(move |(p, prim)| {
+                    prim.in_use(g.nodes.len())
+                        .map(move |((batch, layout), range)| BatchInfo {
+                            mesh: &g.mesh,
+                            primitive: p,
+                            buffer: B::output_buffer(batch),
+                            layout: *layout,
+                            nodes: &g.nodes[range],
+                        })
                 })
         })
     }
 
     /// The back end's batches with at least one instance (for its recording calls).
     pub fn backend_batches(&self) -> Vec<&B::Batch> {
-        self.groups
-            .iter()
-            .filter(|g| !g.nodes.is_empty())
-            .flat_map(|g| g.primitives.iter())
-            .filter_map(|p| p.as_ref()?.batch.as_ref().map(|(b, _)| b))
-            .collect()
+        active_batches(&self.groups)
     }
 
     /// Where the last [`prepare`](Self::prepare) spent its time.
@@ -360,13 +396,7 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
     /// # Errors
     /// The back end's device errors.
     pub fn submit(&mut self) -> Result<()> {
-        let batches: Vec<&B::Batch> = self
-            .groups
-            .iter()
-            .filter(|g| !g.nodes.is_empty())
-            .flat_map(|g| g.primitives.iter())
-            .filter_map(|p| p.as_ref()?.batch.as_ref().map(|(b, _)| b))
-            .collect();
+        let batches = active_batches(&self.groups);
         if batches.is_empty() {
             return Ok(());
         }
@@ -384,15 +414,15 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
             .members
             .get(&node)
             .ok_or_else(|| GpuError::InvalidInput(format!("{node:?} is not skinned here")))?;
-        let (batch, _) = self.groups[g]
+        let (batch, _, instance) = self.groups[g]
             .primitives
             .get(primitive)
-            .and_then(|p| p.as_ref()?.batch.as_ref())
+            .and_then(|p| p.as_ref()?.locate(slot))
             .ok_or_else(|| {
                 GpuError::InvalidInput(format!("{node:?}: primitive {primitive} is not skinned"))
             })?;
         let all = self.backend.read_back(batch)?;
-        let range = all.instance_range(slot);
+        let range = all.instance_range(instance);
         Ok(ReadBack {
             vertex_count: all.vertex_count,
             instance_count: 1,
@@ -411,23 +441,23 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
         let mut out = Vec::with_capacity(self.members.len());
         for group in &self.groups {
             for (p, prim) in group.primitives.iter().enumerate() {
-                let Some((batch, _)) = prim.as_ref().and_then(|p| p.batch.as_ref()) else {
-                    continue;
-                };
-                let all = self.backend.read_back(batch)?;
-                for (slot, &node) in group.nodes.iter().enumerate() {
-                    let range = all.instance_range(slot as u32);
-                    out.push((
-                        node,
-                        p,
-                        ReadBack {
-                            vertex_count: all.vertex_count,
-                            instance_count: 1,
-                            positions: all.positions[range.clone()].to_vec(),
-                            normals: all.normals.as_ref().map(|n| n[range.clone()].to_vec()),
-                            tangents: all.tangents.as_ref().map(|t| t[range].to_vec()),
-                        },
-                    ));
+                let Some(prim) = prim else { continue };
+                for ((batch, _), slots) in prim.in_use(group.nodes.len()) {
+                    let all = self.backend.read_back(batch)?;
+                    for (i, &node) in group.nodes[slots.clone()].iter().enumerate() {
+                        let range = all.instance_range(i as u32);
+                        out.push((
+                            node,
+                            p,
+                            ReadBack {
+                                vertex_count: all.vertex_count,
+                                instance_count: 1,
+                                positions: all.positions[range.clone()].to_vec(),
+                                normals: all.normals.as_ref().map(|n| n[range.clone()].to_vec()),
+                                tangents: all.tangents.as_ref().map(|t| t[range].to_vec()),
+                            },
+                        ));
+                    }
                 }
             }
         }
@@ -554,7 +584,7 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
             for mut g in std::mem::take(&mut self.groups) {
                 if g.nodes.is_empty() {
                     for p in g.primitives.iter_mut().flatten() {
-                        if let Some((b, _)) = p.batch.take() {
+                        for (b, _) in p.batches.drain(..) {
                             self.retired.push((frame, b));
                         }
                     }
@@ -605,36 +635,54 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
                     mesh,
                     skinned,
                     morphed,
-                    batch: None,
+                    batches: Vec::new(),
+                    per_batch: 0,
                 }));
             }
         }
         let needed = group.nodes.len() as u32;
         let fits = needed <= group.capacity && needed.saturating_mul(4) > group.capacity;
-        if fits && group.primitives.iter().flatten().all(|p| p.batch.is_some()) {
+        if fits
+            && group
+                .primitives
+                .iter()
+                .flatten()
+                .all(|p| !p.batches.is_empty())
+        {
             return Ok(());
         }
         let capacity = needed.max(1).next_power_of_two();
+        let max_binding = self.backend.max_binding_size();
         for (i, slot) in group.primitives.iter_mut().enumerate() {
             let Some(prim) = slot else { continue };
-            let mut layout = self.format.layout(B::packed(&prim.mesh), capacity);
-            let engine = match &mut self.allocator {
-                Some(allocate) => allocate(&OutputRequest {
-                    mesh: &group.mesh,
-                    mesh_index: group.mesh_index,
-                    primitive: i,
-                    layout,
-                }),
-                None => None,
-            };
-            let engine = engine.map(|(buffer, offset)| {
-                layout.base_offset = offset;
-                buffer
-            });
-            let batch = self.backend.create_batch_with(&prim.mesh, layout, engine)?;
-            if let Some((old, _)) = prim.batch.replace((batch, layout)) {
-                self.retired.push((self.frame, old));
+            let packed = B::packed(&prim.mesh);
+            let per = capacity
+                .min(max_instances(&self.format, packed, max_binding))
+                .min(self.max_batch_instances);
+            let mut batches = Vec::with_capacity(capacity.div_ceil(per) as usize);
+            for _ in 0..capacity.div_ceil(per) {
+                let mut layout = self.format.layout(packed, per);
+                let engine = match &mut self.allocator {
+                    Some(allocate) => allocate(&OutputRequest {
+                        mesh: &group.mesh,
+                        mesh_index: group.mesh_index,
+                        primitive: i,
+                        layout,
+                    }),
+                    None => None,
+                };
+                let engine = engine.map(|(buffer, offset)| {
+                    layout.base_offset = offset;
+                    buffer
+                });
+                let batch = self.backend.create_batch_with(&prim.mesh, layout, engine)?;
+                batches.push((batch, layout));
             }
+            let frame = self.frame;
+            for (old, _) in std::mem::replace(&mut prim.batches, batches) {
+                self.retired.push((frame, old));
+            }
+            prim.per_batch = per;
         }
         group.capacity = capacity;
         Ok(())
@@ -657,11 +705,11 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
                     .primitives
                     .iter()
                     .map(|p| {
-                        let (batch, layout) = p.as_ref()?.batch.as_ref()?;
+                        let (batch, layout, instance) = p.as_ref()?.locate(slot)?;
                         Some(GpuBatchSlot {
                             buffer: B::output_buffer(batch),
-                            layout: layout.instance(slot),
-                            instance: slot,
+                            layout: layout.instance(instance),
+                            instance,
                         })
                     })
                     .collect();
@@ -766,26 +814,64 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
             if count == 0 {
                 continue;
             }
+            let targets = group.mesh.morph_target_count();
             for prim in group.primitives.iter_mut().flatten() {
-                let Some((batch, _)) = &mut prim.batch else {
-                    continue;
-                };
-                let joints: &[Mat4] = if prim.skinned {
-                    &group.joint_matrices[..group.joint_count * count]
-                } else {
-                    &[]
-                };
-                let targets = group.mesh.morph_target_count();
-                let weights: &[f32] = if prim.morphed {
-                    &group.morph_weights[..targets * count]
-                } else {
-                    &[]
-                };
-                self.backend.write_pose(batch, joints, weights)?;
+                let per = prim.per_batch.max(1) as usize;
+                for (k, (batch, _)) in prim.batches.iter_mut().enumerate() {
+                    let slots = (k * per).min(count)..((k + 1) * per).min(count);
+                    if slots.is_empty() {
+                        continue;
+                    }
+                    let joints: &[Mat4] = if prim.skinned {
+                        let jc = group.joint_count;
+                        &group.joint_matrices[slots.start * jc..slots.end * jc]
+                    } else {
+                        &[]
+                    };
+                    let weights: &[f32] = if prim.morphed {
+                        &group.morph_weights[slots.start * targets..slots.end * targets]
+                    } else {
+                        &[]
+                    };
+                    self.backend.write_pose(batch, joints, weights)?;
+                }
             }
         }
         Ok(())
     }
+}
+
+/// Every batch holding at least one of its group's instances.
+fn active_batches<B: GpuSkinningBackend>(groups: &[Group<B>]) -> Vec<&B::Batch> {
+    groups
+        .iter()
+        .flat_map(|g| {
+            g.primitives
+                .iter()
+                .flatten()
+                .flat_map(move |p| p.in_use(g.nodes.len()).map(|((b, _), _)| b))
+        })
+        .collect()
+}
+
+/// How many instances of `packed` one batch can hold in `format` with bindings of at most
+/// `max_binding` bytes (output, joint matrices, morph weights) and 32-bit indices.
+fn max_instances(format: &OutputFormat, packed: &PackedMesh, max_binding: u64) -> u32 {
+    let one = format.layout(packed, 1);
+    let by_output = match max_binding.checked_sub(one.end()) {
+        Some(rest) => 1 + rest / one.instance_stride.max(1),
+        None => 1,
+    };
+    let by_joints = max_binding / (64 * packed.joint_count.max(1) as u64);
+    let by_weights = max_binding / (4 * packed.target_count.max(1) as u64);
+    let by_index = u32::MAX as u64 / packed.vertex_count.max(1) as u64;
+    let by_words = (u32::MAX as u64 * 4) / one.instance_stride.max(1);
+    by_output
+        .min(by_joints)
+        .min(by_weights)
+        .min(by_index)
+        .min(by_words)
+        .clamp(1, u32::MAX as u64) as u32
 }
 
 /// The `(mesh address, joint count)` a mesh node is batched by, `None` when its mesh is not

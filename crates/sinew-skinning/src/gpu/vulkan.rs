@@ -1265,6 +1265,10 @@ impl GpuSkinningBackend for VulkanSkinner {
         batch.output_buffer()
     }
 
+    fn max_binding_size(&self) -> u64 {
+        self.max_binding
+    }
+
     fn write_pose(
         &mut self,
         batch: &mut VulkanBatch,

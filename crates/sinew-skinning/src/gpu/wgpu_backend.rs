@@ -634,6 +634,10 @@ impl GpuSkinningBackend for WgpuSkinner {
         batch.output.clone()
     }
 
+    fn max_binding_size(&self) -> u64 {
+        self.max_binding
+    }
+
     fn write_pose(
         &mut self,
         batch: &mut WgpuBatch,
