@@ -20,7 +20,10 @@
 //!   bit-identical results. [`reference`](mod@reference) is the plain scalar version everything is checked
 //!   (and benchmarked) against.
 //! * [`SkinningSystem`]: the `hecs` system that runs all of it for every mesh node and writes
-//!   [`SkinnedMesh`] components.
+//!   [`SkinnedMesh`] and [`SkinnedBounds`] components, or ([`SkinningSystem::run_into`], with
+//!   [`StridedSkinningJob`]) the engine's own vertex memory in its format.
+//! * `gpu::GpuSkinningSystem` (features `wgpu`, `vulkan`): the same on the GPU, batched per
+//!   mesh, recorded into the engine's command encoder or buffer; see the `gpu` module.
 //!
 //! ```
 //! use sinew_skinning::{compute_joint_matrices, Influences, SkinningJob};

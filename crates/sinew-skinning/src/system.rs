@@ -394,7 +394,7 @@ impl SkinningSystem {
 
     /// Deforms the primitives `targets` name straight into the engine's memory, in parallel,
     /// instead of into [`SkinnedMesh`] components: the same vertices as [`run`](Self::run)
-    /// (the same kernels, the same bits), written to each target's [`StridedOutput`] in the
+    /// (the same kernels, the same bits), written to each target's [`StridedOutput`](crate::StridedOutput) in the
     /// engine's vertex format.
     ///
     /// * Reads: as [`run`](Self::run), for the targets' nodes only.

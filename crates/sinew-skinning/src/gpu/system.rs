@@ -243,6 +243,7 @@ pub struct GpuSkinningSystem<B: GpuSkinningBackend> {
     frame: u64,
     frames_in_flight: u64,
     max_batch_instances: u32,
+    write_bounds: bool,
     /// Nodes that left the system but still exist: their component is removed.
     left: Vec<Entity>,
     times: PrepareTimes,
@@ -272,6 +273,7 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
             frame: 0,
             frames_in_flight: 3,
             max_batch_instances: u32::MAX,
+            write_bounds: true,
             left: Vec::new(),
             times: PrepareTimes::default(),
         }
@@ -309,6 +311,13 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
     /// an engine that sub-allocates them.
     pub fn with_max_batch_instances(mut self, instances: u32) -> Self {
         self.max_batch_instances = instances.max(1);
+        self
+    }
+
+    /// Whether to write [`SkinnedBounds`] (default `true`): about a fifth of the CPU's
+    /// per-instance cost for a 24-joint character, for engines that do not cull by it.
+    pub fn with_bounds(mut self, write: bool) -> Self {
+        self.write_bounds = write;
         self
     }
 
@@ -692,7 +701,8 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
     /// left.
     fn write_components(&mut self, world: &mut World) {
         for e in self.left.drain(..) {
-            let _ = world.remove::<(GpuSkinnedMesh<B::Buffer>, SkinnedBounds)>(e);
+            let _ = world.remove_one::<GpuSkinnedMesh<B::Buffer>>(e);
+            let _ = world.remove_one::<SkinnedBounds>(e);
         }
         for group in &mut self.groups {
             if !group.moved {
@@ -720,7 +730,11 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
                         min: glam::Vec3::ZERO,
                         max: glam::Vec3::ZERO,
                     });
-                let _ = world.insert(node, (GpuSkinnedMesh { primitives }, rest));
+                if self.write_bounds {
+                    let _ = world.insert(node, (GpuSkinnedMesh { primitives }, rest));
+                } else {
+                    let _ = world.insert_one(node, GpuSkinnedMesh { primitives });
+                }
             }
         }
     }
@@ -729,6 +743,9 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
     /// glTF 2.0 §3.7.3) and morph weights, instance-major, instances in parallel.
     fn compute_poses(&mut self, world: &mut World, report: &mut SkinningReport) {
         self.compute_poses_in(world, report);
+        if !self.write_bounds {
+            return;
+        }
         // This frame's boxes into the nodes' components, one cheap lookup each.
         let mut query = world.query_mut::<&mut SkinnedBounds>();
         let mut view = query.view();
@@ -765,7 +782,7 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
             };
             group.bounds.resize(count, zero);
             let default_weights = &group.mesh.weights;
-            let joint_bounds = &group.joint_bounds;
+            let joint_bounds = self.write_bounds.then_some(&group.joint_bounds);
             let failed: Vec<(Entity, SkinningError)> = group
                 .nodes
                 .par_iter()
@@ -798,7 +815,9 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
                     }
                     let matrices = if joints > 0 { &matrices[..] } else { &[] };
                     let weights = if targets > 0 { &weights[..] } else { &[] };
-                    *bounds = joint_bounds.bounds(matrices, weights).unwrap_or(zero);
+                    if let Some(joint_bounds) = joint_bounds {
+                        *bounds = joint_bounds.bounds(matrices, weights).unwrap_or(zero);
+                    }
                     None
                 })
                 .collect();
