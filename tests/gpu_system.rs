@@ -626,11 +626,116 @@ mod wgpu_back_end {
 
 #[cfg(feature = "vulkan")]
 mod vulkan_back_end {
-    use sinew::skinning::gpu::vulkan::VulkanSkinner;
+    use super::*;
+    use sinew::skinning::gpu::ash::vk;
+    use sinew::skinning::gpu::vulkan::{VulkanEngineBuffer, VulkanSkinner};
+
+    /// An engine's `vk::Buffer` (host-visible here, so the test can look at every byte):
+    /// sinew writes the layout's streams at the engine's offset and nothing else.
+    #[test]
+    fn engine_buffer_is_written_only_where_the_layout_says() {
+        let Some(skinner) = available(VulkanSkinner::standalone) else {
+            return;
+        };
+        const BASE: u64 = 512;
+        const SIZE: u64 = 1 << 20;
+        let device = skinner.device().clone();
+        let memory_types = unsafe {
+            // SAFETY: the physical device belongs to the instance.
+            skinner
+                .instance()
+                .get_physical_device_memory_properties(skinner.physical_device())
+        };
+        // SAFETY: valid create and allocate infos on the skinner's live device; the buffer is
+        // bound once, mapped once, and destroyed below before the device (owned by the
+        // skinner) goes.
+        let (buffer, memory, mapped) = unsafe {
+            let buffer = device
+                .create_buffer(
+                    &vk::BufferCreateInfo::default().size(SIZE).usage(
+                        vk::BufferUsageFlags::STORAGE_BUFFER
+                            | vk::BufferUsageFlags::VERTEX_BUFFER
+                            | vk::BufferUsageFlags::TRANSFER_SRC,
+                    ),
+                    None,
+                )
+                .unwrap();
+            let needs = device.get_buffer_memory_requirements(buffer);
+            let host =
+                vk::MemoryPropertyFlags::HOST_VISIBLE | vk::MemoryPropertyFlags::HOST_COHERENT;
+            let index = (0..memory_types.memory_type_count)
+                .find(|&i| {
+                    needs.memory_type_bits & (1 << i) != 0
+                        && memory_types.memory_types[i as usize]
+                            .property_flags
+                            .contains(host)
+                })
+                .expect("a host-visible memory type");
+            let memory = device
+                .allocate_memory(
+                    &vk::MemoryAllocateInfo::default()
+                        .allocation_size(needs.size)
+                        .memory_type_index(index),
+                    None,
+                )
+                .unwrap();
+            device.bind_buffer_memory(buffer, memory, 0).unwrap();
+            let mapped = device
+                .map_memory(memory, 0, SIZE, vk::MemoryMapFlags::empty())
+                .unwrap() as *mut u8;
+            std::ptr::write_bytes(mapped, 0xAB, SIZE as usize);
+            (buffer, memory, mapped)
+        };
+        let asset = GltfAsset::demo();
+        let mut world = World::new();
+        asset.spawn(&mut world).unwrap();
+        asset.spawn(&mut world).unwrap();
+        TransformPropagation::new().run(&mut world).unwrap();
+        let expected = cpu_vertices(&mut world, &mut SkinningSystem::new());
+        let format = OutputFormat {
+            format: VertexFormat::Float32x3,
+            arrangement: Arrangement::Separate,
+            ..OutputFormat::default()
+        };
+        let layouts = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let seen = layouts.clone();
+        let mut gpu = GpuSkinningSystem::new(skinner)
+            .with_output_format(format)
+            .with_output_allocator(move |request| {
+                seen.lock().unwrap().push(request.layout);
+                // SAFETY: the buffer is this device's, has STORAGE usage, SIZE bytes, bound
+                // memory, and outlives the batches' GPU work (destroyed after a wait below).
+                Some((unsafe { VulkanEngineBuffer::new(buffer, SIZE, true) }, BASE))
+            });
+        compare(
+            &mut gpu,
+            &mut world,
+            &expected,
+            2e-4,
+            "vulkan engine buffer",
+        );
+        gpu.backend_mut().wait().unwrap();
+        let mut layout = layouts.lock().unwrap()[0];
+        layout.base_offset = BASE;
+        // SAFETY: the memory is mapped, coherent and SIZE bytes; the GPU is idle.
+        let bytes = unsafe { std::slice::from_raw_parts(mapped, SIZE as usize) };
+        assert!(bytes[..BASE as usize].iter().all(|&b| b == 0xAB));
+        assert!(bytes[layout.end() as usize..].iter().all(|&b| b == 0xAB));
+        assert!(bytes[BASE as usize..layout.end() as usize]
+            .iter()
+            .any(|&b| b != 0xAB));
+        // SAFETY: no GPU work is pending (waited); the batches only hold the handle.
+        unsafe {
+            device.unmap_memory(memory);
+            device.destroy_buffer(buffer, None);
+            device.free_memory(memory, None);
+        }
+        drop(gpu);
+    }
 
     #[test]
     fn every_model_matches_the_cpu() {
-        super::models_match_the_cpu(VulkanSkinner::standalone, "vulkan");
+        models_match_the_cpu(VulkanSkinner::standalone, "vulkan");
     }
 
     #[test]

@@ -383,6 +383,7 @@ pub struct VulkanSkinner {
     next_serial: u64,
     max_binding: u64,
     device_name: String,
+    physical_device: vk::PhysicalDevice,
     /// Set once a call saw `VK_ERROR_DEVICE_LOST` (sticky: every later call reports it).
     lost: Option<GpuError>,
 }
@@ -598,6 +599,7 @@ impl VulkanSkinner {
             next_serial: 1,
             max_binding: props.limits.max_storage_buffer_range as u64,
             device_name,
+            physical_device,
             lost: None,
         };
         let bindings: Vec<_> = (0..7)
@@ -674,6 +676,22 @@ impl VulkanSkinner {
     /// The physical device's name, e.g. `"llvmpipe (LLVM 15.0.6, 256 bits)"`.
     pub fn device_name(&self) -> &str {
         &self.device_name
+    }
+
+    /// The device the skinner runs on (the engine's, or its own when standalone), for
+    /// creating buffers to hand back through [`VulkanEngineBuffer`].
+    pub fn device(&self) -> &ash::Device {
+        &self.shared.device
+    }
+
+    /// The instance of [`device`](Self::device).
+    pub fn instance(&self) -> &ash::Instance {
+        &self.shared.instance
+    }
+
+    /// The physical device of [`device`](Self::device).
+    pub fn physical_device(&self) -> vk::PhysicalDevice {
+        self.physical_device
     }
 
     /// Records commands with `f` into the skinner's own command buffer, submits them on its
