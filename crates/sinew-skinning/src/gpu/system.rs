@@ -620,11 +620,14 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
     fn resize(&mut self, g: usize, report: &mut SkinningReport) -> Result<()> {
         let group = &mut self.groups[g];
         if group.primitives.is_empty() {
+            // Built aside and kept only whole, so that an upload failing half-way leaves the
+            // group to be uploaded again next frame (entry `i` is always primitive `i`).
+            let mut primitives = Vec::with_capacity(group.mesh.primitives.len());
             for (i, primitive) in group.mesh.primitives.iter().enumerate() {
                 let skinned = group.joint_count > 0 && primitive.is_skinnable();
                 let morphed = !primitive.targets.is_empty();
                 if primitive.positions.is_empty() || (!skinned && !morphed) {
-                    group.primitives.push(None);
+                    primitives.push(None);
                     continue;
                 }
                 let joints = if skinned { group.joint_count } else { 0 };
@@ -635,12 +638,12 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
                         report
                             .errors
                             .extend(group.nodes.iter().map(|&n| (n, e.clone())));
-                        group.primitives.push(None);
+                        primitives.push(None);
                         continue;
                     }
                 };
                 let mesh = self.backend.upload_mesh(&packed)?;
-                group.primitives.push(Some(Primitive {
+                primitives.push(Some(Primitive {
                     mesh,
                     skinned,
                     morphed,
@@ -648,6 +651,7 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
                     per_batch: 0,
                 }));
             }
+            group.primitives = primitives;
         }
         let needed = group.nodes.len() as u32;
         let fits = needed <= group.capacity && needed.saturating_mul(4) > group.capacity;
