@@ -112,6 +112,8 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    #[cfg(any(feature = "wgpu", feature = "vulkan"))]
+    ensure_runtime_dir();
     let result = match cli.command {
         Command::Info { file, json } => info::run(file.as_deref(), json),
         Command::Sample {
@@ -177,6 +179,31 @@ fn main() -> ExitCode {
             eprintln!("error: {message}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// Gives the process a private `XDG_RUNTIME_DIR` when it has none (a headless machine, a CI
+/// container): the Vulkan loader's window-system layers print "XDG_RUNTIME_DIR is invalid or
+/// not set" on every instance otherwise, an error where there is none. Runs first, before
+/// any thread exists.
+#[cfg(any(feature = "wgpu", feature = "vulkan"))]
+fn ensure_runtime_dir() {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt};
+    let usable = |dir: &std::path::Path| {
+        std::fs::metadata(dir).is_ok_and(|m| m.is_dir() && m.mode() & 0o777 == 0o700)
+    };
+    if std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|d| usable(std::path::Path::new(&d))) {
+        return;
+    }
+    // One folder per user, reused by later runs: `/proc/self` belongs to this process's user.
+    let Ok(uid) = std::fs::metadata("/proc/self").map(|m| m.uid()) else {
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("sinew-runtime-{uid}"));
+    let _ = std::fs::DirBuilder::new().mode(0o700).create(&dir);
+    let ours = std::fs::metadata(&dir).is_ok_and(|m| m.uid() == uid);
+    if ours && usable(&dir) {
+        std::env::set_var("XDG_RUNTIME_DIR", &dir);
     }
 }
 

@@ -184,3 +184,26 @@ fn hostile_files_end_cleanly() {
         }
     }
 }
+
+/// On a machine without `XDG_RUNTIME_DIR` (CI containers, headless servers) `sinew render`
+/// says nothing alarming on success: the Vulkan loader's "XDG_RUNTIME_DIR is invalid or not
+/// set" is not printed.
+#[test]
+fn no_runtime_dir_warning_without_xdg_runtime_dir() {
+    let out = scratch("no-xdg.png");
+    let output = Command::new(env!("CARGO_BIN_EXE_sinew"))
+        .args(["render", "--size", "64x64", "-o"])
+        .arg(&out)
+        .env_remove("XDG_RUNTIME_DIR")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    if stderr.contains("no GPU adapter") && std::env::var("SINEW_REQUIRE_GPU").as_deref() != Ok("1")
+    {
+        eprintln!("skipping: {stderr}");
+        return;
+    }
+    assert!(output.status.success(), "{stderr}");
+    assert!(!stderr.contains("XDG_RUNTIME_DIR"), "{stderr}");
+    assert!(!stderr.contains("error"), "{stderr}");
+}
