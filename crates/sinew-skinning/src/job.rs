@@ -127,50 +127,18 @@ impl<'a> SkinningJob<'a> {
         };
         check("output positions", self.out_positions.len())?;
         if let Some(out) = &self.out_normals {
-            check(
-                "normals",
-                self.normals
-                    .ok_or(SkinningError::MissingInput("normals"))?
-                    .len(),
-            )?;
             check("output normals", out.len())?;
         }
         if let Some(out) = &self.out_tangents {
-            check(
-                "tangents",
-                self.tangents
-                    .ok_or(SkinningError::MissingInput("tangents"))?
-                    .len(),
-            )?;
             check("output tangents", out.len())?;
         }
-        if let Some((mats, inf)) = self.skin {
-            check("influences", inf.vertex_count())?;
-            if mats.len() < inf.joint_count() {
-                return Err(SkinningError::LengthMismatch {
-                    stream: "joint matrices",
-                    len: mats.len(),
-                    expected: inf.joint_count(),
-                });
-            }
-        }
-        if let Some(m) = self.morph {
-            for (t, &w) in m.targets.iter().zip(m.weights) {
-                if w == 0.0 {
-                    continue;
-                }
-                if let Some(d) = &t.positions {
-                    check("morph target positions", d.len())?;
-                }
-                if let (Some(d), true) = (&t.normals, self.out_normals.is_some()) {
-                    check("morph target normals", d.len())?;
-                }
-                if let (Some(d), true) = (&t.tangents, self.out_tangents.is_some()) {
-                    check("morph target tangents", d.len())?;
-                }
-            }
-        }
-        Ok(())
+        check_inputs(
+            n,
+            self.out_normals.is_some().then_some(self.normals),
+            self.out_tangents.is_some().then_some(self.tangents),
+            self.skin,
+            self.morph,
+        )
     }
 
     fn split(&mut self) -> (Src<'_>, Dst<'_>) {
@@ -214,6 +182,70 @@ impl<'a> SkinningJob<'a> {
         split_run(&src, 0, dst, chunk);
         Ok(())
     }
+}
+
+/// Checks a job's inputs against its `n` vertices: the rest normals and tangents when their
+/// outputs are asked for (`Some(input)`), the influences and joint matrices, and every morph
+/// target with a non-zero weight (only the streams that are output).
+pub(crate) fn check_inputs(
+    n: usize,
+    normals: Option<Option<&[[f32; 3]]>>,
+    tangents: Option<Option<&[[f32; 4]]>>,
+    skin: Option<(&[Mat4], &Influences)>,
+    morph: Option<MorphInput<'_>>,
+) -> Result<(), SkinningError> {
+    let check = |stream: &'static str, len: usize| {
+        if len == n {
+            Ok(())
+        } else {
+            Err(SkinningError::LengthMismatch {
+                stream,
+                len,
+                expected: n,
+            })
+        }
+    };
+    if let Some(normals) = normals {
+        check(
+            "normals",
+            normals.ok_or(SkinningError::MissingInput("normals"))?.len(),
+        )?;
+    }
+    if let Some(tangents) = tangents {
+        check(
+            "tangents",
+            tangents
+                .ok_or(SkinningError::MissingInput("tangents"))?
+                .len(),
+        )?;
+    }
+    if let Some((mats, inf)) = skin {
+        check("influences", inf.vertex_count())?;
+        if mats.len() < inf.joint_count() {
+            return Err(SkinningError::LengthMismatch {
+                stream: "joint matrices",
+                len: mats.len(),
+                expected: inf.joint_count(),
+            });
+        }
+    }
+    if let Some(m) = morph {
+        for (t, &w) in m.targets.iter().zip(m.weights) {
+            if w == 0.0 {
+                continue;
+            }
+            if let Some(d) = &t.positions {
+                check("morph target positions", d.len())?;
+            }
+            if let (Some(d), true) = (&t.normals, normals.is_some()) {
+                check("morph target normals", d.len())?;
+            }
+            if let (Some(d), true) = (&t.tangents, tangents.is_some()) {
+                check("morph target tangents", d.len())?;
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The kernel's view of a job's inputs: absent streams (and streams with no output) empty,

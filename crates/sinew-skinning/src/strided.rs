@@ -4,7 +4,7 @@
 use glam::Mat4;
 use sinew_scene::MorphTarget;
 
-use crate::job::{source, MorphInput};
+use crate::job::{check_inputs, source, MorphInput};
 use crate::kernel::{self, Dst};
 use crate::{Influences, SkinningError};
 
@@ -167,61 +167,13 @@ impl<'a> StridedSkinningJob<'a> {
         if let Some(s) = &self.out.tangent {
             fits("strided output tangents", s)?;
         }
-        // The inputs, checked by the plain job's rules on a scratch-sized stand-in.
-        let check = |stream: &'static str, len: usize| {
-            if len == n {
-                Ok(())
-            } else {
-                Err(SkinningError::LengthMismatch {
-                    stream,
-                    len,
-                    expected: n,
-                })
-            }
-        };
-        if self.out.normal.is_some() {
-            check(
-                "normals",
-                self.normals
-                    .ok_or(SkinningError::MissingInput("normals"))?
-                    .len(),
-            )?;
-        }
-        if self.out.tangent.is_some() {
-            check(
-                "tangents",
-                self.tangents
-                    .ok_or(SkinningError::MissingInput("tangents"))?
-                    .len(),
-            )?;
-        }
-        if let Some((mats, inf)) = self.skin {
-            check("influences", inf.vertex_count())?;
-            if mats.len() < inf.joint_count() {
-                return Err(SkinningError::LengthMismatch {
-                    stream: "joint matrices",
-                    len: mats.len(),
-                    expected: inf.joint_count(),
-                });
-            }
-        }
-        if let Some(m) = self.morph {
-            for (t, &w) in m.targets.iter().zip(m.weights) {
-                if w == 0.0 {
-                    continue;
-                }
-                if let Some(d) = &t.positions {
-                    check("morph target positions", d.len())?;
-                }
-                if let (Some(d), true) = (&t.normals, self.out.normal.is_some()) {
-                    check("morph target normals", d.len())?;
-                }
-                if let (Some(d), true) = (&t.tangents, self.out.tangent.is_some()) {
-                    check("morph target tangents", d.len())?;
-                }
-            }
-        }
-        Ok(())
+        check_inputs(
+            n,
+            self.out.normal.is_some().then_some(self.normals),
+            self.out.tangent.is_some().then_some(self.tangents),
+            self.skin,
+            self.morph,
+        )
     }
 
     /// Validates, then deforms every vertex on the calling thread (no allocation).
