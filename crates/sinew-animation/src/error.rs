@@ -43,6 +43,28 @@ pub enum AnimationError {
         /// Floats found.
         found: usize,
     },
+    /// A channel's keyframe values include NaN or an infinity.
+    #[error("channel {channel}: value {value} is not finite")]
+    NotFinite {
+        /// Channel index in the clip.
+        channel: usize,
+        /// Index of the first bad float in the channel's values.
+        value: usize,
+    },
+    /// Two channels animate the same property of the same node.
+    #[error(
+        "channel {channel}: a second channel for node {node} {path:?} (first: channel {first})"
+    )]
+    DuplicateChannel {
+        /// Channel index in the clip.
+        channel: usize,
+        /// The earlier channel with the same target.
+        first: usize,
+        /// The target node.
+        node: usize,
+        /// The animated property.
+        path: TargetPath,
+    },
     /// A clip is too large for sinew's 32-bit indices.
     #[error("clip too large")]
     TooLarge,
@@ -63,6 +85,25 @@ pub enum AnimationError {
     #[error("no animation with index {0}")]
     NoSuchIndex(usize),
     /// No clip with that name.
-    #[error("no animation named {0:?}")]
-    NoSuchName(String),
+    #[error("no animation named {name:?} (the asset has: {})", list_names(.available))]
+    NoSuchName {
+        /// The name asked for.
+        name: String,
+        /// The names of the asset's clips, in glTF order (unnamed ones as `animations[i]`).
+        available: Vec<String>,
+    },
+    /// No node with that name (building a mask).
+    #[error("no node named {0:?}")]
+    NoSuchNode(String),
+}
+
+fn list_names(names: &[String]) -> String {
+    if names.is_empty() {
+        return "no animations".to_owned();
+    }
+    names
+        .iter()
+        .map(|n| format!("{n:?}"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }

@@ -17,11 +17,15 @@
 #![warn(missing_docs)]
 
 mod error;
+pub mod events;
+mod mask;
 pub mod player;
 pub mod sampler;
 pub mod system;
 
 pub use error::AnimationError;
+pub use events::AnimationEvent;
+pub use mask::Mask;
 pub use player::{
     apply_delta, runtime_clips, AdditiveReference, AnimationPlayer, LoopMode, PlayingClip,
 };

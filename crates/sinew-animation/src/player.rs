@@ -7,9 +7,10 @@ use std::sync::{Arc, Mutex, Weak};
 
 use glam::{Quat, Vec3, Vec4};
 use hecs::Entity;
-use sinew_scene::{AnimationClip, SceneInstance, TargetPath, Transform};
+use sinew_scene::{AnimationClip, Marker, SceneInstance, TargetPath, Transform};
 
-use crate::{AnimationError, RuntimeClip, SamplingCursor};
+use crate::events::{marker_crossings, Crossing};
+use crate::{AnimationError, AnimationEvent, Mask, RuntimeClip, SamplingCursor};
 
 /// What happens when playback reaches the end of a clip (or its start, at negative speed).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -48,6 +49,11 @@ pub struct PlayingClip {
     fade_elapsed: f32,
     fade_duration: f32,
     cursor: SamplingCursor,
+    mask: Option<Arc<Mask>>,
+    /// Not moved yet since it started (events: a marker at the start time is reported).
+    fresh: bool,
+    /// Loop boundaries passed since it started (counted only while recording events).
+    loops: u32,
 }
 
 impl PlayingClip {
@@ -65,7 +71,72 @@ impl PlayingClip {
             fade_elapsed: 0.0,
             fade_duration: 0.0,
             cursor: runtime.cursor(),
+            mask: None,
+            fresh: true,
+            loops: 0,
         }
+    }
+
+    /// The clip's length in seconds (glTF 2.0 §3.11: the latest keyframe time).
+    pub fn duration(&self) -> f32 {
+        self.duration
+    }
+
+    /// [`Self::sample_time`] as a fraction of the duration, in `[0, 1]` (0 for a clip of
+    /// duration 0).
+    pub fn normalized_time(&self) -> f32 {
+        if self.duration > 0.0 {
+            self.sample_time() / self.duration
+        } else {
+            0.0
+        }
+    }
+
+    /// The blend weight set with [`Self::set_weight`] (without the crossfade factor).
+    pub fn weight(&self) -> f32 {
+        self.weight
+    }
+
+    /// Whether the clip's weight is fading (in or out, by a crossfade).
+    pub fn is_fading(&self) -> bool {
+        self.fade_duration > 0.0 && self.fade_elapsed < self.fade_duration
+    }
+
+    /// Seconds left of the clip's fade (0 when not fading).
+    pub fn fade_remaining(&self) -> f32 {
+        if self.is_fading() {
+            self.fade_duration - self.fade_elapsed
+        } else {
+            0.0
+        }
+    }
+
+    /// The weight the fade is heading to: 1 for a clip fading in, 0 for one fading out (it
+    /// is then dropped).
+    pub fn fade_target(&self) -> f32 {
+        self.fade_to
+    }
+
+    /// Restricts the clip to part of the skeleton: on each node its weight is multiplied by
+    /// the mask's (see [`Mask`] for the blending rule).
+    pub fn set_mask(&mut self, mask: impl Into<Arc<Mask>>) {
+        self.mask = Some(mask.into());
+    }
+
+    /// Removes the mask: the clip counts on every node again.
+    pub fn clear_mask(&mut self) {
+        self.mask = None;
+    }
+
+    /// The clip's mask, if any.
+    pub fn mask(&self) -> Option<&Arc<Mask>> {
+        self.mask.as_ref()
+    }
+
+    /// Loop boundaries passed since the clip started (counted while the player records
+    /// events, see [`AnimationEvent::Looped`]).
+    pub fn loop_count(&self) -> u32 {
+        self.loops
     }
 
     /// Index of the clip in the instance's `animations`.
@@ -201,6 +272,59 @@ impl PlayingClip {
             self.time = self.wrap(self.time + dt * self.speed);
         }
     }
+
+    /// [`Self::advance`], appending to `events` what happened on the way.
+    fn advance_recording(
+        &mut self,
+        dt: f32,
+        markers: &[Marker],
+        crossings: &mut Vec<Crossing>,
+        events: &mut Vec<AnimationEvent>,
+    ) {
+        let fading_in = self.fade_to == 1.0 && self.is_fading();
+        let from = self.time;
+        let to = if self.paused {
+            from
+        } else {
+            from + dt * self.speed
+        };
+        crossings.clear();
+        marker_crossings(
+            markers,
+            self.mode,
+            self.duration,
+            from,
+            to,
+            self.fresh,
+            crossings,
+        );
+        if to != from {
+            self.fresh = false;
+        }
+        let clip = self.clip;
+        for &c in crossings.iter() {
+            events.push(match c {
+                Crossing::Marker(i) => AnimationEvent::Marker {
+                    clip,
+                    marker: i,
+                    name: markers[i].name.clone(),
+                    time: markers[i].time,
+                },
+                Crossing::Loop => {
+                    self.loops = self.loops.saturating_add(1);
+                    AnimationEvent::Looped {
+                        clip,
+                        count: self.loops,
+                    }
+                }
+                Crossing::Finished => AnimationEvent::Finished { clip },
+            });
+        }
+        self.advance(dt);
+        if fading_in && !self.is_fading() {
+            events.push(AnimationEvent::CrossfadeCompleted { clip });
+        }
+    }
 }
 
 struct AdditiveClip {
@@ -224,6 +348,8 @@ pub(crate) struct Binding {
     pub(crate) weight_targets: Vec<(Entity, usize, usize)>,
     pub(crate) rest: Vec<Transform>,
     pub(crate) rest_weights: Vec<f32>,
+    /// (node, start, len) of every node's range of the pose weights (for masks).
+    weight_nodes: Vec<(usize, usize, usize)>,
     /// Per clip: (clip weight offset, pose weight start, len).
     clip_weight_maps: Vec<Vec<(usize, usize, usize)>>,
     /// Where [`crate::animate`] last found `transform_targets` in the world; `None` until it
@@ -281,6 +407,7 @@ pub(crate) const MAX_SPANS: usize = 8;
 /// let mut world = World::new();
 /// let node = world.spawn((Transform::IDENTITY,));
 /// let clip = AnimationClip {
+///     markers: Vec::new(),
 ///     name: Some("slide".into()),
 ///     duration: 1.0,
 ///     times: vec![vec![0.0, 1.0]],
@@ -291,6 +418,7 @@ pub(crate) const MAX_SPANS: usize = 8;
 ///     }],
 /// };
 /// let instance = SceneInstance {
+///     anchor: None,
 ///     roots: vec![node],
 ///     nodes: vec![Some(node)],
 ///     animations: Arc::from(vec![Arc::new(clip)]),
@@ -320,6 +448,12 @@ pub struct AnimationPlayer {
     /// `Some(clip)` when `pose` is exactly `clip` sampled over the rest pose (nothing else
     /// applied), so the next single-clip frame need only resample the clip's properties.
     pose_is_clip: Option<usize>,
+    /// Per node and per pose weight: the summed clip weights (masked blending only).
+    totals: Vec<f32>,
+    totals_weights: Vec<f32>,
+    /// Events not yet drained; `None` while not recording.
+    events: Option<Vec<AnimationEvent>>,
+    crossings: Vec<Crossing>,
 }
 
 type ClipCache = Vec<(Weak<[Arc<AnimationClip>]>, Weak<[Arc<RuntimeClip>]>)>;
@@ -369,7 +503,64 @@ impl AnimationPlayer {
             acc: Vec::new(),
             acc_weights: Vec::new(),
             pose_is_clip: None,
+            totals: Vec::new(),
+            totals_weights: Vec::new(),
+            events: None,
+            crossings: Vec::new(),
         })
+    }
+
+    /// The names of the clips, in glTF order; an unnamed clip is listed as `animations[i]`.
+    pub fn clip_names(&self) -> Vec<String> {
+        self.animations
+            .iter()
+            .enumerate()
+            .map(|(i, c)| c.name.clone().unwrap_or_else(|| format!("animations[{i}]")))
+            .collect()
+    }
+
+    /// The clip named `name`, or an error listing the names there are.
+    fn named(&self, name: &str) -> Result<usize, AnimationError> {
+        self.clip_index(name)
+            .ok_or_else(|| AnimationError::NoSuchName {
+                name: name.to_owned(),
+                available: self.clip_names(),
+            })
+    }
+
+    /// Starts or stops recording [`AnimationEvent`]s (off by default: a player nobody reads
+    /// events from does no event work and keeps no queue). Stopping drops the queued events.
+    pub fn record_events(&mut self, on: bool) {
+        match (on, self.events.is_some()) {
+            (true, false) => self.events = Some(Vec::new()),
+            (false, true) => self.events = None,
+            _ => {}
+        }
+    }
+
+    /// Whether [`Self::record_events`] is on.
+    pub fn is_recording_events(&self) -> bool {
+        self.events.is_some()
+    }
+
+    /// The events recorded since the last drain, oldest first (they stay queued until taken,
+    /// however many frames later).
+    pub fn events(&self) -> &[AnimationEvent] {
+        self.events.as_deref().unwrap_or(&[])
+    }
+
+    /// Takes the recorded events, oldest first.
+    pub fn drain_events(&mut self) -> Vec<AnimationEvent> {
+        match &mut self.events {
+            Some(events) => std::mem::take(events),
+            None => Vec::new(),
+        }
+    }
+
+    fn started(&mut self, clip: usize) {
+        if let Some(events) = &mut self.events {
+            events.push(AnimationEvent::Started { clip });
+        }
     }
 
     /// The number of clips available.
@@ -403,17 +594,47 @@ impl AnimationPlayer {
         self.check(index)?;
         self.layers.clear();
         self.additive.clear();
+        self.started(index);
         self.layers
             .push(PlayingClip::new(index, &self.clips[index]));
         Ok(self.layers.last_mut().expect("just pushed"))
     }
 
-    /// [`Self::play`] by glTF animation name.
+    /// [`Self::play`] by glTF animation name; the error lists the asset's clip names.
     pub fn play_named(&mut self, name: &str) -> Result<&mut PlayingClip, AnimationError> {
-        let index = self
-            .clip_index(name)
-            .ok_or_else(|| AnimationError::NoSuchName(name.to_owned()))?;
+        let index = self.named(name)?;
         self.play(index)
+    }
+
+    /// [`Self::blend`] by glTF animation name.
+    pub fn blend_named(
+        &mut self,
+        name: &str,
+        weight: f32,
+    ) -> Result<&mut PlayingClip, AnimationError> {
+        let index = self.named(name)?;
+        self.blend(index, weight)
+    }
+
+    /// [`Self::crossfade`] by glTF animation name.
+    pub fn crossfade_named(
+        &mut self,
+        name: &str,
+        duration: f32,
+    ) -> Result<&mut PlayingClip, AnimationError> {
+        let index = self.named(name)?;
+        self.crossfade(index, duration)
+    }
+
+    /// [`Self::add_additive`] by glTF animation name.
+    pub fn add_additive_named(
+        &mut self,
+        name: &str,
+        reference: AdditiveReference,
+        weight: f32,
+    ) -> Result<&mut PlayingClip, AnimationError> {
+        let index = self.named(name)?;
+        self.add_additive(index, reference, weight)
     }
 
     /// Adds clip `index` to the blend with `weight`, keeping what plays (if it already plays,
@@ -423,6 +644,7 @@ impl AnimationPlayer {
         let pos = match self.layers.iter().position(|l| l.clip == index) {
             Some(p) => p,
             None => {
+                self.started(index);
                 self.layers
                     .push(PlayingClip::new(index, &self.clips[index]));
                 self.layers.len() - 1
@@ -436,14 +658,29 @@ impl AnimationPlayer {
     /// Crossfades to clip `index` over `duration` seconds: every clip playing now fades out
     /// linearly to weight 0 (and is then dropped) while `index` fades in from 0 (from its
     /// current fade if it already plays) to 1. `duration ≤ 0` is [`Self::play`].
+    ///
+    /// A clip that was not playing starts at time 0 with the loop mode and speed of the
+    /// outgoing clip (the one with the largest weight now), so a looping character keeps
+    /// looping; set others on the returned clip.
     pub fn crossfade(
         &mut self,
         index: usize,
         duration: f32,
     ) -> Result<&mut PlayingClip, AnimationError> {
         self.check(index)?;
+        let outgoing = self
+            .layers
+            .iter()
+            .filter(|l| l.clip != index)
+            .max_by(|a, b| a.effective_weight().total_cmp(&b.effective_weight()))
+            .map(|l| (l.mode, l.speed));
         if duration.is_nan() || duration <= 0.0 {
-            return self.play(index);
+            let layer = self.play(index)?;
+            if let Some((mode, speed)) = outgoing {
+                layer.set_loop_mode(mode);
+                layer.set_speed(speed);
+            }
+            return Ok(layer);
         }
         for layer in &mut self.layers {
             if layer.clip != index {
@@ -453,9 +690,14 @@ impl AnimationPlayer {
         let pos = match self.layers.iter().position(|l| l.clip == index) {
             Some(p) => p,
             None => {
+                self.started(index);
                 let mut l = PlayingClip::new(index, &self.clips[index]);
                 l.fade_from = 0.0;
                 l.fade_to = 0.0;
+                if let Some((mode, speed)) = outgoing {
+                    l.set_loop_mode(mode);
+                    l.set_speed(speed);
+                }
                 self.layers.push(l);
                 self.layers.len() - 1
             }
@@ -475,6 +717,7 @@ impl AnimationPlayer {
         weight: f32,
     ) -> Result<&mut PlayingClip, AnimationError> {
         self.check(index)?;
+        self.started(index);
         let mut playing = PlayingClip::new(index, &self.clips[index]);
         playing.set_weight(weight);
         self.additive.push(AdditiveClip {
@@ -529,9 +772,50 @@ impl AnimationPlayer {
             .all(|l| l.is_finished() && l.fade_elapsed >= l.fade_duration)
     }
 
-    /// The blended clips playing now.
+    /// The blended clips playing now (crossfading ones included), in the order they started.
     pub fn playing(&self) -> &[PlayingClip] {
         &self.layers
+    }
+
+    /// The blended clip playing with index `index`, for changing its settings.
+    pub fn playing_mut(&mut self, index: usize) -> Option<&mut PlayingClip> {
+        self.layers.iter_mut().find(|l| l.clip == index)
+    }
+
+    /// Whether a crossfade is in progress (some blended clip's weight is fading).
+    pub fn is_crossfading(&self) -> bool {
+        self.layers.iter().any(PlayingClip::is_fading)
+    }
+
+    /// Seconds until every fade in progress is done (0 when none is).
+    pub fn crossfade_remaining(&self) -> f32 {
+        self.layers
+            .iter()
+            .map(PlayingClip::fade_remaining)
+            .fold(0.0, f32::max)
+    }
+
+    /// The additive layers, in the order added (their index is what
+    /// [`Self::remove_additive`] takes).
+    pub fn additive_layers(&self) -> impl ExactSizeIterator<Item = &PlayingClip> {
+        self.additive.iter().map(|a| &a.playing)
+    }
+
+    /// Additive layer `layer` (an index into [`Self::additive_layers`]), for changing its
+    /// settings.
+    pub fn additive_layer_mut(&mut self, layer: usize) -> Option<&mut PlayingClip> {
+        self.additive.get_mut(layer).map(|a| &mut a.playing)
+    }
+
+    /// What additive layer `layer` is measured against.
+    pub fn additive_reference(&self, layer: usize) -> Option<AdditiveReference> {
+        self.additive.get(layer).map(|a| a.reference)
+    }
+
+    /// Removes additive layer `layer` (an index into [`Self::additive_layers`]; later layers
+    /// move down by one); returns it, or `None` when there is no such layer.
+    pub fn remove_additive(&mut self, layer: usize) -> Option<PlayingClip> {
+        (layer < self.additive.len()).then(|| self.additive.remove(layer).playing)
     }
 
     /// The playing (blended or additive) clip with index `index`.
@@ -592,6 +876,7 @@ impl AnimationPlayer {
         let mut rest_weights = Vec::new();
         let mut weight_targets = Vec::new();
         let mut node_start = vec![usize::MAX; n];
+        let mut weight_nodes = Vec::new();
         for (i, len) in weight_len.iter().enumerate() {
             let Some(len) = *len else { continue };
             let e = entity(i);
@@ -604,6 +889,7 @@ impl AnimationPlayer {
             let mut w = stored.unwrap_or_default();
             w.resize(w.len().max(len), 0.0);
             node_start[i] = rest_weights.len();
+            weight_nodes.push((i, rest_weights.len(), w.len()));
             if let Some(e) = e {
                 weight_targets.push((e, rest_weights.len(), w.len()));
             }
@@ -633,6 +919,7 @@ impl AnimationPlayer {
             weight_targets,
             rest,
             rest_weights,
+            weight_nodes,
             clip_weight_maps,
             located: None,
         });
@@ -671,15 +958,31 @@ impl AnimationPlayer {
         } else {
             dt
         };
-        for l in &mut self.layers {
-            l.advance(dt);
+        match &mut self.events {
+            None => {
+                for l in &mut self.layers {
+                    l.advance(dt);
+                }
+                for a in &mut self.additive {
+                    a.playing.advance(dt);
+                }
+            }
+            Some(events) => {
+                let layers = self
+                    .layers
+                    .iter_mut()
+                    .chain(self.additive.iter_mut().map(|a| &mut a.playing));
+                for l in layers {
+                    let markers = &self.animations[l.clip].markers;
+                    l.advance_recording(dt, markers, &mut self.crossings, events);
+                }
+            }
         }
         self.layers.retain(|l| !l.fade_done_out());
-        for a in &mut self.additive {
-            a.playing.advance(dt);
-        }
 
-        let single = self.layers.len() == 1 && self.layers[0].effective_weight() >= 1.0;
+        let single = self.layers.len() == 1
+            && self.layers[0].effective_weight() >= 1.0
+            && self.layers[0].mask.is_none();
         let reuse = single && self.pose_is_clip == Some(self.layers[0].clip);
         if reuse {
             // Fastest path: the pose is this clip's previous sample over the rest pose, so only
@@ -705,6 +1008,8 @@ impl AnimationPlayer {
             self.layers[0].cursor = cursor;
             std::mem::swap(&mut self.pose, &mut self.scratch);
             std::mem::swap(&mut self.pose_weights, &mut self.scratch_weights);
+        } else if self.layers.iter().any(|l| l.mask.is_some()) {
+            self.blend_layers_masked();
         } else {
             self.blend_layers();
         }
@@ -767,6 +1072,85 @@ impl AnimationPlayer {
         self.acc_weights = acc_w;
     }
 
+    /// [`Self::blend_layers`] with per-node weights: a layer's weight on node `i` is its
+    /// effective weight times its mask's weight there; where the weights on a node sum to
+    /// less than 1 the rest pose makes up the remainder, where more they are normalized.
+    fn blend_layers_masked(&mut self) {
+        let n = self.pose.len();
+        let slots = self.pose_weights.len();
+        self.acc
+            .iter_mut()
+            .for_each(|a| *a = (Vec3::ZERO, Vec4::ZERO, Vec3::ZERO));
+        let mut acc_w = std::mem::take(&mut self.acc_weights);
+        acc_w.clear();
+        acc_w.resize(slots, 0.0);
+        let mut totals = std::mem::take(&mut self.totals);
+        totals.clear();
+        totals.resize(n, 0.0);
+        let mut totals_w = std::mem::take(&mut self.totals_weights);
+        totals_w.clear();
+        totals_w.resize(slots, 0.0);
+        for li in 0..self.layers.len() {
+            let w = self.layers[li].effective_weight();
+            if w <= 0.0 {
+                continue;
+            }
+            let (clip, time) = (self.layers[li].clip, self.layers[li].sample_time());
+            let mut cursor = std::mem::take(&mut self.layers[li].cursor);
+            self.sample_into_scratch(clip, time, &mut cursor);
+            self.layers[li].cursor = cursor;
+            let b = self.binding.as_ref().expect("bound");
+            let mask = self.layers[li].mask.as_deref();
+            let node_weight = |i: usize| mask.map_or(w, |m| w * m.weight(i));
+            accumulate_per_node(&mut self.acc, &mut totals, &self.scratch, &node_weight);
+            accumulate_weights_per_node(
+                &mut acc_w,
+                &mut totals_w,
+                &self.scratch_weights,
+                &b.weight_nodes,
+                &node_weight,
+            );
+        }
+        let b = self.binding.as_ref().expect("bound");
+        // The rest pose makes up the missing weight, node by node.
+        for (((pose, a), total), rest) in self
+            .pose
+            .iter_mut()
+            .zip(&mut self.acc)
+            .zip(&totals)
+            .zip(&b.rest)
+            .take(n)
+        {
+            let fill = (1.0 - total).max(0.0);
+            if fill > 0.0 {
+                let q = Vec4::from(rest.rotation);
+                let q = if a.1.dot(q) < 0.0 { -q } else { q };
+                a.0 += rest.translation * fill;
+                a.1 += q * fill;
+                a.2 += rest.scale * fill;
+            }
+            let inv = 1.0 / (total + fill).max(1.0);
+            *pose = Transform {
+                translation: a.0 * inv,
+                rotation: Quat::from_vec4(a.1.normalize_or(Vec4::W)),
+                scale: a.2 * inv,
+            };
+        }
+        for (((o, a), total), rest) in self
+            .pose_weights
+            .iter_mut()
+            .zip(&acc_w)
+            .zip(&totals_w)
+            .zip(&b.rest_weights)
+        {
+            let fill = (1.0 - total).max(0.0);
+            *o = (a + fill * rest) / (total + fill).max(1.0);
+        }
+        self.acc_weights = acc_w;
+        self.totals = totals;
+        self.totals_weights = totals_w;
+    }
+
     fn apply_additive(&mut self) {
         for ai in 0..self.additive.len() {
             let w = self.additive[ai].playing.effective_weight();
@@ -791,6 +1175,33 @@ impl AnimationPlayer {
             self.sample_into_scratch(clip, time, &mut cursor);
             self.additive[ai].playing.cursor = cursor;
             let (ref_pose, ref_w) = self.additive[ai].reference_pose.as_ref().expect("set");
+            if let Some(mask) = self.additive[ai].playing.mask.as_deref() {
+                let b = self.binding.as_ref().expect("bound");
+                for (i, ((p, c), r)) in self
+                    .pose
+                    .iter_mut()
+                    .zip(&self.scratch)
+                    .zip(ref_pose)
+                    .enumerate()
+                {
+                    let wi = w * mask.weight(i);
+                    if wi > 0.0 {
+                        *p = apply_delta(*p, *c, *r, wi);
+                    }
+                }
+                for &(node, start, len) in &b.weight_nodes {
+                    let wi = w * mask.weight(node);
+                    let range = start..start + len;
+                    for ((p, c), r) in self.pose_weights[range.clone()]
+                        .iter_mut()
+                        .zip(&self.scratch_weights[range.clone()])
+                        .zip(&ref_w[range])
+                    {
+                        *p += wi * (c - r);
+                    }
+                }
+                continue;
+            }
             for ((p, c), r) in self.pose.iter_mut().zip(&self.scratch).zip(ref_pose) {
                 *p = apply_delta(*p, *c, *r, w);
             }
@@ -847,6 +1258,49 @@ fn accumulate(
     }
     for (a, v) in acc_w.iter_mut().zip(weights) {
         *a += w * v;
+    }
+}
+
+/// Adds `weight(i) ·` pose to the accumulators node by node (skipping weight 0), and the
+/// weights to `totals`; rotations hemisphere-aligned as in [`accumulate`].
+fn accumulate_per_node(
+    acc: &mut [(Vec3, Vec4, Vec3)],
+    totals: &mut [f32],
+    pose: &[Transform],
+    weight: &dyn Fn(usize) -> f32,
+) {
+    for (i, ((a, total), p)) in acc.iter_mut().zip(totals.iter_mut()).zip(pose).enumerate() {
+        let w = weight(i);
+        if w <= 0.0 {
+            continue;
+        }
+        let q = Vec4::from(p.rotation);
+        let q = if a.1.dot(q) < 0.0 { -q } else { q };
+        a.0 += p.translation * w;
+        a.1 += q * w;
+        a.2 += p.scale * w;
+        *total += w;
+    }
+}
+
+/// The morph-weight part of [`accumulate_per_node`]: each node's range of weights gets that
+/// node's weight.
+fn accumulate_weights_per_node(
+    acc_w: &mut [f32],
+    totals_w: &mut [f32],
+    weights: &[f32],
+    nodes: &[(usize, usize, usize)],
+    weight: &dyn Fn(usize) -> f32,
+) {
+    for &(node, start, len) in nodes {
+        let w = weight(node);
+        if w <= 0.0 {
+            continue;
+        }
+        for k in start..start + len {
+            acc_w[k] += w * weights[k];
+            totals_w[k] += w;
+        }
     }
 }
 
@@ -912,6 +1366,7 @@ pub(crate) mod tests {
         let id = Quat::IDENTITY.to_array();
         let clips = vec![
             AnimationClip {
+                markers: Vec::new(),
                 name: Some("move".into()),
                 duration: 2.0,
                 times: vec![vec![0.0, 2.0]],
@@ -926,6 +1381,7 @@ pub(crate) mod tests {
                 ],
             },
             AnimationClip {
+                markers: Vec::new(),
                 name: Some("turn".into()),
                 duration: 1.0,
                 times: vec![vec![0.0, 1.0], vec![0.5]],
@@ -935,6 +1391,7 @@ pub(crate) mod tests {
                 ],
             },
             AnimationClip {
+                markers: Vec::new(),
                 name: Some("nod".into()),
                 duration: 1.0,
                 times: vec![vec![0.0, 1.0]],
@@ -946,6 +1403,7 @@ pub(crate) mod tests {
         let b = world.spawn((Transform::IDENTITY, MorphWeights(vec![0.5, 0.25])));
         let c = world.spawn((Transform::from_translation(Vec3::Z),));
         let inst = SceneInstance {
+            anchor: None,
             roots: vec![a],
             nodes: vec![Some(a), Some(b), Some(c)],
             animations: Arc::from(clips.into_iter().map(Arc::new).collect::<Vec<_>>()),
@@ -1213,6 +1671,7 @@ pub(crate) mod tests {
                 let a = world.spawn((Transform::IDENTITY,));
                 let b = world.spawn((Transform::IDENTITY, MorphWeights(vec![0.0, 0.0])));
                 let inst = SceneInstance {
+                    anchor: None,
                     roots: vec![a],
                     nodes: vec![Some(a), Some(b)],
                     ..inst.clone()
@@ -1239,5 +1698,208 @@ pub(crate) mod tests {
         let one = run(1);
         assert_eq!(one, run(4));
         assert_ne!(one[0], one[50]);
+    }
+
+    #[test]
+    fn names_first_api_and_errors_list_the_clip_names() {
+        let (mut world, inst, [a, ..]) = setup();
+        let mut p = player_at(&inst, &mut world, a);
+        let err = p.crossfade_named("Run", 0.2).unwrap_err().to_string();
+        assert_eq!(
+            err,
+            r#"no animation named "Run" (the asset has: "move", "turn", "nod")"#
+        );
+        assert!(p.blend_named("Jump", 0.5).is_err());
+        assert!(p
+            .add_additive_named("Jump", AdditiveReference::RestPose, 1.0)
+            .is_err());
+        assert_eq!(p.blend_named("turn", 0.5).unwrap().clip(), 1);
+        assert_eq!(p.crossfade_named("nod", 0.5).unwrap().clip(), 2);
+        let layer = p
+            .add_additive_named("move", AdditiveReference::RestPose, 0.5)
+            .unwrap();
+        assert_eq!((layer.clip(), layer.duration()), (0, 2.0));
+    }
+
+    /// Regression: a crossfade started the incoming clip as `Once` at speed 1, so a looping
+    /// character froze at the end of the new clip.
+    #[test]
+    fn crossfade_keeps_the_outgoing_loop_mode_and_speed() {
+        let (mut world, inst, [a, ..]) = setup();
+        let mut p = player_at(&inst, &mut world, a);
+        let walk = p.play(0).unwrap();
+        walk.set_loop_mode(LoopMode::Repeat);
+        walk.set_speed(2.0);
+        p.update(0.5); // move at 1.0 s
+        let turn = p.crossfade(1, 0.5).unwrap();
+        assert_eq!((turn.loop_mode(), turn.speed()), (LoopMode::Repeat, 2.0));
+        p.update(0.25);
+        assert!(p.is_crossfading());
+        assert!((p.crossfade_remaining() - 0.25).abs() < 1e-6);
+        let state: Vec<_> = p
+            .playing()
+            .iter()
+            .map(|l| (l.clip(), l.effective_weight(), l.normalized_time()))
+            .collect();
+        // move: 1.0 + 0.5 = 1.5 s of 2 s, fading out; turn: 0.5 s of 1 s, fading in.
+        assert_eq!(state, [(0, 0.5, 0.75), (1, 0.5, 0.5)]);
+        p.update(0.25); // turn at 1.0 s: wraps (Repeat), does not hold at the end
+        assert!(!p.is_crossfading());
+        assert_eq!(p.crossfade_remaining(), 0.0);
+        assert_eq!(p.playing().len(), 1);
+        assert_eq!(p.playing()[0].sample_time(), 0.0);
+        p.update(0.2);
+        assert!((p.playing()[0].sample_time() - 0.4).abs() < 1e-6);
+        assert!(!p.is_finished());
+        // Told otherwise: the returned clip's settings win.
+        p.crossfade(2, 0.5).unwrap().set_loop_mode(LoopMode::Once);
+        assert_eq!(p.playing_mut(2).unwrap().loop_mode(), LoopMode::Once);
+        // A zero-length crossfade is a `play` that keeps them too.
+        let now = p.crossfade(0, 0.0).unwrap();
+        assert_eq!((now.loop_mode(), now.speed()), (LoopMode::Repeat, 2.0));
+    }
+
+    #[test]
+    fn additive_layers_are_listed_and_removed_one_by_one() {
+        let (mut world, inst, [a, ..]) = setup();
+        let mut p = player_at(&inst, &mut world, a);
+        p.play(0).unwrap().seek(1.0);
+        p.add_additive(1, AdditiveReference::ClipTime(0.0), 0.5)
+            .unwrap()
+            .seek(1.0);
+        p.add_additive(2, AdditiveReference::RestPose, 1.0)
+            .unwrap()
+            .seek(0.5);
+        let listed: Vec<_> = p.additive_layers().map(|l| l.clip()).collect();
+        assert_eq!(listed, [1, 2]);
+        assert_eq!(p.additive_reference(1), Some(AdditiveReference::RestPose));
+        assert_eq!(p.remove_additive(0).unwrap().clip(), 1);
+        assert!(p.remove_additive(5).is_none());
+        p.additive_layer_mut(0).unwrap().set_weight(0.5);
+        p.update(0.0);
+        // Only "nod" at half weight is left: node 0 has no rotation, node 1 turns 22.5°.
+        assert!(qnear(p.pose()[0].rotation, Quat::IDENTITY));
+        assert!(qnear(
+            p.pose()[1].rotation,
+            Quat::from_rotation_x(FRAC_PI_2 / 4.0)
+        ));
+    }
+
+    #[test]
+    fn masks_weigh_each_node_and_the_rest_pose_fills_the_remainder() {
+        let (mut world, inst, [a, ..]) = setup();
+        let mut p = player_at(&inst, &mut world, a);
+        // One clip on half of node 0: half its pose, half the rest pose.
+        let m = p.play(0).unwrap();
+        m.seek(1.0); // x = 2, node 1 weights [0.5, 0]
+        m.set_mask(Mask::from_weights([0.5, 0.5]));
+        p.update(0.0);
+        assert!(near(p.pose()[0].translation, Vec3::new(1.0, 0.5, 0.0)));
+        // Node 1: 0.5 · [0.5, 0] + 0.5 · rest [0.5, 0.25].
+        assert_eq!(p.pose_weights, [0.5, 0.125]);
+
+        // Two masked clips whose weights on node 0 sum to 0.75.
+        p.blend(1, 1.0)
+            .unwrap()
+            .set_mask(Mask::from_weights([0.25, 0.0]));
+        p.playing_mut(1).unwrap().seek(1.0); // x = 10, 90° about z
+        p.update(0.0);
+        let pose = p.pose()[0];
+        // 0.5 · (2,0,0) + 0.25 · (10,0,0) + 0.25 · rest (0,1,0)
+        assert!(
+            near(pose.translation, Vec3::new(3.5, 0.25, 0.0)),
+            "{pose:?}"
+        );
+        let s = std::f32::consts::FRAC_1_SQRT_2;
+        let want = Quat::from_xyzw(0.0, 0.0, 0.25 * s, 0.75 + 0.25 * s).normalize();
+        assert!(qnear(pose.rotation, want), "{:?}", pose.rotation);
+        assert_eq!(p.pose_weights, [0.5, 0.125]);
+
+        // Weights above 1 on a node are normalized: an unmasked clip at 1 and the masked one.
+        p.playing_mut(0).unwrap().clear_mask();
+        p.update(0.0);
+        let x = p.pose()[0].translation.x;
+        assert!((x - (2.0 + 0.25 * 10.0) / 1.25).abs() < 1e-5, "{x}");
+
+        // A masked additive layer: "turn" relative to its first frame, on node 0 at 0.5.
+        p.play(0).unwrap().seek(1.0);
+        p.add_additive(1, AdditiveReference::ClipTime(0.0), 1.0)
+            .unwrap()
+            .set_mask(Mask::from_weights([0.5]));
+        p.additive_layer_mut(0).unwrap().seek(1.0);
+        p.update(0.0);
+        assert!(qnear(
+            p.pose()[0].rotation,
+            Quat::from_rotation_z(FRAC_PI_2 / 2.0)
+        ));
+        assert!(near(p.pose()[0].translation, Vec3::new(2.0, 0.0, 0.0)));
+    }
+
+    fn with_markers(inst: &SceneInstance, clip: usize, times: &[f32]) -> SceneInstance {
+        let mut clips: Vec<Arc<AnimationClip>> = inst.animations.to_vec();
+        let c = Arc::make_mut(&mut clips[clip]);
+        for (i, &t) in times.iter().enumerate() {
+            c.add_marker(t, format!("m{i}"));
+        }
+        SceneInstance {
+            animations: Arc::from(clips),
+            ..inst.clone()
+        }
+    }
+
+    fn summary(events: &[AnimationEvent]) -> Vec<String> {
+        events
+            .iter()
+            .map(|e| match e {
+                AnimationEvent::Started { clip } => format!("start {clip}"),
+                AnimationEvent::Finished { clip } => format!("finish {clip}"),
+                AnimationEvent::Looped { clip, count } => format!("loop {clip} {count}"),
+                AnimationEvent::CrossfadeCompleted { clip } => format!("faded {clip}"),
+                AnimationEvent::Marker { clip, name, .. } => format!("{name} {clip}"),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn events_are_reported_once_in_order_and_kept_until_drained() {
+        let (mut world, inst, [a, ..]) = setup();
+        let inst = with_markers(&inst, 0, &[0.5, 1.5]);
+        let mut p = player_at(&inst, &mut world, a);
+        p.update(0.1);
+        assert!(p.drain_events().is_empty(), "not recording: nothing");
+        p.record_events(true);
+        p.play(0).unwrap().set_loop_mode(LoopMode::Repeat);
+        // One large step over a wrap: 0 → 3 s of a 2 s clip.
+        p.update(3.0);
+        // Read late: a second frame before draining, backwards 1 → 0 s (the wrap at 0).
+        p.set_speed(-1.0);
+        p.update(1.0);
+        assert_eq!(
+            summary(&p.drain_events()),
+            ["start 0", "m0 0", "m1 0", "loop 0 1", "m0 0", "m0 0", "loop 0 2"]
+        );
+        assert!(p.events().is_empty());
+        // Crossfade into a Once clip: started, completed, then finished; the outgoing clip
+        // still plays while it fades (backwards from 0 it passes 1.5 s).
+        p.crossfade(2, 0.5).unwrap().set_loop_mode(LoopMode::Once);
+        p.playing_mut(2).unwrap().set_speed(1.0);
+        p.update(0.5);
+        p.update(0.75);
+        let events = summary(&p.drain_events());
+        assert_eq!(events, ["start 2", "m1 0", "faded 2", "finish 2"]);
+        // Many frames at any speed report each marker once per pass.
+        p.play(0).unwrap().set_loop_mode(LoopMode::PingPong);
+        p.set_speed(3.7);
+        for _ in 0..100 {
+            p.update(1.0 / 60.0);
+        }
+        // 100 / 60 · 3.7 = 6.17 s of head: 0.5 (×2 per 4 s cycle) …
+        let markers = p
+            .drain_events()
+            .iter()
+            .filter(|e| matches!(e, AnimationEvent::Marker { .. }))
+            .count();
+        // Head 0 → 6.1667 over a 4 s cycle: 0.5, 1.5, (turn 2), 2.5, 3.5, (turn 4), 4.5, 5.5.
+        assert_eq!(markers, 6);
     }
 }

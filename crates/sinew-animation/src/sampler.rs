@@ -69,6 +69,7 @@ struct Segment {
 /// use sinew_scene::{AnimationClip, Channel, Interpolation, TargetPath, Transform};
 ///
 /// let clip = AnimationClip {
+///     markers: Vec::new(),
 ///     name: Some("slide".into()),
 ///     duration: 2.0,
 ///     times: vec![vec![0.0, 2.0]],
@@ -157,6 +158,19 @@ impl SamplingCursor {
     }
 }
 
+/// A rotation keyframe value as the loader stores it: divided by its length (glTF 2.0
+/// §3.11: rotation outputs are unit quaternions), CUBICSPLINE tangents (`is_value` false)
+/// and zero quaternions left as they are. A value already of unit length to within float
+/// rounding (as every loaded one is) is kept bit for bit, so a loaded clip samples exactly as
+/// before and a clip built in code gets the loader's normalization.
+fn normalized_key(q: &[f32], is_value: bool) -> Quat {
+    let len = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+    if !is_value || len == 0.0 || (len - 1.0).abs() <= 1e-6 {
+        return Quat::from_slice(q);
+    }
+    Quat::from_xyzw(q[0] / len, q[1] / len, q[2] / len, q[3] / len)
+}
+
 fn to_u32(n: usize) -> Result<u32, AnimationError> {
     u32::try_from(n).map_err(|_| AnimationError::TooLarge)
 }
@@ -164,10 +178,13 @@ fn to_u32(n: usize) -> Result<u32, AnimationError> {
 impl RuntimeClip {
     /// Validates `clip` and builds its runtime form.
     ///
-    /// Rejects: a channel naming a missing time array, an empty or non-finite time array, one
-    /// that is not strictly increasing (zero-length intervals), an element size that does not
-    /// fit the path (3 for translation/scale, 4 for rotation), and a value count other than
-    /// keys × elements per key × components.
+    /// Rejects what the loader rejects: a channel naming a missing time array, an empty or
+    /// non-finite time array, one that is not strictly increasing (zero-length intervals), an
+    /// element size that does not fit the path (3 for translation/scale, 4 for rotation), a
+    /// value count other than keys × elements per key × components, a value that is not
+    /// finite, and a second channel for the same node and path. Rotation keyframe values are
+    /// normalized as the loader normalizes them, so a clip built in code samples like the same
+    /// clip loaded from a file.
     pub fn new(clip: &AnimationClip) -> Result<Self, AnimationError> {
         for (i, times) in clip.times.iter().enumerate() {
             if times.is_empty() {
@@ -257,6 +274,23 @@ impl RuntimeClip {
                         found: ch.values.len(),
                     });
                 }
+                if let Some(k) = ch.values.iter().position(|v| !v.is_finite()) {
+                    return Err(AnimationError::NotFinite {
+                        channel: ci,
+                        value: k,
+                    });
+                }
+                if let Some(first) = clip.channels[..ci]
+                    .iter()
+                    .position(|c| c.target_node == ch.target_node && c.path == ch.path)
+                {
+                    return Err(AnimationError::DuplicateChannel {
+                        channel: ci,
+                        first,
+                        node: ch.target_node,
+                        path: ch.path,
+                    });
+                }
                 let node = to_u32(ch.target_node)?;
                 rc.node_count = rc.node_count.max(ch.target_node + 1);
                 rc.duration = rc.duration.max(*times.last().unwrap_or(&0.0));
@@ -285,8 +319,13 @@ impl RuntimeClip {
                             start: to_u32(rc.quat_values.len())?,
                             interpolation: ch.interpolation,
                         });
-                        rc.quat_values
-                            .extend(ch.values.chunks_exact(4).map(Quat::from_slice));
+                        let per_key = ch.elements_per_key();
+                        rc.quat_values.extend(
+                            ch.values
+                                .chunks_exact(4)
+                                .enumerate()
+                                .map(|(e, q)| normalized_key(q, per_key == 1 || e % 3 == 1)),
+                        );
                     }
                     TargetPath::Weights => {
                         if ch.components == 0 {
@@ -839,6 +878,7 @@ mod tests {
             _ => 3,
         };
         RuntimeClip::new(&AnimationClip {
+            markers: Vec::new(),
             name: None,
             duration: *times.last().unwrap(),
             times: vec![times],
@@ -1140,6 +1180,99 @@ mod tests {
     }
 
     #[test]
+    fn clips_built_in_code_are_validated_and_normalized_like_loaded_ones() {
+        let ch = |path, interpolation, values: Vec<f32>, components| Channel {
+            target_node: 0,
+            path,
+            interpolation,
+            times: 0,
+            values,
+            components,
+        };
+        let mk = |channels: Vec<Channel>| {
+            RuntimeClip::new(&AnimationClip {
+                name: None,
+                duration: 1.0,
+                times: vec![vec![0.0, 1.0]],
+                channels,
+                markers: Vec::new(),
+            })
+        };
+        // Non-finite values and a second channel for the same target are refused.
+        let mut values = vec![0.0; 6];
+        values[4] = f32::INFINITY;
+        let err = mk(vec![ch(
+            TargetPath::Translation,
+            Interpolation::Linear,
+            values,
+            3,
+        )]);
+        assert_eq!(
+            err.unwrap_err(),
+            AnimationError::NotFinite {
+                channel: 0,
+                value: 4
+            }
+        );
+        let t = || {
+            ch(
+                TargetPath::Translation,
+                Interpolation::Step,
+                vec![0.0; 6],
+                3,
+            )
+        };
+        assert_eq!(
+            mk(vec![t(), t()]).unwrap_err().to_string(),
+            "channel 1: a second channel for node 0 Translation (first: channel 0)"
+        );
+        // A rotation key of length 2 is halved (the loader divides by the length); the
+        // CUBICSPLINE tangents are kept.
+        let clip = mk(vec![ch(
+            TargetPath::Rotation,
+            Interpolation::Step,
+            vec![0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+            4,
+        )])
+        .unwrap();
+        let mut pose = [Transform::IDENTITY];
+        clip.sample(0.0, &mut clip.cursor(), &mut pose, &mut [])
+            .unwrap();
+        assert_eq!(pose[0].rotation, Quat::from_xyzw(0.0, 0.0, 1.0, 0.0));
+        let cubic = mk(vec![ch(
+            TargetPath::Rotation,
+            Interpolation::CubicSpline,
+            [
+                [3.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 4.0],
+                [5.0, 0.0, 0.0, 0.0],
+            ]
+            .concat()
+            .repeat(2),
+            4,
+        )])
+        .unwrap();
+        assert_eq!(
+            &cubic.quat_values[..3],
+            &[
+                Quat::from_xyzw(3.0, 0.0, 0.0, 0.0),
+                Quat::IDENTITY,
+                Quat::from_xyzw(5.0, 0.0, 0.0, 0.0)
+            ]
+        );
+        // A value of unit length to rounding (as every loaded one is) is kept bit for bit.
+        let q = Quat::from_rotation_y(0.3).to_array();
+        let kept = mk(vec![ch(
+            TargetPath::Rotation,
+            Interpolation::Step,
+            [q, q].concat(),
+            4,
+        )])
+        .unwrap();
+        assert_eq!(kept.quat_values[0].to_array(), q);
+    }
+
+    #[test]
     fn validation_errors() {
         let ch = |times, values: Vec<f32>, components| Channel {
             target_node: 0,
@@ -1151,6 +1284,7 @@ mod tests {
         };
         let mk = |times: Vec<Vec<f32>>, c: Channel| {
             RuntimeClip::new(&AnimationClip {
+                markers: Vec::new(),
                 name: None,
                 duration: 1.0,
                 times,
@@ -1254,6 +1388,7 @@ mod quad_tests {
             })
             .collect();
         let clip = AnimationClip {
+            markers: Vec::new(),
             name: None,
             duration: times[n - 1],
             times: vec![times.clone(), times.iter().map(|t| t * 0.5).collect()],

@@ -419,6 +419,7 @@ mod tests {
         offset: f32,
     ) -> AnimationPlayer {
         let instance = SceneInstance {
+            anchor: None,
             roots: vec![nodes[0]],
             nodes: nodes.iter().copied().map(Some).collect(),
             animations: animations.clone(),

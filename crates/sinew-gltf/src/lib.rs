@@ -63,6 +63,7 @@ pub mod demo;
 mod error;
 mod json;
 mod load;
+mod markers;
 mod source;
 mod spawn;
 
@@ -79,6 +80,7 @@ use sinew_scene::{
 pub use error::{Error, Result};
 pub use load::SUPPORTED_EXTENSIONS;
 pub use source::Resolver;
+pub use spawn::Placement;
 
 /// How a file is loaded.
 #[derive(Clone)]

@@ -1167,6 +1167,7 @@ fn parse_animations(
         }
         let mut clip = AnimationClip {
             name: json::name(o, &path)?,
+            markers: crate::markers::read(o, &path, &mut cx.warnings),
             ..AnimationClip::default()
         };
         // Input accessor → index into clip.times (shared inputs decoded once).

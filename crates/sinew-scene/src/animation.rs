@@ -98,11 +98,52 @@ pub struct AnimationClip {
     pub times: Vec<Vec<f32>>,
     /// The channels, in glTF order.
     pub channels: Vec<Channel>,
+    /// Named moments of the clip, sorted by time (see [`AnimationClip::add_marker`]); the
+    /// loader reads them from `animations[i].extras.markers`.
+    pub markers: Vec<Marker>,
+}
+
+/// A named moment in a clip: a player reports it each time its play head crosses `time`.
+///
+/// glTF has no markers; sinew reads them from the animation's `extras`, a list of objects
+/// with a `time` in seconds and a `name`:
+/// `"extras": {"markers": [{"time": 0.25, "name": "footstep_left"}]}`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Marker {
+    /// Seconds from the start of the clip.
+    pub time: f32,
+    /// What the marker means to the application.
+    pub name: String,
 }
 
 impl AnimationClip {
     /// The keyframe times of `channel`.
     pub fn channel_times(&self, channel: &Channel) -> &[f32] {
         &self.times[channel.times]
+    }
+
+    /// Adds a marker at `time` seconds named `name`, keeping [`Self::markers`] sorted by time
+    /// (markers at equal times keep the order they were added in). A non-finite `time` is
+    /// ignored: it could never be crossed.
+    ///
+    /// ```
+    /// use sinew_scene::AnimationClip;
+    /// let mut clip = AnimationClip::default();
+    /// clip.add_marker(0.5, "step_right");
+    /// clip.add_marker(0.25, "step_left");
+    /// assert_eq!(clip.markers[0].name, "step_left");
+    /// ```
+    pub fn add_marker(&mut self, time: f32, name: impl Into<String>) {
+        if !time.is_finite() {
+            return;
+        }
+        let at = self.markers.partition_point(|m| m.time <= time);
+        self.markers.insert(
+            at,
+            Marker {
+                time,
+                name: name.into(),
+            },
+        );
     }
 }

@@ -165,6 +165,11 @@ pub struct SceneInstance {
     pub nodes: Vec<Option<Entity>>,
     /// The document's animation clips, shared with every other instance.
     pub animations: Arc<[Arc<AnimationClip>]>,
+    /// An entity spawned above the roots to hold the instance's placement (spawning "with a
+    /// root transform"), so that clips animating a root do not overwrite it; `None` when the
+    /// roots were spawned without one. It is no glTF node; [`SceneInstance::despawn`]
+    /// removes it with the nodes.
+    pub anchor: Option<Entity>,
 }
 
 impl SceneInstance {
@@ -178,11 +183,61 @@ impl SceneInstance {
         self.nodes.iter().filter_map(|e| *e)
     }
 
-    /// Despawns exactly this instance's entities. Entities already gone are skipped.
+    /// The first entity of this instance (in node index order) whose [`Name`] is `name`.
+    ///
+    /// ```
+    /// use std::sync::Arc;
+    /// use sinew_scene::{Name, SceneInstance};
+    /// let mut world = hecs::World::new();
+    /// let hip = world.spawn((Name("Hip".into()),));
+    /// let head = world.spawn((Name("Head".into()),));
+    /// let instance = SceneInstance {
+    ///     roots: vec![hip],
+    ///     nodes: vec![Some(hip), Some(head)],
+    ///     animations: Arc::from(Vec::new()),
+    ///     anchor: None,
+    /// };
+    /// assert_eq!(instance.find(&world, "Head"), Some(head));
+    /// assert_eq!(instance.find(&world, "Tail"), None);
+    /// ```
+    pub fn find(&self, world: &hecs::World, name: &str) -> Option<Entity> {
+        self.find_all(world, name).next()
+    }
+
+    /// Every entity of this instance whose [`Name`] is `name`, in node index order (glTF does
+    /// not require node names to be unique).
+    pub fn find_all<'a>(
+        &'a self,
+        world: &'a hecs::World,
+        name: &'a str,
+    ) -> impl Iterator<Item = Entity> + 'a {
+        self.entities()
+            .filter(move |&e| world.get::<&Name>(e).is_ok_and(|n| n.0.as_str() == name))
+    }
+
+    /// Despawns exactly this instance's entities (its nodes and its [`Self::anchor`]), and
+    /// removes them from the [`Children`] of an entity outside the instance that they were
+    /// spawned under. Entities already gone are skipped.
     ///
     /// Returns the number of entities removed.
     pub fn despawn(&self, world: &mut hecs::World) -> usize {
+        let tops: Vec<Entity> = match self.anchor {
+            Some(anchor) => vec![anchor],
+            None => self.roots.clone(),
+        };
+        for top in tops {
+            let Some(parent) = world.get::<&Parent>(top).ok().map(|p| p.0) else {
+                continue;
+            };
+            if self.nodes.contains(&Some(parent)) {
+                continue;
+            }
+            if let Ok(mut children) = world.get::<&mut Children>(parent) {
+                children.0.retain(|&c| c != top);
+            }
+        }
         self.entities()
+            .chain(self.anchor)
             .filter(|&e| world.despawn(e).is_ok())
             .count()
     }
@@ -227,6 +282,7 @@ mod tests {
             roots: vec![a],
             nodes: vec![Some(a), Some(b), None],
             animations: Arc::from(Vec::new()),
+            anchor: None,
         };
         assert_eq!(instance.entity(1), Some(b));
         assert_eq!(instance.entity(2), None);
@@ -234,5 +290,43 @@ mod tests {
         assert!(world.contains(other));
         assert!(!world.contains(a) && !world.contains(b));
         assert_eq!(instance.despawn(&mut world), 0);
+    }
+
+    #[test]
+    fn despawn_leaves_the_outside_parent_without_the_instance() {
+        let mut world = hecs::World::new();
+        let keep = world.spawn((Name("keep".into()),));
+        let a = world.spawn((Name("Hand".into()),));
+        let b = world.spawn((Name("Hand".into()),));
+        let parent = world.spawn((Children(vec![keep, a]),));
+        world.insert_one(a, Parent(parent)).unwrap();
+        world.insert_one(b, Parent(a)).unwrap();
+        let instance = SceneInstance {
+            roots: vec![a],
+            nodes: vec![Some(a), Some(b)],
+            animations: Arc::from(Vec::new()),
+            anchor: None,
+        };
+        assert_eq!(
+            instance.find_all(&world, "Hand").collect::<Vec<_>>(),
+            [a, b]
+        );
+        assert_eq!(instance.despawn(&mut world), 2);
+        assert_eq!(world.get::<&Children>(parent).unwrap().0, vec![keep]);
+
+        // With an anchor: the anchor is the one under the parent, and goes too.
+        let root = world.spawn(());
+        let anchor = world.spawn((Parent(parent), Children(vec![root])));
+        world.insert_one(root, Parent(anchor)).unwrap();
+        world.get::<&mut Children>(parent).unwrap().0.push(anchor);
+        let instance = SceneInstance {
+            roots: vec![root],
+            nodes: vec![Some(root)],
+            animations: Arc::from(Vec::new()),
+            anchor: Some(anchor),
+        };
+        assert_eq!(instance.despawn(&mut world), 2);
+        assert!(!world.contains(anchor));
+        assert_eq!(world.get::<&Children>(parent).unwrap().0, vec![keep]);
     }
 }

@@ -1,0 +1,326 @@
+//! Playback events: what happened to a player's clips since the last frame.
+//!
+//! [`marker_crossings`] is the job (plain slices, no ECS): given a play head's move over one
+//! frame it lists, in the order they were passed, the markers crossed and the loop
+//! boundaries passed. [`crate::AnimationPlayer`] runs it for each clip when recording events
+//! ([`crate::AnimationPlayer::record_events`]) and queues [`AnimationEvent`]s until
+//! [`crate::AnimationPlayer::drain_events`] takes them.
+
+use sinew_scene::Marker;
+
+use crate::LoopMode;
+
+/// Something that happened to one clip of a player. `clip` is the clip's index in the
+/// instance's `animations`.
+#[derive(Clone, Debug, PartialEq)]
+pub enum AnimationEvent {
+    /// The clip was started (`play`, `blend`, `crossfade` or `add_additive` of a clip that was
+    /// not playing).
+    Started {
+        /// Clip index.
+        clip: usize,
+    },
+    /// A [`LoopMode::Once`] clip reached its end (its start, playing backwards).
+    Finished {
+        /// Clip index.
+        clip: usize,
+    },
+    /// A [`LoopMode::Repeat`] clip wrapped around, or a [`LoopMode::PingPong`] clip turned at
+    /// one of its ends.
+    Looped {
+        /// Clip index.
+        clip: usize,
+        /// How many times it has looped since it started, this one included.
+        count: u32,
+    },
+    /// The clip a crossfade faded in reached its full weight.
+    CrossfadeCompleted {
+        /// Clip index.
+        clip: usize,
+    },
+    /// The play head crossed a marker of the clip ([`sinew_scene::AnimationClip::markers`]).
+    Marker {
+        /// Clip index.
+        clip: usize,
+        /// Index in the clip's `markers`.
+        marker: usize,
+        /// The marker's name.
+        name: String,
+        /// The marker's time in the clip, seconds.
+        time: f32,
+    },
+}
+
+/// What [`marker_crossings`] reports, in the order the play head passed them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Crossing {
+    /// Marker `i` of the slice.
+    Marker(usize),
+    /// A loop boundary (see [`AnimationEvent::Looped`]).
+    Loop,
+    /// The end of a [`LoopMode::Once`] clip (its start, backwards).
+    Finished,
+}
+
+/// At most this many loop periods of one frame are reported marker by marker; a frame that
+/// spans more (an enormous `dt` or speed) reports the markers of the last ones only, and
+/// the loop boundaries before them as [`Crossing::Loop`]s without their markers (so the
+/// work and the output of one frame stay bounded).
+pub const MAX_PERIODS_PER_FRAME: usize = 256;
+
+/// The markers and loop boundaries a play head passes in one frame.
+///
+/// * `from`: the play head before the frame, as [`crate::PlayingClip`] keeps it: in
+///   `[0, duration]` for Once and Repeat, `[0, 2·duration)` for PingPong (the way back is
+///   the second half).
+/// * `to`: `from + dt · speed`, not wrapped.
+/// * `include_from`: also report markers exactly at `from` (the first frame of a clip, so
+///   that a marker at time 0 is reported when it starts).
+///
+/// The interval passed is `(from, to]` moving forwards and `[to, from)` moving backwards, so
+/// a marker the play head stops exactly on is reported in that frame and not again in the
+/// next. A PingPong clip passes each marker twice per cycle, once each way (a marker at 0 or
+/// at the duration, where the play head turns, once). Markers outside `[0, duration]` are
+/// never crossed. Results are appended to `out` in the order passed; nothing is allocated
+/// when `out` has room.
+///
+/// ```
+/// use sinew_animation::events::{marker_crossings, Crossing};
+/// use sinew_animation::LoopMode;
+/// use sinew_scene::Marker;
+///
+/// let markers = [Marker { time: 0.25, name: "step".into() }];
+/// let mut out = Vec::new();
+/// // A 1 s Repeat clip moved from 0.5 s by 2 s: the wrap at 1, the marker, the wrap at 2,
+/// // the marker again.
+/// marker_crossings(&markers, LoopMode::Repeat, 1.0, 0.5, 2.5, false, &mut out);
+/// assert_eq!(out, [Crossing::Loop, Crossing::Marker(0), Crossing::Loop, Crossing::Marker(0)]);
+/// ```
+pub fn marker_crossings(
+    markers: &[Marker],
+    mode: LoopMode,
+    duration: f32,
+    from: f32,
+    to: f32,
+    include_from: bool,
+    out: &mut Vec<Crossing>,
+) {
+    let d = duration;
+    if d <= 0.0 || !from.is_finite() || !to.is_finite() || from == to {
+        return;
+    }
+    let forward = to > from;
+    let valid = |m: &Marker| (0.0..=d).contains(&m.time);
+    // Whether a position passed is inside this frame's interval.
+    let inside = |x: f32, is_marker: bool| {
+        if forward {
+            (x > from || (include_from && is_marker && x == from)) && x <= to
+        } else {
+            (x < from || (include_from && is_marker && x == from)) && x >= to
+        }
+    };
+    // The positions within one period, ascending, as (offset in the period, what).
+    let period_items = |items: &mut Vec<(f32, Crossing)>| {
+        items.clear();
+        let ascending = markers.iter().enumerate().filter(|(_, m)| valid(m));
+        match mode {
+            LoopMode::Once => {
+                if !forward {
+                    items.push((0.0, Crossing::Finished));
+                }
+                items.extend(ascending.map(|(i, m)| (m.time, Crossing::Marker(i))));
+                if forward {
+                    items.push((d, Crossing::Finished));
+                }
+            }
+            LoopMode::Repeat => {
+                items.extend(ascending.map(|(i, m)| (m.time, Crossing::Marker(i))));
+                items.push((d, Crossing::Loop));
+            }
+            LoopMode::PingPong => {
+                items.extend(
+                    ascending
+                        .clone()
+                        .map(|(i, m)| (m.time, Crossing::Marker(i))),
+                );
+                items.push((d, Crossing::Loop));
+                // The way back: 2d − m, for markers strictly inside (the ends are passed once).
+                let back = markers.iter().enumerate().rev();
+                items.extend(
+                    back.filter(|(_, m)| m.time > 0.0 && m.time < d)
+                        .map(|(i, m)| (2.0 * d - m.time, Crossing::Marker(i))),
+                );
+                items.push((2.0 * d, Crossing::Loop));
+            }
+        }
+    };
+    let mut items = Vec::new();
+    period_items(&mut items);
+    let emit = |out: &mut Vec<Crossing>, x: f32, what: Crossing| {
+        if inside(x, matches!(what, Crossing::Marker(_))) {
+            out.push(what);
+        }
+    };
+    let period = match mode {
+        LoopMode::Once => {
+            // One pass over [0, d]; the play head is clamped there.
+            if forward {
+                items.iter().for_each(|&(x, w)| emit(out, x, w));
+            } else {
+                items.iter().rev().for_each(|&(x, w)| emit(out, x, w));
+            }
+            return;
+        }
+        LoopMode::Repeat => d,
+        LoopMode::PingPong => 2.0 * d,
+    };
+    // Periods touched: k·period + offset, k from `first` to `last` (forwards) or down from
+    // `first` to `last` (backwards, where the period below also holds the boundary at its
+    // top, `floor(to / period) · period`).
+    let first = (from / period).floor();
+    let last = if forward {
+        (to / period).floor()
+    } else {
+        (to / period).floor() - 1.0
+    };
+    let span = (last - first).abs() as usize + 1;
+    let max = MAX_PERIODS_PER_FRAME;
+    let periods = span.min(max);
+    if span > max {
+        // Only the last `max` periods are reported marker by marker; the loop boundaries
+        // before them (at the multiples of `duration`, for Repeat and PingPong alike) are
+        // counted.
+        let skipped = if forward {
+            let cut = (last - (max - 1) as f32) * period;
+            (cut / d).floor() - (from / d).floor()
+        } else {
+            let cut = (last + max as f32) * period;
+            (from / d).ceil() - (cut / d).floor() - 1.0
+        };
+        out.extend(std::iter::repeat_n(
+            Crossing::Loop,
+            skipped.max(0.0) as usize,
+        ));
+    }
+    for step in 0..periods {
+        let k = if forward {
+            last - (periods - 1 - step) as f32
+        } else {
+            last + (periods - 1 - step) as f32
+        };
+        let base = k * period;
+        if forward {
+            items.iter().for_each(|&(x, w)| emit(out, base + x, w));
+        } else {
+            items
+                .iter()
+                .rev()
+                .for_each(|&(x, w)| emit(out, base + x, w));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use Crossing::{Finished, Loop, Marker as M};
+
+    fn markers(times: &[f32]) -> Vec<Marker> {
+        times
+            .iter()
+            .enumerate()
+            .map(|(i, &time)| Marker {
+                time,
+                name: format!("m{i}"),
+            })
+            .collect()
+    }
+
+    fn run(m: &[Marker], mode: LoopMode, from: f32, to: f32, start: bool) -> Vec<Crossing> {
+        let mut out = Vec::new();
+        marker_crossings(m, mode, 1.0, from, to, start, &mut out);
+        out
+    }
+
+    #[test]
+    fn once_forward_and_backward() {
+        let m = markers(&[0.0, 0.5, 1.0]);
+        // The first frame includes time 0; later frames do not.
+        assert_eq!(run(&m, LoopMode::Once, 0.0, 0.4, true), [M(0)]);
+        assert_eq!(run(&m, LoopMode::Once, 0.0, 0.4, false), []);
+        // Stopping exactly on a marker reports it now, and not in the next frame.
+        assert_eq!(run(&m, LoopMode::Once, 0.4, 0.5, false), [M(1)]);
+        assert_eq!(run(&m, LoopMode::Once, 0.5, 0.6, false), []);
+        // Past the end: the last marker, then Finished, once (the head is clamped at 1).
+        assert_eq!(run(&m, LoopMode::Once, 0.6, 5.0, false), [M(2), Finished]);
+        assert_eq!(run(&m, LoopMode::Once, 1.0, 5.0, false), []);
+        // Backwards from the end through everything.
+        assert_eq!(
+            run(&m, LoopMode::Once, 1.0, -3.0, false),
+            [M(1), M(0), Finished]
+        );
+    }
+
+    #[test]
+    fn repeat_several_loops_in_one_frame_in_order() {
+        let m = markers(&[0.25, 0.75]);
+        // 0.5 → 2.8: 0.75, wrap, 0.25, 0.75, wrap, 0.25 (2.25); 2.75 is passed too.
+        assert_eq!(
+            run(&m, LoopMode::Repeat, 0.5, 2.8, false),
+            [M(1), Loop, M(0), M(1), Loop, M(0), M(1)]
+        );
+        // Backwards 0.5 → -1.3: 0.25, wrap (at 0), 0.75 (-0.25), 0.25 (-0.75), wrap (at -1),
+        // 0.75 (-1.25).
+        assert_eq!(
+            run(&m, LoopMode::Repeat, 0.5, -1.3, false),
+            [M(0), Loop, M(1), M(0), Loop, M(1)]
+        );
+        // Frame after frame gives the same as one large step, each marker once.
+        let mut stepped = Vec::new();
+        let mut head = 0.5f32;
+        for _ in 0..23 {
+            let to = head + 0.1;
+            marker_crossings(&m, LoopMode::Repeat, 1.0, head, to, false, &mut stepped);
+            head = if to >= 1.0 { to - 1.0 } else { to };
+        }
+        assert_eq!(stepped.len(), 7, "{stepped:?}");
+    }
+
+    #[test]
+    fn ping_pong_passes_markers_both_ways_and_ends_once() {
+        let m = markers(&[0.0, 0.25, 1.0]);
+        // 0 → 2 (a whole cycle): 0.25, the end marker and the turn at 1, 0.25 on the way
+        // back, the turn at 2, then the marker at 0 that starts the next cycle.
+        assert_eq!(
+            run(&m, LoopMode::PingPong, 0.0, 2.0, false),
+            [M(1), M(2), Loop, M(1), Loop, M(0)]
+        );
+        // Backwards through the turn at 1 (head 1.5 → 0.5): 0.75 in head space is not a
+        // marker; the marker at 1 (the end), the turn, then 0.25 is not reached.
+        assert_eq!(run(&m, LoopMode::PingPong, 1.5, 0.5, false), [Loop, M(2)]);
+    }
+
+    #[test]
+    fn huge_steps_are_bounded_and_count_every_loop() {
+        let m = markers(&[0.5]);
+        let count = |out: &[Crossing], c: Crossing| out.iter().filter(|x| **x == c).count();
+        let out = run(&m, LoopMode::Repeat, 0.25, 100_000.0, false);
+        assert_eq!(count(&out, Loop), 100_000);
+        assert_eq!(count(&out, M(0)), MAX_PERIODS_PER_FRAME - 1);
+        let out = run(&m, LoopMode::Repeat, 0.25, -99_999.5, false);
+        // Boundaries at 0, -1, …, -99 999.
+        assert_eq!(count(&out, Loop), 100_000);
+        let out = run(&m, LoopMode::PingPong, 0.25, 10_000.0, false);
+        assert_eq!(count(&out, Loop), 10_000);
+        // Small spans give the same counts arithmetic gives.
+        for (from, to) in [(0.25, 7.5), (0.75, -6.25), (0.0, -3.0), (0.5, 3.0)] {
+            let out = run(&m, LoopMode::Repeat, from, to, false);
+            let want = if to > from {
+                to.floor() - from.floor()
+            } else {
+                from.ceil() - to.ceil()
+            };
+            assert_eq!(count(&out, Loop), want as usize, "{from} → {to}");
+        }
+    }
+}
