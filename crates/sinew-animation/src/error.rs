@@ -92,6 +92,9 @@ pub enum AnimationError {
         /// The names of the asset's clips, in glTF order (unnamed ones as `animations[i]`).
         available: Vec<String>,
     },
+    /// Root motion needs a node, and no clip of the asset translates any.
+    #[error("no clip translates any node: no root for root motion")]
+    NoRootMotionNode,
     /// No node with that name (building a mask).
     #[error("no node named {0:?}")]
     NoSuchNode(String),

@@ -20,6 +20,7 @@ mod error;
 pub mod events;
 mod mask;
 pub mod player;
+pub mod root_motion;
 pub mod sampler;
 pub mod system;
 
@@ -29,5 +30,6 @@ pub use mask::Mask;
 pub use player::{
     apply_delta, runtime_clips, AdditiveReference, AnimationPlayer, LoopMode, PlayingClip,
 };
+pub use root_motion::{RootMotion, RootMotionSettings};
 pub use sampler::{slerp, RuntimeClip, SamplingCursor, WeightTarget};
 pub use system::animate;

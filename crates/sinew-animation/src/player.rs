@@ -10,6 +10,7 @@ use hecs::Entity;
 use sinew_scene::{AnimationClip, Marker, SceneInstance, TargetPath, Transform};
 
 use crate::events::{marker_crossings, Crossing};
+use crate::root_motion::{RootMotion, RootMotionSettings, RootMotionState};
 use crate::{AnimationError, AnimationEvent, Mask, RuntimeClip, SamplingCursor};
 
 /// What happens when playback reaches the end of a clip (or its start, at negative speed).
@@ -54,6 +55,11 @@ pub struct PlayingClip {
     fresh: bool,
     /// Loop boundaries passed since it started (counted only while recording events).
     loops: u32,
+    /// Root motion: the root's local transform at the last sample (`None`: start afresh),
+    /// its cursor, and the loop wraps of the current frame.
+    root_prev: Option<Transform>,
+    root_cursor: Option<SamplingCursor>,
+    root_wraps: f32,
 }
 
 impl PlayingClip {
@@ -74,6 +80,9 @@ impl PlayingClip {
             mask: None,
             fresh: true,
             loops: 0,
+            root_prev: None,
+            root_cursor: None,
+            root_wraps: 0.0,
         }
     }
 
@@ -156,6 +165,7 @@ impl PlayingClip {
     /// Moves the play head to `time` seconds (wrapped for Repeat / PingPong, clamped for Once).
     pub fn seek(&mut self, time: f32) {
         self.time = self.wrap(time);
+        self.root_prev = None;
     }
 
     /// Playback rate; negative plays backwards. Default 1.
@@ -187,6 +197,7 @@ impl PlayingClip {
         let t = self.sample_time();
         self.mode = mode;
         self.time = self.wrap(t);
+        self.root_prev = None;
     }
 
     /// The loop mode.
@@ -454,6 +465,9 @@ pub struct AnimationPlayer {
     /// Events not yet drained; `None` while not recording.
     events: Option<Vec<AnimationEvent>>,
     crossings: Vec<Crossing>,
+    root_motion_settings: Option<RootMotionSettings>,
+    /// Built from the settings at bind time.
+    root_motion: Option<Box<RootMotionState>>,
 }
 
 type ClipCache = Vec<(Weak<[Arc<AnimationClip>]>, Weak<[Arc<RuntimeClip>]>)>;
@@ -507,7 +521,64 @@ impl AnimationPlayer {
             totals_weights: Vec::new(),
             events: None,
             crossings: Vec::new(),
+            root_motion_settings: None,
+            root_motion: None,
         })
+    }
+
+    /// Extracts root motion as `settings` say (`None`: off, the default), from the next
+    /// update on: see [`crate::root_motion`]. Each update then takes the root's movement out
+    /// of the pose and keeps it as [`Self::root_motion`] (and [`crate::animate`] writes it
+    /// into the player entity's [`RootMotion`] component, if it has one).
+    ///
+    /// ```
+    /// use sinew_animation::{AnimationPlayer, LoopMode, RootMotionSettings};
+    /// use sinew_gltf::GltfAsset;
+    /// let asset = GltfAsset::demo();
+    /// let mut world = hecs::World::new();
+    /// let instance = asset.spawn(&mut world)?;
+    /// let mut player = AnimationPlayer::new(&instance)?;
+    /// player.set_root_motion(Some(RootMotionSettings::new(&asset)?))?;
+    /// player.play_named("Walk")?.set_loop_mode(LoopMode::Repeat);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn set_root_motion(
+        &mut self,
+        settings: Option<RootMotionSettings>,
+    ) -> Result<(), AnimationError> {
+        self.root_motion = None;
+        self.root_motion_settings = settings;
+        self.build_root_motion()?;
+        for l in self.layers.iter_mut() {
+            l.root_prev = None;
+            l.root_cursor = None;
+        }
+        self.pose_is_clip = None;
+        Ok(())
+    }
+
+    fn build_root_motion(&mut self) -> Result<(), AnimationError> {
+        let (Some(settings), Some(binding)) = (&self.root_motion_settings, &self.binding) else {
+            return Ok(());
+        };
+        let rest = binding
+            .rest
+            .get(settings.node)
+            .copied()
+            .unwrap_or(Transform::IDENTITY);
+        self.root_motion = Some(Box::new(RootMotionState::new(
+            settings.clone(),
+            &self.animations,
+            rest,
+        )?));
+        Ok(())
+    }
+
+    /// The root motion extracted by the last update (zero when off or before the first).
+    pub fn root_motion(&self) -> RootMotion {
+        self.root_motion
+            .as_ref()
+            .map_or_else(RootMotion::default, |r| r.delta)
     }
 
     /// The names of the clips, in glTF order; an unnamed clip is listed as `animations[i]`.
@@ -923,6 +994,8 @@ impl AnimationPlayer {
             clip_weight_maps,
             located: None,
         });
+        // The clips were validated when the player was made; their root channels are too.
+        let _ = self.build_root_motion();
     }
 
     /// The pose computed by the last [`Self::update`], indexed by glTF node.
@@ -958,6 +1031,25 @@ impl AnimationPlayer {
         } else {
             dt
         };
+        if let Some(rm) = &self.root_motion {
+            for l in &mut self.layers {
+                let (clip, time) = (l.clip, l.sample_time());
+                let cursor = l.root_cursor.get_or_insert_with(|| rm.cursor(clip));
+                if l.root_prev.is_none() {
+                    l.root_prev = Some(rm.sample(clip, cursor, time));
+                }
+                let to = if l.paused {
+                    l.time
+                } else {
+                    l.time + dt * l.speed
+                };
+                l.root_wraps = if l.mode == LoopMode::Repeat && l.duration > 0.0 {
+                    (to / l.duration).floor() - (l.time / l.duration).floor()
+                } else {
+                    0.0
+                };
+            }
+        }
         match &mut self.events {
             None => {
                 for l in &mut self.layers {
@@ -1013,9 +1105,43 @@ impl AnimationPlayer {
         } else {
             self.blend_layers();
         }
-        // Additive layers modify the pose in place: the next frame cannot reuse it.
-        self.pose_is_clip = (single && self.additive.is_empty()).then(|| self.layers[0].clip);
+        // Additive layers and root motion modify the pose in place: the next frame cannot
+        // reuse it.
+        self.pose_is_clip = (single && self.additive.is_empty() && self.root_motion.is_none())
+            .then(|| self.layers[0].clip);
         self.apply_additive();
+        if self.root_motion.is_some() {
+            self.extract_root_motion();
+        }
+    }
+
+    /// Blends the clips' root movements since the last frame into the root motion delta and
+    /// takes the extracted parts out of the root's pose (see [`crate::root_motion`]).
+    fn extract_root_motion(&mut self) {
+        let Some(rm) = self.root_motion.as_mut() else {
+            return;
+        };
+        let node = rm.settings.node;
+        let (mut translation, mut turn, mut total) = (Vec3::ZERO, 0.0f32, 0.0f32);
+        for l in &mut self.layers {
+            let (clip, time) = (l.clip, l.sample_time());
+            let cursor = l.root_cursor.get_or_insert_with(|| rm.cursor(clip));
+            let now = rm.sample(clip, cursor, time);
+            let prev = l.root_prev.replace(now).unwrap_or(now);
+            let w = l.effective_weight() * l.mask.as_deref().map_or(1.0, |m| m.weight(node));
+            if w <= 0.0 {
+                continue;
+            }
+            let (t, y) = rm.clip_delta(l.clip, prev, now, l.root_wraps);
+            translation += t * w;
+            turn += y * w;
+            total += w;
+        }
+        let inv = 1.0 / total.max(1.0);
+        rm.set_delta(translation * inv, turn * inv);
+        if let Some(root) = self.pose.get_mut(node) {
+            rm.remove_from(root);
+        }
     }
 
     fn blend_layers(&mut self) {
@@ -1901,5 +2027,62 @@ pub(crate) mod tests {
             .count();
         // Head 0 → 6.1667 over a 4 s cycle: 0.5, 1.5, (turn 2), 2.5, 3.5, (turn 4), 4.5, 5.5.
         assert_eq!(markers, 6);
+    }
+
+    #[test]
+    fn root_motion_is_continuous_over_wraps_seeks_and_blends() {
+        let (mut world, inst, [a, ..]) = setup();
+        let mut p = player_at(&inst, &mut world, a);
+        // "move" translates node 0 along x at 2 units per second (0 → 4 over 2 s).
+        p.set_root_motion(Some(RootMotionSettings {
+            node: 0,
+            horizontal: true,
+            vertical: false,
+            yaw: false,
+            parent_matrix: glam::Mat4::IDENTITY,
+        }))
+        .unwrap();
+        let dx = |p: &AnimationPlayer| p.root_motion().translation.x;
+        let layer = p.play(0).unwrap();
+        layer.set_loop_mode(LoopMode::Repeat);
+        layer.seek(1.5);
+        // Over the wrap at 2 s: 0.5 per quarter second, every frame, no jump.
+        for _ in 0..4 {
+            p.update(0.25);
+            assert!((dx(&p) - 0.5).abs() < 1e-5, "{}", dx(&p));
+            // Taken out of the pose: the root stays at its rest x (0); y is the clip's (0).
+            assert!(
+                near(p.pose()[0].translation, Vec3::ZERO),
+                "{:?}",
+                p.pose()[0]
+            );
+        }
+        assert!((p.playing()[0].sample_time() - 0.5).abs() < 1e-5);
+        // Backwards over the wrap at 0: -2 in one second.
+        p.set_speed(-1.0);
+        p.update(1.0);
+        assert!((dx(&p) + 2.0).abs() < 1e-5, "{}", dx(&p));
+        // A seek is not motion: the next frame moves by its own 0.25 s only.
+        p.seek(0.25);
+        p.set_speed(1.0);
+        p.update(0.25);
+        assert!((dx(&p) - 0.5).abs() < 1e-5, "{}", dx(&p));
+        // PingPong over the turn at 2 s: out 0.5 and back 0.5 in one frame is no motion.
+        p.set_loop_mode(LoopMode::PingPong);
+        p.seek(1.5);
+        p.update(1.0);
+        assert!(dx(&p).abs() < 1e-5, "{}", dx(&p));
+        // Blended with a clip that holds still ("turn" holds x = 10) at half weight each:
+        // half the motion.
+        p.play(0).unwrap().set_loop_mode(LoopMode::Repeat);
+        p.playing_mut(0).unwrap().set_weight(0.5);
+        p.blend(1, 0.5).unwrap();
+        p.update(0.25);
+        assert!((dx(&p) - 0.25).abs() < 1e-5, "{}", dx(&p));
+        // Off again: nothing reported, the pose keeps its x.
+        p.set_root_motion(None).unwrap();
+        p.update(0.25);
+        assert_eq!(p.root_motion(), RootMotion::default());
+        assert!(p.pose()[0].translation.x > 1.0);
     }
 }

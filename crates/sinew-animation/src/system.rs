@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use sinew_scene::{MorphWeights, Transform};
 
 use crate::player::{Located, MAX_SPANS, NOT_FOUND};
-use crate::AnimationPlayer;
+use crate::{AnimationPlayer, RootMotion};
 
 /// Advances every [`AnimationPlayer`] in `world` by `dt` seconds and writes the sampled poses.
 ///
@@ -15,7 +15,8 @@ use crate::AnimationPlayer;
 ///   player's first run (binding) also the [`Transform`] and [`MorphWeights`] of its
 ///   instance's entities, which become its rest pose.
 /// * **Writes**: [`Transform`] of every node that some clip of the player's asset animates,
-///   and [`MorphWeights`] of every node some clip morphs. Nothing else; in particular not
+///   [`MorphWeights`] of every node some clip morphs, and the [`RootMotion`] of a player's
+///   entity that has one (see [`AnimationPlayer::set_root_motion`]). Nothing else; in particular not
 ///   `GlobalTransform`, so run this **before transform propagation** (and skinning) each
 ///   frame.
 ///
@@ -51,6 +52,9 @@ pub fn animate(world: &mut World, dt: f32) {
     if relocate {
         // For the next frame: players bound this frame, or whose targets moved.
         locate_targets(world);
+    }
+    for (player, motion) in world.query_mut::<(&AnimationPlayer, &mut RootMotion)>() {
+        *motion = player.root_motion();
     }
     let mut morphs = world.view::<&mut MorphWeights>();
     let mut players = world.query::<&AnimationPlayer>();
