@@ -14,9 +14,55 @@
 //! `extras` belong to the application, a malformed entry does not fail the load: it is
 //! skipped with a warning naming it.
 
+use std::sync::Arc;
+
 use sinew_scene::Marker;
 
+use crate::error::{Error, Result};
 use crate::json::Obj;
+use crate::GltfAsset;
+
+impl GltfAsset {
+    /// Adds a marker at `time` seconds named `name` to the clip named `clip` (see
+    /// [`sinew_scene::AnimationClip::add_marker`]). Instances spawned afterwards, and players
+    /// made for them, see it; the other clips stay shared. Errors when no clip has that name.
+    ///
+    /// ```
+    /// let mut asset = sinew_gltf::GltfAsset::demo();
+    /// asset.add_marker("Walk", 0.3, "step_left")?;
+    /// assert_eq!(asset.animations[0].markers[0].name, "step_left");
+    /// assert!(asset.add_marker("Fly", 0.0, "x").is_err());
+    /// # Ok::<(), sinew_gltf::Error>(())
+    /// ```
+    pub fn add_marker(&mut self, clip: &str, time: f32, name: impl Into<String>) -> Result<()> {
+        let index = self
+            .animations
+            .iter()
+            .position(|c| c.name.as_deref() == Some(clip))
+            .ok_or_else(|| {
+                let names: Vec<String> = self
+                    .animations
+                    .iter()
+                    .enumerate()
+                    .map(|(i, c)| match &c.name {
+                        Some(n) => format!("{n:?}"),
+                        None => format!("animations[{i}]"),
+                    })
+                    .collect();
+                Error::invalid(
+                    "animations",
+                    format!(
+                        "no animation named {clip:?} (the asset has: {})",
+                        names.join(", ")
+                    ),
+                )
+            })?;
+        let mut clips: Vec<_> = self.animations.to_vec();
+        Arc::make_mut(&mut clips[index]).add_marker(time, name);
+        self.animations = clips.into();
+        Ok(())
+    }
+}
 
 /// The markers of the animation object `animation` (at `path`, e.g. `animations[2]`),
 /// sorted by time; warnings for entries that are skipped.
