@@ -18,6 +18,7 @@
 
 mod error;
 pub mod events;
+pub mod ik;
 mod mask;
 pub mod player;
 pub mod root_motion;

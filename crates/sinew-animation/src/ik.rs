@@ -1,0 +1,679 @@
+//! Inverse kinematics in model space: [`TwoBoneIk`] (hip–knee–ankle, shoulder–elbow–wrist)
+//! and [`AimIk`] (a chain of joints turning toward a target), and [`solve_ik`], the ECS step
+//! that runs them between transform propagation and skinning.
+//!
+//! The jobs work like the others: plain values in (joint positions and orientations in one
+//! space, the "model space" — for the ECS step, world space), [`TwoBoneIk::validate`] /
+//! [`AimIk::validate`], then `run`, which returns **corrections**: model-space rotations, each
+//! about a joint's position, that turn that joint and everything below it. A correction is
+//! applied to a joint's subtree by left-multiplying each global matrix by
+//! `T(p) · R · T(−p)` ([`apply_correction`]), which is exact for any hierarchy because the
+//! correction is rigid; so after a solve only the chain's subtree is updated, not the whole
+//! hierarchy propagated again.
+
+use glam::{Mat4, Quat, Vec3};
+use hecs::{Entity, World};
+use sinew_scene::{Affine3x4, Children, GlobalTransform};
+
+/// Why an IK solve was refused (the pose is then left as it was).
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum IkError {
+    /// The target, pole or a joint position or orientation is NaN or infinite.
+    #[error("IK input is not finite: {0}")]
+    NotFinite(&'static str),
+    /// Two consecutive joints are at the same place: the bone has no direction.
+    #[error("IK chain bone {0} has zero length")]
+    ZeroLengthBone(usize),
+    /// An aim axis is zero.
+    #[error("IK {0} axis is zero")]
+    ZeroAxis(&'static str),
+    /// A joint entity of a constraint has no `GlobalTransform` (or does not exist).
+    #[error("IK joint entity has no GlobalTransform")]
+    MissingJoint,
+}
+
+/// Bones shorter than this (in model-space units) count as zero length.
+const MIN_BONE: f32 = 1e-6;
+
+/// Two-bone IK: turns the start joint (hip, shoulder) and the middle joint (knee, elbow) so
+/// that the end joint (ankle, wrist) reaches `target`, bending in the plane that contains
+/// `pole`.
+///
+/// ```
+/// use glam::{Quat, Vec3};
+/// use sinew_animation::ik::TwoBoneIk;
+///
+/// // A straight arm along +X, 1 + 1 long; reach for (1, 1, 0) bending the elbow toward +Y.
+/// let ik = TwoBoneIk {
+///     start: Vec3::ZERO,
+///     mid: Vec3::X,
+///     end: Vec3::new(2.0, 0.0, 0.0),
+///     target: Vec3::new(1.0, 1.0, 0.0),
+///     pole: Vec3::Y,
+///     weight: 1.0,
+///     soften: 1.0,
+/// };
+/// let out = ik.run()?;
+/// assert!(out.reached);
+/// assert!(out.end.abs_diff_eq(Vec3::new(1.0, 1.0, 0.0), 1e-5));
+/// assert!(out.mid.abs_diff_eq(Vec3::Y, 1e-5));
+/// # Ok::<(), sinew_animation::ik::IkError>(())
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TwoBoneIk {
+    /// Model-space position of the start joint.
+    pub start: Vec3,
+    /// Model-space position of the middle joint.
+    pub mid: Vec3,
+    /// Model-space position of the end joint.
+    pub end: Vec3,
+    /// Where the end joint should be.
+    pub target: Vec3,
+    /// A model-space direction the middle joint should bend toward (for a knee: forward).
+    /// When it is parallel to the start→target line, the current bend direction is kept.
+    pub pole: Vec3,
+    /// How much of the correction to apply, 0..1.
+    pub weight: f32,
+    /// 0..1: at full extension the chain approaches the target softly from this fraction of
+    /// its length on (soft IK, which avoids the snap of a knee locking straight); 1 is off.
+    pub soften: f32,
+}
+
+/// What [`TwoBoneIk::run`] computes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TwoBoneIkOutput {
+    /// Model-space rotation about the start joint's position: turns the start joint's subtree.
+    pub start_correction: Quat,
+    /// Model-space rotation about the middle joint's new position, applied after
+    /// `start_correction`: turns the middle joint's subtree.
+    pub mid_correction: Quat,
+    /// The middle joint's new position.
+    pub mid: Vec3,
+    /// The end joint's new position.
+    pub end: Vec3,
+    /// Whether the (unweighted, unsoftened) target is within reach.
+    pub reached: bool,
+}
+
+/// The shortest rotation taking direction `from` to direction `to` (both non-zero); for
+/// opposite directions, a half turn about an axis perpendicular to `from`.
+fn arc(from: Vec3, to: Vec3) -> Quat {
+    Quat::from_rotation_arc(from.normalize(), to.normalize())
+}
+
+/// `q` scaled by `weight` from the identity (spherical, shorter arc).
+fn weighted(q: Quat, weight: f32) -> Quat {
+    if weight >= 1.0 {
+        q
+    } else {
+        Quat::IDENTITY.slerp(q, weight.max(0.0))
+    }
+}
+
+/// A unit vector perpendicular to `v` (non-zero).
+fn perpendicular(v: Vec3) -> Vec3 {
+    v.any_orthonormal_vector()
+}
+
+impl TwoBoneIk {
+    /// Checks the inputs: all finite, neither bone of zero length.
+    pub fn validate(&self) -> Result<(), IkError> {
+        if !self.target.is_finite() {
+            return Err(IkError::NotFinite("target"));
+        }
+        if !self.pole.is_finite() || !self.weight.is_finite() || !self.soften.is_finite() {
+            return Err(IkError::NotFinite("pole, weight or soften"));
+        }
+        if !(self.start.is_finite() && self.mid.is_finite() && self.end.is_finite()) {
+            return Err(IkError::NotFinite("joint position"));
+        }
+        if self.start.distance(self.mid) < MIN_BONE {
+            return Err(IkError::ZeroLengthBone(0));
+        }
+        if self.mid.distance(self.end) < MIN_BONE {
+            return Err(IkError::ZeroLengthBone(1));
+        }
+        Ok(())
+    }
+
+    /// Solves. An unreachable target gives the fully extended chain pointing at it.
+    pub fn run(&self) -> Result<TwoBoneIkOutput, IkError> {
+        self.validate()?;
+        let (a, b, c) = (self.start, self.mid, self.end);
+        let l1 = a.distance(b);
+        let l2 = b.distance(c);
+        let to_target = self.target - a;
+        let mut d = to_target.length();
+        // Direction to the target; a target on the start joint keeps the current direction.
+        let u = if d > MIN_BONE {
+            to_target / d
+        } else {
+            (c - a).try_normalize().unwrap_or((b - a) / l1)
+        };
+        let reached = d <= l1 + l2 && d >= (l1 - l2).abs();
+        let total = l1 + l2;
+        // Soft IK: past `soften · total` the reach approaches `total` exponentially.
+        let soft_start = self.soften.clamp(0.0, 1.0) * total;
+        let soft_range = total - soft_start;
+        if soft_range > 0.0 && d > soft_start {
+            d = soft_start + soft_range * (1.0 - (-(d - soft_start) / soft_range).exp());
+        }
+        let d = d.clamp((l1 - l2).abs(), total);
+        // The bend plane: spanned by u and the pole's part perpendicular to u (else the
+        // current middle joint's, else any).
+        let off_axis = |v: Vec3| (v - u * v.dot(u)).try_normalize();
+        let v = off_axis(self.pole)
+            .or_else(|| off_axis(b - a))
+            .unwrap_or_else(|| perpendicular(u));
+        // Law of cosines: the angle at the start joint between u and the upper bone.
+        let cos_a = ((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d.max(MIN_BONE))).clamp(-1.0, 1.0);
+        let sin_a = (1.0 - cos_a * cos_a).max(0.0).sqrt();
+        let new_mid = a + l1 * (cos_a * u + sin_a * v);
+        let new_end = a + d * u;
+        let start_full = arc(b - a, new_mid - a);
+        let start_correction = weighted(start_full, self.weight);
+        // After the start correction, the lower bone turns about the middle joint.
+        let mid_moved = a + start_correction * (b - a);
+        let end_moved = a + start_correction * (c - a);
+        let mid_full = arc(end_moved - mid_moved, new_end - new_mid);
+        let mid_correction = weighted(mid_full, self.weight);
+        let end = mid_moved + mid_correction * (end_moved - mid_moved);
+        Ok(TwoBoneIkOutput {
+            start_correction,
+            mid_correction,
+            mid: mid_moved,
+            end,
+            reached,
+        })
+    }
+}
+
+/// One joint of an [`AimIk`] chain.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AimJoint {
+    /// Model-space position.
+    pub position: Vec3,
+    /// Model-space orientation.
+    pub rotation: Quat,
+    /// How much of its turn this joint takes, 0..1 (e.g. 0.3 for the spine, 1 for the head).
+    pub weight: f32,
+}
+
+/// Aim (look-at) IK: joints from the base of a chain to its end (spine, neck, head) each
+/// turn, by its weight, so that the end joint's `forward` axis points at `target`; the end
+/// joint is then twisted about it so that its `up` axis leans toward `pole`.
+///
+/// Each joint in turn rotates about its own position by the shortest arc that brings the
+/// point ahead of the end joint, at the target's distance, onto the target (for the end joint
+/// itself this is exactly "forward points at the target"); its weight scales that rotation,
+/// and the joints after it move with it. With the last weight 1, the end aims exactly.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AimIk {
+    /// The aim target, model space.
+    pub target: Vec3,
+    /// The end joint's aiming axis in its own space (e.g. `Vec3::Z` for a head looking +Z).
+    pub forward: Vec3,
+    /// The end joint's up axis in its own space.
+    pub up: Vec3,
+    /// Model-space direction the end joint's up axis should lean toward (e.g. `Vec3::Y`);
+    /// zero: no twist.
+    pub pole: Vec3,
+}
+
+impl AimIk {
+    /// Checks the inputs: finite, non-zero axes, at least one joint.
+    pub fn validate(&self, chain: &[AimJoint]) -> Result<(), IkError> {
+        if !self.target.is_finite() {
+            return Err(IkError::NotFinite("target"));
+        }
+        if !(self.forward.is_finite() && self.up.is_finite() && self.pole.is_finite()) {
+            return Err(IkError::NotFinite("axis or pole"));
+        }
+        if self.forward.length_squared() == 0.0 {
+            return Err(IkError::ZeroAxis("forward"));
+        }
+        if self.up.length_squared() == 0.0 {
+            return Err(IkError::ZeroAxis("up"));
+        }
+        if chain
+            .iter()
+            .any(|j| !j.position.is_finite() || !j.rotation.is_finite() || !j.weight.is_finite())
+        {
+            return Err(IkError::NotFinite("joint"));
+        }
+        Ok(())
+    }
+
+    /// Solves: writes each joint's model-space correction (about its position at the time it
+    /// turns; apply them in chain order, see [`apply_correction`]) into `corrections`, which
+    /// must be as long as `chain`. `chain` is updated to the corrected positions and
+    /// orientations.
+    pub fn run(&self, chain: &mut [AimJoint], corrections: &mut [Quat]) -> Result<(), IkError> {
+        self.validate(chain)?;
+        if corrections.len() < chain.len() {
+            return Err(IkError::NotFinite(
+                "corrections slice shorter than the chain",
+            ));
+        }
+        let Some(last) = chain.len().checked_sub(1) else {
+            return Ok(());
+        };
+        let forward = self.forward.normalize();
+        for k in 0..chain.len() {
+            let end = chain[last];
+            let fwd = end.rotation * forward;
+            let reach = end.position.distance(self.target).max(MIN_BONE);
+            let ahead = end.position + fwd * reach - chain[k].position;
+            let to_target = self.target - chain[k].position;
+            let mut turn = match (ahead.try_normalize(), to_target.try_normalize()) {
+                (Some(f), Some(t)) => Quat::from_rotation_arc(f, t),
+                _ => Quat::IDENTITY,
+            };
+            if k == last && self.pole.length_squared() > 0.0 {
+                // Twist about the new forward so that up leans toward the pole.
+                let new_fwd = turn * fwd;
+                let flat = |v: Vec3| (v - new_fwd * v.dot(new_fwd)).try_normalize();
+                let up_now = turn * (end.rotation * self.up);
+                if let (Some(from), Some(to)) = (flat(up_now), flat(self.pole)) {
+                    // About the forward axis itself, also for a half turn.
+                    let angle = new_fwd.dot(from.cross(to)).atan2(from.dot(to));
+                    turn = Quat::from_axis_angle(new_fwd, angle) * turn;
+                }
+            }
+            let turn = weighted(turn, chain[k].weight.clamp(0.0, 1.0));
+            corrections[k] = turn;
+            let pivot = chain[k].position;
+            for j in &mut chain[k..] {
+                j.position = pivot + turn * (j.position - pivot);
+                j.rotation = (turn * j.rotation).normalize();
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Turns `global` (a model-space matrix) by the model-space rotation `correction` about
+/// `pivot`: `T(pivot) · R · T(−pivot) · global`.
+pub fn apply_correction(global: &Affine3x4, correction: Quat, pivot: Vec3) -> Affine3x4 {
+    let delta = Mat4::from_translation(pivot)
+        * Mat4::from_quat(correction)
+        * Mat4::from_translation(-pivot);
+    Affine3x4::from_mat4(delta * global.to_mat4())
+}
+
+/// A two-bone IK constraint for [`solve_ik`], on any entity: joints, target and pole in world
+/// space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TwoBoneIkConstraint {
+    /// Start joint entity (hip, shoulder).
+    pub start: Entity,
+    /// Middle joint entity (knee, elbow).
+    pub mid: Entity,
+    /// End joint entity (ankle, wrist).
+    pub end: Entity,
+    /// World-space target of the end joint.
+    pub target: Vec3,
+    /// World-space direction to bend the middle joint toward.
+    pub pole: Vec3,
+    /// 0..1.
+    pub weight: f32,
+    /// See [`TwoBoneIk::soften`].
+    pub soften: f32,
+}
+
+/// An aim IK constraint for [`solve_ik`]: joints from the chain's base to its end, each with
+/// its weight; target and pole in world space, axes in the end joint's space.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AimIkConstraint {
+    /// (joint entity, weight), base first.
+    pub chain: Vec<(Entity, f32)>,
+    /// See [`AimIk`].
+    pub aim: AimIk,
+}
+
+/// The result of the last [`solve_ik`] for a constraint's entity.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct IkStatus {
+    /// The last solve's error, if it was refused (the pose was left as it was).
+    pub error: Option<IkError>,
+    /// Two-bone: whether the target was within reach.
+    pub reached: bool,
+}
+
+/// The IK step: runs every [`TwoBoneIkConstraint`] and [`AimIkConstraint`] in `world` on the
+/// joints' `GlobalTransform`s and writes the corrected `GlobalTransform`s of the joints and
+/// all their descendants (through `Children`). Returns the constraints refused and why (their
+/// joints are left as they were).
+///
+/// * **Reads**: the constraints; `GlobalTransform` and `Children` of the joints and below.
+/// * **Writes**: `GlobalTransform` of the chains' joints and their descendants; the
+///   [`IkStatus`] of a constraint entity that has one. Not `Transform`: the next frame's
+///   animation sets the local pose again.
+///
+/// Run it **after transform propagation and before skinning**: it needs the frame's world
+/// matrices and skinning reads its result. Constraints run in the world's query order; a
+/// chain below another's joints sees the other's correction if it runs later.
+pub fn solve_ik(world: &mut World) -> Vec<(Entity, IkError)> {
+    let mut refused = Vec::new();
+    let two_bone: Vec<(Entity, TwoBoneIkConstraint)> = world
+        .query::<(Entity, &TwoBoneIkConstraint)>()
+        .iter()
+        .map(|(e, c)| (e, *c))
+        .collect();
+    let aims: Vec<(Entity, AimIkConstraint)> = world
+        .query::<(Entity, &AimIkConstraint)>()
+        .iter()
+        .map(|(e, c)| (e, c.clone()))
+        .collect();
+    let global = |world: &World, e: Entity| world.get::<&GlobalTransform>(e).ok().map(|g| g.0);
+    let mut stack = Vec::new();
+    for (owner, c) in two_bone {
+        let result = (|| {
+            let (Some(s), Some(m), Some(e)) = (
+                global(world, c.start),
+                global(world, c.mid),
+                global(world, c.end),
+            ) else {
+                return Err(IkError::MissingJoint);
+            };
+            let ik = TwoBoneIk {
+                start: s.translation(),
+                mid: m.translation(),
+                end: e.translation(),
+                target: c.target,
+                pole: c.pole,
+                weight: c.weight,
+                soften: c.soften,
+            };
+            let out = ik.run()?;
+            turn_subtree(world, c.start, out.start_correction, ik.start, &mut stack);
+            turn_subtree(world, c.mid, out.mid_correction, out.mid, &mut stack);
+            Ok(out.reached)
+        })();
+        report(world, owner, &result, &mut refused);
+    }
+    let mut joints = Vec::new();
+    let mut corrections = Vec::new();
+    for (owner, c) in aims {
+        let result = (|| {
+            joints.clear();
+            for &(e, weight) in &c.chain {
+                let g = global(world, e).ok_or(IkError::MissingJoint)?;
+                let (_, rotation, position) = g.to_mat4().to_scale_rotation_translation();
+                joints.push(AimJoint {
+                    position,
+                    rotation,
+                    weight,
+                });
+            }
+            let before: Vec<Vec3> = joints.iter().map(|j| j.position).collect();
+            corrections.clear();
+            corrections.resize(joints.len(), Quat::IDENTITY);
+            c.aim.run(&mut joints, &mut corrections)?;
+            // Each correction turned the joints at and after it about the joint's position at
+            // that moment: replay them in order on the world matrices.
+            let mut pivots = before;
+            for k in 0..joints.len() {
+                let (turn, pivot) = (corrections[k], pivots[k]);
+                turn_subtree(world, c.chain[k].0, turn, pivot, &mut stack);
+                for p in &mut pivots[k..] {
+                    *p = pivot + turn * (*p - pivot);
+                }
+            }
+            Ok(true)
+        })();
+        report(world, owner, &result, &mut refused);
+    }
+    refused
+}
+
+fn report(
+    world: &mut World,
+    owner: Entity,
+    result: &Result<bool, IkError>,
+    refused: &mut Vec<(Entity, IkError)>,
+) {
+    let status = match *result {
+        Ok(reached) => IkStatus {
+            error: None,
+            reached,
+        },
+        Err(e) => {
+            refused.push((owner, e));
+            IkStatus {
+                error: Some(e),
+                reached: false,
+            }
+        }
+    };
+    if let Ok(mut s) = world.get::<&mut IkStatus>(owner) {
+        *s = status;
+    }
+}
+
+/// Applies `correction` about `pivot` to `root`'s `GlobalTransform` and every descendant's.
+fn turn_subtree(
+    world: &mut World,
+    root: Entity,
+    correction: Quat,
+    pivot: Vec3,
+    stack: &mut Vec<Entity>,
+) {
+    if correction == Quat::IDENTITY {
+        return;
+    }
+    stack.clear();
+    stack.push(root);
+    // A malformed hierarchy (a cycle through `Children`) must not loop forever.
+    let mut budget = world.len() as usize + 1;
+    while let Some(e) = stack.pop() {
+        if budget == 0 {
+            break;
+        }
+        budget -= 1;
+        if let Ok(mut g) = world.get::<&mut GlobalTransform>(e) {
+            g.0 = apply_correction(&g.0, correction, pivot);
+        }
+        if let Ok(children) = world.get::<&Children>(e) {
+            stack.extend(children.0.iter().copied());
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn arm(target: Vec3) -> TwoBoneIk {
+        TwoBoneIk {
+            start: Vec3::ZERO,
+            mid: Vec3::new(0.0, -2.0, 0.0),
+            end: Vec3::new(0.0, -3.0, 0.0),
+            target,
+            pole: Vec3::Z,
+            weight: 1.0,
+            soften: 1.0,
+        }
+    }
+
+    #[test]
+    fn reachable_target_is_reached_with_bones_kept_and_bend_toward_the_pole() {
+        // Upper bone 2, lower bone 1; target at distance 2.5 straight down-forward.
+        let target = Vec3::new(0.0, -1.5, 2.0);
+        let ik = arm(target);
+        let out = ik.run().unwrap();
+        assert!(out.reached);
+        assert!(out.end.abs_diff_eq(target, 1e-5), "{}", out.end);
+        assert!((out.mid.length() - 2.0).abs() < 1e-5);
+        assert!((out.mid.distance(out.end) - 1.0).abs() < 1e-5);
+        // Law of cosines at the start: cos α = (4 + 6.25 − 1) / (2 · 2 · 2.5) = 0.925.
+        let u = target.normalize();
+        let cos_a = out.mid.normalize().dot(u);
+        assert!((cos_a - 0.925).abs() < 1e-5, "{cos_a}");
+        // The knee bends toward +Z (the pole side of the start→target line).
+        let off = out.mid - u * out.mid.dot(u);
+        assert!(off.dot(Vec3::Z) > 0.0, "{off}");
+        // The corrections reproduce the positions.
+        let mid = out.start_correction * ik.mid;
+        assert!(mid.abs_diff_eq(out.mid, 1e-5));
+        let end = out.mid + out.mid_correction * (out.start_correction * ik.end - mid);
+        assert!(end.abs_diff_eq(out.end, 1e-5));
+    }
+
+    #[test]
+    fn unreachable_target_gives_the_extended_chain_pointing_at_it() {
+        let target = Vec3::new(10.0, 0.0, 0.0);
+        let out = arm(target).run().unwrap();
+        assert!(!out.reached);
+        assert!(
+            out.end.abs_diff_eq(Vec3::new(3.0, 0.0, 0.0), 1e-5),
+            "{}",
+            out.end
+        );
+        assert!(
+            out.mid.abs_diff_eq(Vec3::new(2.0, 0.0, 0.0), 1e-4),
+            "{}",
+            out.mid
+        );
+        // Too close (inside |l1 − l2| = 1): as folded as the bones allow, toward the target.
+        let out = arm(Vec3::new(0.0, 0.0, 0.5)).run().unwrap();
+        assert!(!out.reached);
+        assert!(
+            out.end.abs_diff_eq(Vec3::new(0.0, 0.0, 1.0), 1e-4),
+            "{}",
+            out.end
+        );
+    }
+
+    #[test]
+    fn weight_and_soften() {
+        let target = Vec3::new(0.0, -1.5, 2.0);
+        let none = TwoBoneIk {
+            weight: 0.0,
+            ..arm(target)
+        };
+        let out = none.run().unwrap();
+        assert_eq!(out.start_correction, Quat::IDENTITY);
+        assert!(out.end.abs_diff_eq(Vec3::new(0.0, -3.0, 0.0), 1e-6));
+        // Soft from half the length (1.5): a target at exactly full reach (3) lands at
+        // 1.5 + 1.5 · (1 − e^-1).
+        let soft = TwoBoneIk {
+            soften: 0.5,
+            ..arm(Vec3::new(3.0, 0.0, 0.0))
+        };
+        let out = soft.run().unwrap();
+        let want = 1.5 + 1.5 * (1.0 - (-1.0f32).exp());
+        assert!((out.end.length() - want).abs() < 1e-4, "{}", out.end);
+    }
+
+    #[test]
+    fn bad_input_is_refused() {
+        assert_eq!(
+            arm(Vec3::new(f32::NAN, 0.0, 0.0)).run(),
+            Err(IkError::NotFinite("target"))
+        );
+        let zero = TwoBoneIk {
+            mid: Vec3::ZERO,
+            ..arm(Vec3::X)
+        };
+        assert_eq!(zero.run(), Err(IkError::ZeroLengthBone(0)));
+        let zero = TwoBoneIk {
+            end: Vec3::new(0.0, -2.0, 0.0),
+            ..arm(Vec3::X)
+        };
+        assert_eq!(zero.run(), Err(IkError::ZeroLengthBone(1)));
+        let aim = AimIk {
+            target: Vec3::NAN,
+            forward: Vec3::Z,
+            up: Vec3::Y,
+            pole: Vec3::Y,
+        };
+        let mut chain = [AimJoint {
+            position: Vec3::ZERO,
+            rotation: Quat::IDENTITY,
+            weight: 1.0,
+        }];
+        let before = chain;
+        assert!(aim.run(&mut chain, &mut [Quat::IDENTITY]).is_err());
+        assert_eq!(chain, before);
+    }
+
+    #[test]
+    fn aim_points_the_end_joint_at_the_target_with_weights_spread() {
+        // A neck at the origin and a head 1 above, both looking +Z; target to the right.
+        let mut chain = [
+            AimJoint {
+                position: Vec3::ZERO,
+                rotation: Quat::IDENTITY,
+                weight: 0.5,
+            },
+            AimJoint {
+                position: Vec3::Y,
+                rotation: Quat::IDENTITY,
+                weight: 1.0,
+            },
+        ];
+        let aim = AimIk {
+            target: Vec3::new(5.0, 1.0, 0.0),
+            forward: Vec3::Z,
+            up: Vec3::Y,
+            pole: Vec3::Y,
+        };
+        let mut corrections = [Quat::IDENTITY; 2];
+        aim.run(&mut chain, &mut corrections).unwrap();
+        let head = chain[1];
+        let looking = head.rotation * Vec3::Z;
+        let want = (aim.target - head.position).normalize();
+        assert!(looking.abs_diff_eq(want, 1e-5), "{looking} vs {want}");
+        // Up leans toward the pole as far as the aim allows: it lies in the plane of the
+        // forward axis and the pole, on the pole's side.
+        let up = head.rotation * Vec3::Y;
+        assert!(up.dot(looking.cross(Vec3::Y)).abs() < 1e-4, "{up}");
+        assert!(up.dot(Vec3::Y) > 0.99, "{up}");
+        // The neck took a share: it turned, but less than the full 90°.
+        let neck_angle = corrections[0].angle_between(Quat::IDENTITY);
+        assert!(neck_angle > 0.1 && neck_angle < std::f32::consts::FRAC_PI_2);
+        // The head stays 1 from the neck.
+        assert!((head.position.distance(chain[0].position) - 1.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn solve_ik_updates_the_chain_and_its_descendants_only() {
+        let mut world = World::new();
+        let at = |p: Vec3| GlobalTransform(Affine3x4::from_mat4(Mat4::from_translation(p)));
+        let toe = world.spawn((at(Vec3::new(0.0, -3.0, 1.0)),));
+        let ankle = world.spawn((at(Vec3::new(0.0, -3.0, 0.0)), Children(vec![toe])));
+        let knee = world.spawn((at(Vec3::new(0.0, -2.0, 0.0)), Children(vec![ankle])));
+        let hip = world.spawn((at(Vec3::ZERO), Children(vec![knee])));
+        let other = world.spawn((at(Vec3::new(7.0, 0.0, 0.0)),));
+        let target = Vec3::new(0.0, -1.5, 2.0);
+        let constraint = TwoBoneIkConstraint {
+            start: hip,
+            mid: knee,
+            end: ankle,
+            target,
+            pole: Vec3::Z,
+            weight: 1.0,
+            soften: 1.0,
+        };
+        let owner = world.spawn((constraint, IkStatus::default()));
+        assert!(solve_ik(&mut world).is_empty());
+        let pos_in = |world: &World, e| world.get::<&GlobalTransform>(e).unwrap().0.translation();
+        let pos = |e| pos_in(&world, e);
+        assert!(pos(ankle).abs_diff_eq(target, 1e-5), "{}", pos(ankle));
+        // The toe moved rigidly with the ankle: still 1 away.
+        assert!((pos(toe).distance(pos(ankle)) - 1.0).abs() < 1e-5);
+        assert_eq!(pos(other), Vec3::new(7.0, 0.0, 0.0));
+        assert!(world.get::<&IkStatus>(owner).unwrap().reached);
+        // A NaN target: refused, the pose left as it was.
+        let before = [hip, knee, ankle, toe].map(pos);
+        world.get::<&mut TwoBoneIkConstraint>(owner).unwrap().target = Vec3::NAN;
+        let refused = solve_ik(&mut world);
+        assert_eq!(refused, [(owner, IkError::NotFinite("target"))]);
+        assert_eq!([hip, knee, ankle, toe].map(|e| pos_in(&world, e)), before);
+        assert_eq!(
+            world.get::<&IkStatus>(owner).unwrap().error,
+            Some(IkError::NotFinite("target"))
+        );
+    }
+}
