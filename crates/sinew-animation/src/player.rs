@@ -55,11 +55,18 @@ pub struct PlayingClip {
     fresh: bool,
     /// Loop boundaries passed since it started (counted only while recording events).
     loops: u32,
-    /// Root motion: the root's local transform at the last sample (`None`: start afresh),
-    /// its cursor, and the loop wraps of the current frame.
-    root_prev: Option<Transform>,
-    root_cursor: Option<SamplingCursor>,
-    root_wraps: f32,
+    /// Root motion state, boxed so that players without root motion stay small.
+    root: Option<Box<LayerRoot>>,
+}
+
+/// What a playing clip keeps for root motion.
+#[derive(Clone, Debug)]
+struct LayerRoot {
+    /// The root's local transform at the last sample (`None`: start afresh).
+    prev: Option<Transform>,
+    cursor: SamplingCursor,
+    /// Loop wraps in the current frame (negative backwards).
+    wraps: f32,
 }
 
 impl PlayingClip {
@@ -80,9 +87,7 @@ impl PlayingClip {
             mask: None,
             fresh: true,
             loops: 0,
-            root_prev: None,
-            root_cursor: None,
-            root_wraps: 0.0,
+            root: None,
         }
     }
 
@@ -165,7 +170,9 @@ impl PlayingClip {
     /// Moves the play head to `time` seconds (wrapped for Repeat / PingPong, clamped for Once).
     pub fn seek(&mut self, time: f32) {
         self.time = self.wrap(time);
-        self.root_prev = None;
+        if let Some(root) = &mut self.root {
+            root.prev = None;
+        }
     }
 
     /// Playback rate; negative plays backwards. Default 1.
@@ -197,7 +204,9 @@ impl PlayingClip {
         let t = self.sample_time();
         self.mode = mode;
         self.time = self.wrap(t);
-        self.root_prev = None;
+        if let Some(root) = &mut self.root {
+            root.prev = None;
+        }
     }
 
     /// The loop mode.
@@ -550,8 +559,7 @@ impl AnimationPlayer {
         self.root_motion_settings = settings;
         self.build_root_motion()?;
         for l in self.layers.iter_mut() {
-            l.root_prev = None;
-            l.root_cursor = None;
+            l.root = None;
         }
         self.pose_is_clip = None;
         Ok(())
@@ -603,7 +611,15 @@ impl AnimationPlayer {
     /// events from does no event work and keeps no queue). Stopping drops the queued events.
     pub fn record_events(&mut self, on: bool) {
         match (on, self.events.is_some()) {
-            (true, false) => self.events = Some(Vec::new()),
+            (true, false) => {
+                self.events = Some(Vec::new());
+                // Clips already playing are not starting now: a marker at their current time
+                // is not reported until they pass it.
+                let playing = self.layers.iter_mut();
+                for l in playing.chain(self.additive.iter_mut().map(|a| &mut a.playing)) {
+                    l.fresh = l.fresh && l.time == 0.0 && !l.paused;
+                }
+            }
             (false, true) => self.events = None,
             _ => {}
         }
@@ -1031,44 +1047,17 @@ impl AnimationPlayer {
         } else {
             dt
         };
-        if let Some(rm) = &self.root_motion {
+        // Events and root motion off (the common case) cost one test here.
+        let plain = self.events.is_none() && self.root_motion.is_none();
+        if plain {
             for l in &mut self.layers {
-                let (clip, time) = (l.clip, l.sample_time());
-                let cursor = l.root_cursor.get_or_insert_with(|| rm.cursor(clip));
-                if l.root_prev.is_none() {
-                    l.root_prev = Some(rm.sample(clip, cursor, time));
-                }
-                let to = if l.paused {
-                    l.time
-                } else {
-                    l.time + dt * l.speed
-                };
-                l.root_wraps = if l.mode == LoopMode::Repeat && l.duration > 0.0 {
-                    (to / l.duration).floor() - (l.time / l.duration).floor()
-                } else {
-                    0.0
-                };
+                l.advance(dt);
             }
-        }
-        match &mut self.events {
-            None => {
-                for l in &mut self.layers {
-                    l.advance(dt);
-                }
-                for a in &mut self.additive {
-                    a.playing.advance(dt);
-                }
+            for a in &mut self.additive {
+                a.playing.advance(dt);
             }
-            Some(events) => {
-                let layers = self
-                    .layers
-                    .iter_mut()
-                    .chain(self.additive.iter_mut().map(|a| &mut a.playing));
-                for l in layers {
-                    let markers = &self.animations[l.clip].markers;
-                    l.advance_recording(dt, markers, &mut self.crossings, events);
-                }
-            }
+        } else {
+            self.advance_with_events_and_root_motion(dt);
         }
         self.layers.retain(|l| !l.fade_done_out());
 
@@ -1110,8 +1099,60 @@ impl AnimationPlayer {
         self.pose_is_clip = (single && self.additive.is_empty() && self.root_motion.is_none())
             .then(|| self.layers[0].clip);
         self.apply_additive();
-        if self.root_motion.is_some() {
+        if !plain && self.root_motion.is_some() {
             self.extract_root_motion();
+        }
+    }
+
+    /// The clips' advance when recording events or extracting root motion (kept out of
+    /// [`Self::update`] so that the plain path stays as it was).
+    #[cold]
+    #[inline(never)]
+    fn advance_with_events_and_root_motion(&mut self, dt: f32) {
+        if let Some(rm) = &self.root_motion {
+            for l in &mut self.layers {
+                let (clip, time) = (l.clip, l.sample_time());
+                let root = l.root.get_or_insert_with(|| {
+                    Box::new(LayerRoot {
+                        prev: None,
+                        cursor: rm.cursor(clip),
+                        wraps: 0.0,
+                    })
+                });
+                if root.prev.is_none() {
+                    root.prev = Some(rm.sample(clip, &mut root.cursor, time));
+                }
+                let to = if l.paused {
+                    l.time
+                } else {
+                    l.time + dt * l.speed
+                };
+                root.wraps = if l.mode == LoopMode::Repeat && l.duration > 0.0 {
+                    (to / l.duration).floor() - (l.time / l.duration).floor()
+                } else {
+                    0.0
+                };
+            }
+        }
+        match &mut self.events {
+            None => {
+                for l in &mut self.layers {
+                    l.advance(dt);
+                }
+                for a in &mut self.additive {
+                    a.playing.advance(dt);
+                }
+            }
+            Some(events) => {
+                let layers = self
+                    .layers
+                    .iter_mut()
+                    .chain(self.additive.iter_mut().map(|a| &mut a.playing));
+                for l in layers {
+                    let markers = &self.animations[l.clip].markers;
+                    l.advance_recording(dt, markers, &mut self.crossings, events);
+                }
+            }
         }
     }
 
@@ -1125,14 +1166,16 @@ impl AnimationPlayer {
         let (mut translation, mut turn, mut total) = (Vec3::ZERO, 0.0f32, 0.0f32);
         for l in &mut self.layers {
             let (clip, time) = (l.clip, l.sample_time());
-            let cursor = l.root_cursor.get_or_insert_with(|| rm.cursor(clip));
-            let now = rm.sample(clip, cursor, time);
-            let prev = l.root_prev.replace(now).unwrap_or(now);
             let w = l.effective_weight() * l.mask.as_deref().map_or(1.0, |m| m.weight(node));
+            let Some(root) = l.root.as_mut() else {
+                continue;
+            };
+            let now = rm.sample(clip, &mut root.cursor, time);
+            let prev = root.prev.replace(now).unwrap_or(now);
             if w <= 0.0 {
                 continue;
             }
-            let (t, y) = rm.clip_delta(l.clip, prev, now, l.root_wraps);
+            let (t, y) = rm.clip_delta(l.clip, prev, now, root.wraps);
             translation += t * w;
             turn += y * w;
             total += w;
