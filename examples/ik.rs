@@ -40,7 +40,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let forward = rotation_of(&world, head).inverse() * Vec3::Z;
     let up = rotation_of(&world, head).inverse() * Vec3::Y;
-    let reach_for = Vec3::new(0.45, 1.45, 0.35);
+    // A point in front of the left shoulder, at 80 % of the arm's length.
+    let at = |world: &World, e| {
+        world
+            .get::<&GlobalTransform>(e)
+            .expect("joint")
+            .0
+            .translation()
+    };
+    let arm_length = at(&world, shoulder).distance(at(&world, elbow))
+        + at(&world, elbow).distance(at(&world, hand));
+    let reach_for = at(&world, shoulder) + 0.8 * arm_length * Vec3::new(0.3, -0.3, 0.9).normalize();
     let look_at = Vec3::new(-1.0, 1.7, 2.0);
     let reach = world.spawn((
         TwoBoneIkConstraint {

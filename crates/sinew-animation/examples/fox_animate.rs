@@ -4,13 +4,16 @@
 //!
 //! Spawns INSTANCES (default 1,000) Fox instances, each playing `Run` (Repeat) at its own
 //! phase, and runs FRAMES (default 600) frames of `animate` at dt = 1/60 s on one thread.
-//! Needs SINEW_ASSETS (or ../shared/assets).
+//! With MASK=1 `Run` carries a mask (weight 1 everywhere but the head's subtree, which keeps
+//! the rest pose), with EVENTS=1 the players record events (two markers on `Run`, drained
+//! every frame), with ROOT=1 they extract root motion. Needs SINEW_ASSETS (or
+//! ../shared/assets).
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use hecs::World;
-use sinew_animation::{animate, AnimationPlayer, LoopMode};
+use sinew_animation::{animate, AnimationPlayer, LoopMode, Mask, RootMotionSettings};
 use sinew_gltf::GltfAsset;
 
 fn main() {
@@ -19,7 +22,7 @@ fn main() {
         .unwrap_or_else(|| {
             PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets")
         });
-    let asset =
+    let mut asset =
         GltfAsset::from_path(root.join("khronos/Fox/glTF-Binary/Fox.glb")).expect("Fox.glb");
     let number = |name: &str, default: usize| {
         std::env::var(name)
@@ -28,6 +31,13 @@ fn main() {
             .unwrap_or(default)
     };
     let (instances, frames) = (number("INSTANCES", 1000), number("FRAMES", 600));
+    let (mask, events, root_motion) = (number("MASK", 0), number("EVENTS", 0), number("ROOT", 0));
+    if events == 1 {
+        asset.add_marker("Run", 0.2, "step_left").expect("Run");
+        asset.add_marker("Run", 0.5, "step_right").expect("Run");
+    }
+    let head = Mask::subtree(&asset, "b_Neck_04").expect("neck").invert();
+    let settings = RootMotionSettings::new(&asset).expect("root");
     let mut world = World::new();
     for i in 0..instances {
         let instance = asset.spawn(&mut world).expect("spawn");
@@ -37,6 +47,15 @@ fn main() {
         clip.set_loop_mode(LoopMode::Repeat);
         let d = clip.sample_time().max(0.0) + 1.0;
         clip.seek((i as f32 * 0.618_034).fract() * d);
+        if mask == 1 {
+            clip.set_mask(head.clone());
+        }
+        player.record_events(events == 1);
+        if root_motion == 1 {
+            player
+                .set_root_motion(Some(settings.clone()))
+                .expect("root motion");
+        }
         world.spawn((player,));
     }
     let pool = rayon::ThreadPoolBuilder::new()
@@ -45,8 +64,17 @@ fn main() {
         .expect("pool");
     pool.install(|| animate(&mut world, 1.0 / 60.0)); // bind
     let start = Instant::now();
+    let mut reported = 0usize;
     for _ in 0..frames {
         pool.install(|| animate(&mut world, 1.0 / 60.0));
+        if events == 1 {
+            for player in world.query_mut::<&mut AnimationPlayer>() {
+                reported += player.drain_events().len();
+            }
+        }
+    }
+    if events == 1 {
+        println!("{reported} events");
     }
     let per_frame = start.elapsed().as_secs_f64() / frames as f64;
     println!(

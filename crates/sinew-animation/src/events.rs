@@ -110,7 +110,6 @@ pub fn marker_crossings(
         return;
     }
     let forward = to > from;
-    let valid = |m: &Marker| (0.0..=d).contains(&m.time);
     // Whether a position passed is inside this frame's interval.
     let inside = |x: f32, is_marker: bool| {
         if forward {
@@ -119,56 +118,71 @@ pub fn marker_crossings(
             (x < from || (include_from && is_marker && x == from)) && x >= to
         }
     };
-    // The positions within one period, ascending, as (offset in the period, what).
-    let period_items = |items: &mut Vec<(f32, Crossing)>| {
-        items.clear();
-        let ascending = markers.iter().enumerate().filter(|(_, m)| valid(m));
-        match mode {
-            LoopMode::Once => {
-                if !forward {
-                    items.push((0.0, Crossing::Finished));
-                }
-                items.extend(ascending.map(|(i, m)| (m.time, Crossing::Marker(i))));
-                if forward {
-                    items.push((d, Crossing::Finished));
-                }
-            }
-            LoopMode::Repeat => {
-                items.extend(ascending.map(|(i, m)| (m.time, Crossing::Marker(i))));
-                items.push((d, Crossing::Loop));
-            }
-            LoopMode::PingPong => {
-                items.extend(
-                    ascending
-                        .clone()
-                        .map(|(i, m)| (m.time, Crossing::Marker(i))),
-                );
-                items.push((d, Crossing::Loop));
-                // The way back: 2d − m, for markers strictly inside (the ends are passed once).
-                let back = markers.iter().enumerate().rev();
-                items.extend(
-                    back.filter(|(_, m)| m.time > 0.0 && m.time < d)
-                        .map(|(i, m)| (2.0 * d - m.time, Crossing::Marker(i))),
-                );
-                items.push((2.0 * d, Crossing::Loop));
-            }
-        }
-    };
-    let mut items = Vec::new();
-    period_items(&mut items);
     let emit = |out: &mut Vec<Crossing>, x: f32, what: Crossing| {
         if inside(x, matches!(what, Crossing::Marker(_))) {
             out.push(what);
         }
     };
+    // Visits one period's items in the order the play head passes them (ascending offsets
+    // forwards, descending backwards), without allocating.
+    let visit = |out: &mut Vec<Crossing>, base: f32| {
+        let valid = |m: &&Marker| (0.0..=d).contains(&m.time);
+        let inner = |m: &&Marker| m.time > 0.0 && m.time < d;
+        let up = markers.iter().enumerate();
+        let marker = |i: usize| Crossing::Marker(i);
+        match (mode, forward) {
+            (LoopMode::Once, true) => {
+                for (i, m) in up.filter(|(_, m)| valid(m)) {
+                    emit(out, base + m.time, marker(i));
+                }
+                emit(out, base + d, Crossing::Finished);
+            }
+            (LoopMode::Once, false) => {
+                for (i, m) in up.rev().filter(|(_, m)| valid(m)) {
+                    emit(out, base + m.time, marker(i));
+                }
+                emit(out, base, Crossing::Finished);
+            }
+            (LoopMode::Repeat, true) => {
+                for (i, m) in up.filter(|(_, m)| valid(m)) {
+                    emit(out, base + m.time, marker(i));
+                }
+                emit(out, base + d, Crossing::Loop);
+            }
+            (LoopMode::Repeat, false) => {
+                emit(out, base + d, Crossing::Loop);
+                for (i, m) in up.rev().filter(|(_, m)| valid(m)) {
+                    emit(out, base + m.time, marker(i));
+                }
+            }
+            // PingPong: out through m, the turn at d, back through 2d − m for the markers
+            // strictly inside (the ends are passed once), the turn at 2d.
+            (LoopMode::PingPong, true) => {
+                for (i, m) in up.clone().filter(|(_, m)| valid(m)) {
+                    emit(out, base + m.time, marker(i));
+                }
+                emit(out, base + d, Crossing::Loop);
+                for (i, m) in up.rev().filter(|(_, m)| inner(m)) {
+                    emit(out, base + 2.0 * d - m.time, marker(i));
+                }
+                emit(out, base + 2.0 * d, Crossing::Loop);
+            }
+            (LoopMode::PingPong, false) => {
+                emit(out, base + 2.0 * d, Crossing::Loop);
+                for (i, m) in up.clone().filter(|(_, m)| inner(m)) {
+                    emit(out, base + 2.0 * d - m.time, marker(i));
+                }
+                emit(out, base + d, Crossing::Loop);
+                for (i, m) in up.rev().filter(|(_, m)| valid(m)) {
+                    emit(out, base + m.time, marker(i));
+                }
+            }
+        }
+    };
     let period = match mode {
         LoopMode::Once => {
             // One pass over [0, d]; the play head is clamped there.
-            if forward {
-                items.iter().for_each(|&(x, w)| emit(out, x, w));
-            } else {
-                items.iter().rev().for_each(|&(x, w)| emit(out, x, w));
-            }
+            visit(out, 0.0);
             return;
         }
         LoopMode::Repeat => d,
@@ -208,15 +222,7 @@ pub fn marker_crossings(
         } else {
             last + (periods - 1 - step) as f32
         };
-        let base = k * period;
-        if forward {
-            items.iter().for_each(|&(x, w)| emit(out, base + x, w));
-        } else {
-            items
-                .iter()
-                .rev()
-                .for_each(|&(x, w)| emit(out, base + x, w));
-        }
+        visit(out, k * period);
     }
 }
 

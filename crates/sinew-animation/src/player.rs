@@ -577,6 +577,7 @@ impl AnimationPlayer {
         self.root_motion = Some(Box::new(RootMotionState::new(
             settings.clone(),
             &self.animations,
+            self.clips.iter().map(|c| c.duration()),
             rest,
         )?));
         Ok(())
@@ -1089,15 +1090,18 @@ impl AnimationPlayer {
             self.layers[0].cursor = cursor;
             std::mem::swap(&mut self.pose, &mut self.scratch);
             std::mem::swap(&mut self.pose_weights, &mut self.scratch_weights);
+        } else if self.layers.len() == 1 && self.layers[0].mask.is_some() {
+            self.blend_single_masked();
         } else if self.layers.iter().any(|l| l.mask.is_some()) {
             self.blend_layers_masked();
         } else {
             self.blend_layers();
         }
-        // Additive layers and root motion modify the pose in place: the next frame cannot
-        // reuse it.
-        self.pose_is_clip = (single && self.additive.is_empty() && self.root_motion.is_none())
-            .then(|| self.layers[0].clip);
+        // Additive layers modify the pose in place: the next frame cannot reuse it. (Root
+        // motion only sets some of the root's properties to the rest pose's, which the next
+        // frame's sample either overwrites or, where the clip does not animate them, finds
+        // already so.)
+        self.pose_is_clip = (single && self.additive.is_empty()).then(|| self.layers[0].clip);
         self.apply_additive();
         if !plain && self.root_motion.is_some() {
             self.extract_root_motion();
@@ -1163,6 +1167,13 @@ impl AnimationPlayer {
             return;
         };
         let node = rm.settings.node;
+        // One clip at full weight, nothing added: the pose's root is that clip's sample.
+        let posed = (self.layers.len() == 1
+            && self.additive.is_empty()
+            && self.layers[0].mask.is_none()
+            && self.layers[0].effective_weight() >= 1.0)
+            .then(|| self.pose.get(node).copied())
+            .flatten();
         let (mut translation, mut turn, mut total) = (Vec3::ZERO, 0.0f32, 0.0f32);
         for l in &mut self.layers {
             let (clip, time) = (l.clip, l.sample_time());
@@ -1170,7 +1181,10 @@ impl AnimationPlayer {
             let Some(root) = l.root.as_mut() else {
                 continue;
             };
-            let now = rm.sample(clip, &mut root.cursor, time);
+            let now = match posed {
+                Some(pose) => pose,
+                None => rm.sample(clip, &mut root.cursor, time),
+            };
             let prev = root.prev.replace(now).unwrap_or(now);
             if w <= 0.0 {
                 continue;
@@ -1239,6 +1253,54 @@ impl AnimationPlayer {
             *o = a * inv;
         }
         self.acc_weights = acc_w;
+    }
+
+    /// One masked clip: per node `w = weight × mask`, the clip's pose at `w` and the rest pose
+    /// at `1 − w` (the general rule of [`Self::blend_layers_masked`] for a single clip, without
+    /// its accumulators).
+    fn blend_single_masked(&mut self) {
+        let (clip, time) = (self.layers[0].clip, self.layers[0].sample_time());
+        let weight = self.layers[0].effective_weight();
+        let mut cursor = std::mem::take(&mut self.layers[0].cursor);
+        self.sample_into_scratch(clip, time, &mut cursor);
+        self.layers[0].cursor = cursor;
+        let b = self.binding.as_ref().expect("bound");
+        let mask = self.layers[0].mask.as_deref().expect("masked");
+        let blend = |rest: &Transform, sample: &Transform, w: f32| {
+            if w >= 1.0 {
+                return *sample;
+            }
+            if w <= 0.0 {
+                return *rest;
+            }
+            let (a, q) = (Vec4::from(rest.rotation), Vec4::from(sample.rotation));
+            let q = if a.dot(q) < 0.0 { -q } else { q };
+            Transform {
+                translation: rest.translation.lerp(sample.translation, w),
+                rotation: Quat::from_vec4(a.lerp(q, w).normalize_or(Vec4::W)),
+                scale: rest.scale.lerp(sample.scale, w),
+            }
+        };
+        for (i, ((pose, rest), sample)) in self
+            .pose
+            .iter_mut()
+            .zip(&b.rest)
+            .zip(&self.scratch)
+            .enumerate()
+        {
+            *pose = blend(rest, sample, weight * mask.weight(i));
+        }
+        for &(node, start, len) in &b.weight_nodes {
+            let w = (weight * mask.weight(node)).min(1.0);
+            let range = start..start + len;
+            for ((o, r), c) in self.pose_weights[range.clone()]
+                .iter_mut()
+                .zip(&b.rest_weights[range.clone()])
+                .zip(&self.scratch_weights[range])
+            {
+                *o = r + (c - r) * w;
+            }
+        }
     }
 
     /// [`Self::blend_layers`] with per-node weights: a layer's weight on node `i` is its
@@ -1436,7 +1498,7 @@ fn accumulate_per_node(
     acc: &mut [(Vec3, Vec4, Vec3)],
     totals: &mut [f32],
     pose: &[Transform],
-    weight: &dyn Fn(usize) -> f32,
+    weight: &impl Fn(usize) -> f32,
 ) {
     for (i, ((a, total), p)) in acc.iter_mut().zip(totals.iter_mut()).zip(pose).enumerate() {
         let w = weight(i);
@@ -1459,7 +1521,7 @@ fn accumulate_weights_per_node(
     totals_w: &mut [f32],
     weights: &[f32],
     nodes: &[(usize, usize, usize)],
-    weight: &dyn Fn(usize) -> f32,
+    weight: &impl Fn(usize) -> f32,
 ) {
     for &(node, start, len) in nodes {
         let w = weight(node);
@@ -2127,5 +2189,52 @@ pub(crate) mod tests {
         p.update(0.25);
         assert_eq!(p.root_motion(), RootMotion::default());
         assert!(p.pose()[0].translation.x > 1.0);
+    }
+
+    #[test]
+    fn root_motion_yaw_is_extracted_and_removed_from_the_pose() {
+        // Node 0 turns 0 → 90° about Y over 1 s (and leans 0.2 rad about X throughout).
+        let lean = Quat::from_rotation_x(0.2);
+        let keys = [lean, Quat::from_rotation_y(FRAC_PI_2) * lean]
+            .map(|q| q.to_array())
+            .concat();
+        let clip = AnimationClip {
+            name: Some("spin".into()),
+            duration: 1.0,
+            times: vec![vec![0.0, 1.0]],
+            channels: vec![lin(0, TargetPath::Rotation, 0, keys)],
+            markers: Vec::new(),
+        };
+        let mut world = hecs::World::new();
+        let a = world.spawn((Transform::IDENTITY,));
+        let inst = SceneInstance {
+            roots: vec![a],
+            nodes: vec![Some(a)],
+            animations: Arc::from(vec![Arc::new(clip)]),
+            anchor: None,
+        };
+        let mut p = player_at(&inst, &mut world, a);
+        p.set_root_motion(Some(RootMotionSettings {
+            node: 0,
+            horizontal: false,
+            vertical: false,
+            yaw: true,
+            parent_matrix: glam::Mat4::IDENTITY,
+        }))
+        .unwrap();
+        let layer = p.play(0).unwrap();
+        layer.set_loop_mode(LoopMode::Repeat);
+        layer.seek(0.5);
+        // 22.5° per quarter second, over the wrap too (the loop turns 90° in all).
+        for _ in 0..4 {
+            p.update(0.25);
+            let turn = p.root_motion().rotation;
+            assert!(
+                qnear(turn, Quat::from_rotation_y(FRAC_PI_2 / 4.0)),
+                "{turn:?}"
+            );
+            // Taken out of the pose: the lean stays, the turn about Y is the rest pose's (0).
+            assert!(qnear(p.pose()[0].rotation, lean), "{:?}", p.pose()[0]);
+        }
     }
 }

@@ -17,6 +17,7 @@
 //! Additive layers add no root motion.
 
 use std::f32::consts::{PI, TAU};
+use std::sync::{Arc, Mutex, Weak};
 
 use glam::{Mat4, Quat, Vec3};
 use sinew_gltf::GltfAsset;
@@ -128,21 +129,102 @@ pub fn yaw_of(q: Quat) -> f32 {
 
 /// `a` wrapped to `(−π, π]`.
 fn wrap_angle(a: f32) -> f32 {
-    let r = (a + PI).rem_euclid(TAU) - PI;
-    if r == -PI {
+    // The angles here are differences of two wrapped angles, so one step usually suffices;
+    // `rem_euclid` (a software `fmod`) only for anything larger.
+    let r = if a > PI && a <= 3.0 * PI {
+        a - TAU
+    } else if a <= -PI && a > -3.0 * PI {
+        a + TAU
+    } else if (-PI..=PI).contains(&a) {
+        a
+    } else {
+        (a + PI).rem_euclid(TAU) - PI
+    };
+    if r <= -PI {
         PI
     } else {
         r
     }
 }
 
-/// One clip's root channels, as a clip of their own (the root is node 0 there), with the
-/// root at the clip's start and end.
-#[derive(Clone, Debug)]
+/// The twist of `q` about Y: the rotation about Y by [`yaw_of`]`(q)`, found without
+/// trigonometry (swing–twist decomposition: the normalized `(0, y, 0, w)` part of `q`).
+fn twist_y(q: Quat) -> Quat {
+    let len = (q.y * q.y + q.w * q.w).sqrt();
+    if len > 0.0 {
+        Quat::from_xyzw(0.0, q.y / len, 0.0, q.w / len)
+    } else {
+        Quat::IDENTITY
+    }
+}
+
+/// One clip's root at its start and end (for this player's rest pose), and the yaw between.
+#[derive(Clone, Copy, Debug)]
 pub(crate) struct RootTrack {
-    clip: RuntimeClip,
     start: Transform,
     end: Transform,
+    loop_yaw: f32,
+}
+
+/// Per clip of an asset, its root channels as a clip of their own (the root is node 0
+/// there): built once per asset and root node, shared by every player (cached by the clips'
+/// `Arc` identity while a player holds them).
+type RootClips = Arc<[RuntimeClip]>;
+type RootCache = Vec<(Weak<[Arc<AnimationClip>]>, usize, Weak<[RuntimeClip]>)>;
+static ROOT_CACHE: Mutex<RootCache> = Mutex::new(Vec::new());
+
+fn root_clips(
+    animations: &Arc<[Arc<AnimationClip>]>,
+    node: usize,
+) -> Result<RootClips, AnimationError> {
+    let mut cache = ROOT_CACHE.lock().unwrap_or_else(|e| e.into_inner());
+    cache.retain(|(a, _, r)| a.strong_count() > 0 && r.strong_count() > 0);
+    for (a, n, r) in cache.iter() {
+        if let (Some(a), Some(r)) = (a.upgrade(), r.upgrade()) {
+            if *n == node && Arc::ptr_eq(&a, animations) {
+                return Ok(r);
+            }
+        }
+    }
+    let built: RootClips = animations
+        .iter()
+        .map(|clip| {
+            // Only the root's channels, and only their time arrays (sampling locates the key
+            // interval in every time array of a clip).
+            let mut times = Vec::new();
+            let mut channels = Vec::new();
+            for c in clip.channels.iter() {
+                if c.target_node != node || c.path == TargetPath::Weights {
+                    continue;
+                }
+                let Some(t) = clip.times.get(c.times) else {
+                    continue; // RuntimeClip::new of the whole clip has refused this already
+                };
+                let index = match times.iter().position(|(i, _)| *i == c.times) {
+                    Some(k) => k,
+                    None => {
+                        times.push((c.times, t.clone()));
+                        times.len() - 1
+                    }
+                };
+                channels.push(sinew_scene::Channel {
+                    target_node: 0,
+                    times: index,
+                    ..c.clone()
+                });
+            }
+            RuntimeClip::new(&AnimationClip {
+                name: None,
+                duration: clip.duration,
+                times: times.into_iter().map(|(_, t)| t).collect(),
+                channels,
+                markers: Vec::new(),
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()?
+        .into();
+    cache.push((Arc::downgrade(animations), node, Arc::downgrade(&built)));
+    Ok(built)
 }
 
 /// What a player keeps for root motion.
@@ -152,52 +234,48 @@ pub(crate) struct RootMotionState {
     parent_inverse: Mat4,
     parent_rotation: Quat,
     /// Per clip of the asset.
+    clips: RootClips,
     tracks: Vec<RootTrack>,
     rest: Transform,
+    /// The rest pose's position in the instance's space, and its twist about Y there.
+    rest_position: Vec3,
+    rest_twist: Quat,
     pub(crate) delta: RootMotion,
 }
 
 impl RootMotionState {
+    /// `durations`: each clip's duration (its runtime form's).
     pub(crate) fn new(
         settings: RootMotionSettings,
-        animations: &[std::sync::Arc<AnimationClip>],
+        animations: &Arc<[Arc<AnimationClip>]>,
+        durations: impl Iterator<Item = f32>,
         rest: Transform,
     ) -> Result<Self, AnimationError> {
-        let tracks = animations
+        let clips = root_clips(animations, settings.node)?;
+        let (_, parent_rotation, _) = settings.parent_matrix.to_scale_rotation_translation();
+        let parent_rotation = parent_rotation.normalize();
+        let tracks = clips
             .iter()
-            .map(|clip| {
-                let root = AnimationClip {
-                    name: None,
-                    duration: clip.duration,
-                    times: clip.times.clone(),
-                    channels: clip
-                        .channels
-                        .iter()
-                        .filter(|c| c.target_node == settings.node && c.path != TargetPath::Weights)
-                        .map(|c| sinew_scene::Channel {
-                            target_node: 0,
-                            ..c.clone()
-                        })
-                        .collect(),
-                    markers: Vec::new(),
-                };
-                let clip_duration = RuntimeClip::new(clip)?.duration();
-                let runtime = RuntimeClip::new(&root)?;
-                let mut cursor = runtime.cursor();
-                let start = sample_root(&runtime, &mut cursor, rest, 0.0);
-                let end = sample_root(&runtime, &mut cursor, rest, clip_duration);
-                Ok(RootTrack {
-                    clip: runtime,
+            .zip(durations)
+            .map(|(clip, duration)| {
+                let mut cursor = clip.cursor();
+                let start = sample_root(clip, &mut cursor, rest, 0.0);
+                let end = sample_root(clip, &mut cursor, rest, duration);
+                let yaw = |q: Quat| yaw_of(parent_rotation * q);
+                RootTrack {
                     start,
                     end,
-                })
+                    loop_yaw: wrap_angle(yaw(end.rotation) - yaw(start.rotation)),
+                }
             })
-            .collect::<Result<Vec<_>, AnimationError>>()?;
-        let (_, parent_rotation, _) = settings.parent_matrix.to_scale_rotation_translation();
+            .collect();
         Ok(Self {
             parent_inverse: settings.parent_matrix.inverse(),
-            parent_rotation: parent_rotation.normalize(),
+            parent_rotation,
+            rest_position: settings.parent_matrix.transform_point3(rest.translation),
+            rest_twist: twist_y(parent_rotation * rest.rotation),
             settings,
+            clips,
             tracks,
             rest,
             delta: RootMotion::default(),
@@ -205,12 +283,12 @@ impl RootMotionState {
     }
 
     pub(crate) fn cursor(&self, clip: usize) -> SamplingCursor {
-        self.tracks[clip].clip.cursor()
+        self.clips[clip].cursor()
     }
 
     /// The root's local transform in clip `clip` at `time`.
     pub(crate) fn sample(&self, clip: usize, cursor: &mut SamplingCursor, time: f32) -> Transform {
-        sample_root(&self.tracks[clip].clip, cursor, self.rest, time)
+        sample_root(&self.clips[clip], cursor, self.rest, time)
     }
 
     /// The root's extracted movement from `prev` to `now` in clip `clip`, with `wraps` loop
@@ -226,9 +304,13 @@ impl RootMotionState {
         let local = now.translation - prev.translation
             + wraps * (track.end.translation - track.start.translation);
         let translation = self.settings.parent_matrix.transform_vector3(local);
-        let yaw = |q: Quat| yaw_of(self.parent_rotation * q);
-        let turn = wrap_angle(yaw(now.rotation) - yaw(prev.rotation))
-            + wraps * wrap_angle(yaw(track.end.rotation) - yaw(track.start.rotation));
+        if !self.settings.yaw {
+            return (translation, 0.0);
+        }
+        // The turn between the two twists about Y: one angle from their quotient.
+        let twist = |q: Quat| twist_y(self.parent_rotation * q);
+        let turn = twist(now.rotation) * twist(prev.rotation).conjugate();
+        let turn = yaw_of(turn) + wraps * track.loop_yaw;
         (translation, turn)
     }
 
@@ -255,7 +337,7 @@ impl RootMotionState {
         let s = &self.settings;
         let m = s.parent_matrix;
         let mut at = m.transform_point3(pose.translation);
-        let rest = m.transform_point3(self.rest.translation);
+        let rest = self.rest_position;
         if s.horizontal {
             at.x = rest.x;
             at.z = rest.z;
@@ -265,9 +347,9 @@ impl RootMotionState {
         }
         pose.translation = self.parent_inverse.transform_point3(at);
         if s.yaw {
+            // Replace the twist about Y by the rest pose's: rest_twist · twist⁻¹ · q.
             let world = self.parent_rotation * pose.rotation;
-            let rest_yaw = yaw_of(self.parent_rotation * self.rest.rotation);
-            let fix = Quat::from_rotation_y(wrap_angle(rest_yaw - yaw_of(world)));
+            let fix = self.rest_twist * twist_y(world).conjugate();
             pose.rotation = (self.parent_rotation.conjugate() * fix * world).normalize();
         }
     }
@@ -298,6 +380,10 @@ mod tests {
         assert!((yaw_of(q) - 0.7).abs() < 1e-6);
         assert!((yaw_of(Quat::from_rotation_y(3.0)) - 3.0).abs() < 1e-6);
         assert!((yaw_of(Quat::from_rotation_y(-3.0)) + 3.0).abs() < 1e-6);
-        assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-6);
+        assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-5);
+        assert!((wrap_angle(-1.5 * PI) - 0.5 * PI).abs() < 1e-6);
+        assert!((wrap_angle(11.0) - (11.0 - 2.0 * TAU)).abs() < 1e-5);
+        let t = twist_y(q);
+        assert!(t.abs_diff_eq(Quat::from_rotation_y(0.7), 1e-6), "{t}");
     }
 }
