@@ -101,13 +101,14 @@ fn arc(from: Vec3, to: Vec3) -> Quat {
     Quat::from_rotation_arc(from.normalize(), to.normalize())
 }
 
-/// `q` scaled by `weight` from the identity (spherical, shorter arc).
+/// `q` scaled by `weight` from the identity: normalized lerp on the shorter arc (exact at
+/// 0 and 1, monotonic between, and far cheaper than slerp's trigonometry).
 fn weighted(q: Quat, weight: f32) -> Quat {
     if weight >= 1.0 {
-        q
-    } else {
-        Quat::IDENTITY.slerp(q, weight.max(0.0))
+        return q;
     }
+    // glam's `Quat::lerp` takes the shorter arc and normalizes.
+    Quat::IDENTITY.lerp(q, weight.max(0.0))
 }
 
 /// A unit vector perpendicular to `v` (non-zero).

@@ -13,6 +13,13 @@
 //! * [`system`]: [`animate`], the system that binds, advances and samples every player (in
 //!   parallel with rayon) and writes `Transform` / `MorphWeights`. Run it before transform
 //!   propagation.
+//!
+//! On top, for games: [`Mask`] (a clip or layer on part of the skeleton), [`events`]
+//! ([`AnimationEvent`]s: started, finished, looped, crossfade completed, markers crossed),
+//! [`root_motion`] (the root's movement taken out of the pose into a [`RootMotion`] delta)
+//! and [`ik`] (two-bone and aim IK jobs, and [`ik::solve_ik`], the step to run between
+//! transform propagation and skinning). None of them costs anything to a player that does
+//! not use them beyond a test or two per frame.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
