@@ -37,7 +37,8 @@ pub enum AdditiveReference {
 /// One clip being played by an [`AnimationPlayer`].
 #[derive(Clone, Debug)]
 pub struct PlayingClip {
-    clip: usize,
+    /// Index in `animations` (u32: keeps the struct at 96 bytes, with `extras`).
+    clip: u32,
     duration: f32,
     /// Play head; in `[0, d]` (Once, Repeat) or `[0, 2d)` (PingPong).
     time: f32,
@@ -50,13 +51,32 @@ pub struct PlayingClip {
     fade_elapsed: f32,
     fade_duration: f32,
     cursor: SamplingCursor,
+    /// Mask, event and root-motion state; `None` (a clip without a mask that started with
+    /// nothing recorded, fresh, no loops counted) keeps the struct as small as before these
+    /// features.
+    extras: Option<Box<LayerExtras>>,
+}
+
+/// The state of a [`PlayingClip`] only its optional features use.
+#[derive(Clone, Debug)]
+struct LayerExtras {
     mask: Option<Arc<Mask>>,
     /// Not moved yet since it started (events: a marker at the start time is reported).
     fresh: bool,
     /// Loop boundaries passed since it started (counted only while recording events).
     loops: u32,
-    /// Root motion state, boxed so that players without root motion stay small.
-    root: Option<Box<LayerRoot>>,
+    root: Option<LayerRoot>,
+}
+
+impl Default for LayerExtras {
+    fn default() -> Self {
+        Self {
+            mask: None,
+            fresh: true,
+            loops: 0,
+            root: None,
+        }
+    }
 }
 
 /// What a playing clip keeps for root motion.
@@ -72,7 +92,7 @@ struct LayerRoot {
 impl PlayingClip {
     fn new(clip: usize, runtime: &RuntimeClip) -> Self {
         Self {
-            clip,
+            clip: clip as u32, // `check` bounded it by the clip count, itself a u32 in sinew
             duration: runtime.duration(),
             time: 0.0,
             speed: 1.0,
@@ -84,11 +104,16 @@ impl PlayingClip {
             fade_elapsed: 0.0,
             fade_duration: 0.0,
             cursor: runtime.cursor(),
-            mask: None,
-            fresh: true,
-            loops: 0,
-            root: None,
+            extras: None,
         }
+    }
+
+    fn extras_mut(&mut self) -> &mut LayerExtras {
+        self.extras.get_or_insert_with(Box::default)
+    }
+
+    fn mask_ref(&self) -> Option<&Mask> {
+        self.extras.as_ref().and_then(|x| x.mask.as_deref())
     }
 
     /// The clip's length in seconds (glTF 2.0 §3.11: the latest keyframe time).
@@ -134,28 +159,30 @@ impl PlayingClip {
     /// Restricts the clip to part of the skeleton: on each node its weight is multiplied by
     /// the mask's (see [`Mask`] for the blending rule).
     pub fn set_mask(&mut self, mask: impl Into<Arc<Mask>>) {
-        self.mask = Some(mask.into());
+        self.extras_mut().mask = Some(mask.into());
     }
 
     /// Removes the mask: the clip counts on every node again.
     pub fn clear_mask(&mut self) {
-        self.mask = None;
+        if let Some(x) = self.extras.as_mut() {
+            x.mask = None;
+        }
     }
 
     /// The clip's mask, if any.
     pub fn mask(&self) -> Option<&Arc<Mask>> {
-        self.mask.as_ref()
+        self.extras.as_ref().and_then(|x| x.mask.as_ref())
     }
 
     /// Loop boundaries passed since the clip started (counted while the player records
     /// events, see [`AnimationEvent::Looped`]).
     pub fn loop_count(&self) -> u32 {
-        self.loops
+        self.extras.as_ref().map_or(0, |x| x.loops)
     }
 
     /// Index of the clip in the instance's `animations`.
     pub fn clip(&self) -> usize {
-        self.clip
+        self.clip as usize
     }
 
     /// The time within the clip that is sampled, in `[0, duration]`.
@@ -170,7 +197,7 @@ impl PlayingClip {
     /// Moves the play head to `time` seconds (wrapped for Repeat / PingPong, clamped for Once).
     pub fn seek(&mut self, time: f32) {
         self.time = self.wrap(time);
-        if let Some(root) = &mut self.root {
+        if let Some(root) = self.extras.as_mut().and_then(|x| x.root.as_mut()) {
             root.prev = None;
         }
     }
@@ -204,7 +231,7 @@ impl PlayingClip {
         let t = self.sample_time();
         self.mode = mode;
         self.time = self.wrap(t);
-        if let Some(root) = &mut self.root {
+        if let Some(root) = self.extras.as_mut().and_then(|x| x.root.as_mut()) {
             root.prev = None;
         }
     }
@@ -315,13 +342,13 @@ impl PlayingClip {
             self.duration,
             from,
             to,
-            self.fresh,
+            self.extras.as_ref().is_none_or(|x| x.fresh),
             crossings,
         );
         if to != from {
-            self.fresh = false;
+            self.extras_mut().fresh = false;
         }
-        let clip = self.clip;
+        let clip = self.clip();
         for &c in crossings.iter() {
             events.push(match c {
                 Crossing::Marker(i) => AnimationEvent::Marker {
@@ -331,10 +358,11 @@ impl PlayingClip {
                     time: markers[i].time,
                 },
                 Crossing::Loop => {
-                    self.loops = self.loops.saturating_add(1);
+                    let x = self.extras_mut();
+                    x.loops = x.loops.saturating_add(1);
                     AnimationEvent::Looped {
                         clip,
-                        count: self.loops,
+                        count: x.loops,
                     }
                 }
                 Crossing::Finished => AnimationEvent::Finished { clip },
@@ -468,6 +496,15 @@ pub struct AnimationPlayer {
     /// `Some(clip)` when `pose` is exactly `clip` sampled over the rest pose (nothing else
     /// applied), so the next single-clip frame need only resample the clip's properties.
     pose_is_clip: Option<usize>,
+    /// What masks, events and root motion need; `None` until one of them is used, so that a
+    /// player without them stays as small (and its frame touches as few cache lines) as
+    /// before they existed.
+    extras: Option<Box<Extras>>,
+}
+
+/// The parts of an [`AnimationPlayer`] only its optional features use.
+#[derive(Default)]
+struct Extras {
     /// Per node and per pose weight: the summed clip weights (masked blending only).
     totals: Vec<f32>,
     totals_weights: Vec<f32>,
@@ -476,7 +513,7 @@ pub struct AnimationPlayer {
     crossings: Vec<Crossing>,
     root_motion_settings: Option<RootMotionSettings>,
     /// Built from the settings at bind time.
-    root_motion: Option<Box<RootMotionState>>,
+    root_motion: Option<RootMotionState>,
 }
 
 type ClipCache = Vec<(Weak<[Arc<AnimationClip>]>, Weak<[Arc<RuntimeClip>]>)>;
@@ -526,12 +563,7 @@ impl AnimationPlayer {
             acc: Vec::new(),
             acc_weights: Vec::new(),
             pose_is_clip: None,
-            totals: Vec::new(),
-            totals_weights: Vec::new(),
-            events: None,
-            crossings: Vec::new(),
-            root_motion_settings: None,
-            root_motion: None,
+            extras: None,
         })
     }
 
@@ -555,18 +587,24 @@ impl AnimationPlayer {
         &mut self,
         settings: Option<RootMotionSettings>,
     ) -> Result<(), AnimationError> {
-        self.root_motion = None;
-        self.root_motion_settings = settings;
+        let extras = self.extras.get_or_insert_with(Box::default);
+        extras.root_motion = None;
+        extras.root_motion_settings = settings;
         self.build_root_motion()?;
         for l in self.layers.iter_mut() {
-            l.root = None;
+            if let Some(x) = l.extras.as_mut() {
+                x.root = None;
+            }
         }
         self.pose_is_clip = None;
         Ok(())
     }
 
     fn build_root_motion(&mut self) -> Result<(), AnimationError> {
-        let (Some(settings), Some(binding)) = (&self.root_motion_settings, &self.binding) else {
+        let Some(extras) = self.extras.as_mut() else {
+            return Ok(());
+        };
+        let (Some(settings), Some(binding)) = (&extras.root_motion_settings, &self.binding) else {
             return Ok(());
         };
         let rest = binding
@@ -574,19 +612,20 @@ impl AnimationPlayer {
             .get(settings.node)
             .copied()
             .unwrap_or(Transform::IDENTITY);
-        self.root_motion = Some(Box::new(RootMotionState::new(
+        extras.root_motion = Some(RootMotionState::new(
             settings.clone(),
             &self.animations,
             self.clips.iter().map(|c| c.duration()),
             rest,
-        )?));
+        )?);
         Ok(())
     }
 
     /// The root motion extracted by the last update (zero when off or before the first).
     pub fn root_motion(&self) -> RootMotion {
-        self.root_motion
+        self.extras
             .as_ref()
+            .and_then(|x| x.root_motion.as_ref())
             .map_or_else(RootMotion::default, |r| r.delta)
     }
 
@@ -611,42 +650,51 @@ impl AnimationPlayer {
     /// Starts or stops recording [`AnimationEvent`]s (off by default: a player nobody reads
     /// events from does no event work and keeps no queue). Stopping drops the queued events.
     pub fn record_events(&mut self, on: bool) {
-        match (on, self.events.is_some()) {
+        match (on, self.is_recording_events()) {
             (true, false) => {
-                self.events = Some(Vec::new());
                 // Clips already playing are not starting now: a marker at their current time
                 // is not reported until they pass it.
                 let playing = self.layers.iter_mut();
                 for l in playing.chain(self.additive.iter_mut().map(|a| &mut a.playing)) {
-                    l.fresh = l.fresh && l.time == 0.0 && !l.paused;
+                    let fresh = l.extras.as_ref().is_none_or(|x| x.fresh);
+                    let (time, paused) = (l.time, l.paused);
+                    l.extras_mut().fresh = fresh && time == 0.0 && !paused;
+                }
+                self.extras.get_or_insert_with(Box::default).events = Some(Vec::new());
+            }
+            (false, true) => {
+                if let Some(x) = self.extras.as_mut() {
+                    x.events = None;
                 }
             }
-            (false, true) => self.events = None,
             _ => {}
         }
     }
 
     /// Whether [`Self::record_events`] is on.
     pub fn is_recording_events(&self) -> bool {
-        self.events.is_some()
+        self.extras.as_ref().is_some_and(|x| x.events.is_some())
     }
 
     /// The events recorded since the last drain, oldest first (they stay queued until taken,
     /// however many frames later).
     pub fn events(&self) -> &[AnimationEvent] {
-        self.events.as_deref().unwrap_or(&[])
+        self.extras
+            .as_ref()
+            .and_then(|x| x.events.as_deref())
+            .unwrap_or(&[])
     }
 
     /// Takes the recorded events, oldest first.
     pub fn drain_events(&mut self) -> Vec<AnimationEvent> {
-        match &mut self.events {
+        match self.extras.as_mut().and_then(|x| x.events.as_mut()) {
             Some(events) => std::mem::take(events),
             None => Vec::new(),
         }
     }
 
     fn started(&mut self, clip: usize) {
-        if let Some(events) = &mut self.events {
+        if let Some(events) = self.extras.as_mut().and_then(|x| x.events.as_mut()) {
             events.push(AnimationEvent::Started { clip });
         }
     }
@@ -729,7 +777,7 @@ impl AnimationPlayer {
     /// only its weight changes).
     pub fn blend(&mut self, index: usize, weight: f32) -> Result<&mut PlayingClip, AnimationError> {
         self.check(index)?;
-        let pos = match self.layers.iter().position(|l| l.clip == index) {
+        let pos = match self.layers.iter().position(|l| l.clip() == index) {
             Some(p) => p,
             None => {
                 self.started(index);
@@ -759,7 +807,7 @@ impl AnimationPlayer {
         let outgoing = self
             .layers
             .iter()
-            .filter(|l| l.clip != index)
+            .filter(|l| l.clip() != index)
             .max_by(|a, b| a.effective_weight().total_cmp(&b.effective_weight()))
             .map(|l| (l.mode, l.speed));
         if duration.is_nan() || duration <= 0.0 {
@@ -771,11 +819,11 @@ impl AnimationPlayer {
             return Ok(layer);
         }
         for layer in &mut self.layers {
-            if layer.clip != index {
+            if layer.clip() != index {
                 layer.start_fade(0.0, duration);
             }
         }
-        let pos = match self.layers.iter().position(|l| l.clip == index) {
+        let pos = match self.layers.iter().position(|l| l.clip() == index) {
             Some(p) => p,
             None => {
                 self.started(index);
@@ -867,7 +915,7 @@ impl AnimationPlayer {
 
     /// The blended clip playing with index `index`, for changing its settings.
     pub fn playing_mut(&mut self, index: usize) -> Option<&mut PlayingClip> {
-        self.layers.iter_mut().find(|l| l.clip == index)
+        self.layers.iter_mut().find(|l| l.clip() == index)
     }
 
     /// Whether a crossfade is in progress (some blended clip's weight is fading).
@@ -908,7 +956,7 @@ impl AnimationPlayer {
 
     /// The playing (blended or additive) clip with index `index`.
     pub fn clip_mut(&mut self, index: usize) -> Option<&mut PlayingClip> {
-        self.clips_mut().find(|c| c.clip == index)
+        self.clips_mut().find(|c| c.clip() == index)
     }
 
     fn clips_mut(&mut self) -> impl Iterator<Item = &mut PlayingClip> {
@@ -1049,7 +1097,10 @@ impl AnimationPlayer {
             dt
         };
         // Events and root motion off (the common case) cost one test here.
-        let plain = self.events.is_none() && self.root_motion.is_none();
+        let plain = self
+            .extras
+            .as_ref()
+            .is_none_or(|x| x.events.is_none() && x.root_motion.is_none());
         if plain {
             for l in &mut self.layers {
                 l.advance(dt);
@@ -1064,13 +1115,13 @@ impl AnimationPlayer {
 
         let single = self.layers.len() == 1
             && self.layers[0].effective_weight() >= 1.0
-            && self.layers[0].mask.is_none();
-        let reuse = single && self.pose_is_clip == Some(self.layers[0].clip);
+            && self.layers[0].mask_ref().is_none();
+        let reuse = single && self.pose_is_clip == Some(self.layers[0].clip());
         if reuse {
             // Fastest path: the pose is this clip's previous sample over the rest pose, so only
             // the properties the clip animates change; no copy of the rest pose needed.
             let layer = &mut self.layers[0];
-            let (clip, time) = (layer.clip, layer.sample_time());
+            let (clip, time) = (layer.clip(), layer.sample_time());
             let b = self.binding.as_ref().expect("bound");
             sample_over(
                 &self.clips[clip],
@@ -1084,15 +1135,15 @@ impl AnimationPlayer {
         } else if single {
             // Fast path: one clip at full weight is sampled over the rest pose.
             let layer = &mut self.layers[0];
-            let (clip, time) = (layer.clip, layer.sample_time());
+            let (clip, time) = (layer.clip(), layer.sample_time());
             let mut cursor = std::mem::take(&mut layer.cursor);
             self.sample_into_scratch(clip, time, &mut cursor);
             self.layers[0].cursor = cursor;
             std::mem::swap(&mut self.pose, &mut self.scratch);
             std::mem::swap(&mut self.pose_weights, &mut self.scratch_weights);
-        } else if self.layers.len() == 1 && self.layers[0].mask.is_some() {
+        } else if self.layers.len() == 1 && self.layers[0].mask_ref().is_some() {
             self.blend_single_masked();
-        } else if self.layers.iter().any(|l| l.mask.is_some()) {
+        } else if self.layers.iter().any(|l| l.mask_ref().is_some()) {
             self.blend_layers_masked();
         } else {
             self.blend_layers();
@@ -1101,9 +1152,9 @@ impl AnimationPlayer {
         // motion only sets some of the root's properties to the rest pose's, which the next
         // frame's sample either overwrites or, where the clip does not animate them, finds
         // already so.)
-        self.pose_is_clip = (single && self.additive.is_empty()).then(|| self.layers[0].clip);
+        self.pose_is_clip = (single && self.additive.is_empty()).then(|| self.layers[0].clip());
         self.apply_additive();
-        if !plain && self.root_motion.is_some() {
+        if !plain {
             self.extract_root_motion();
         }
     }
@@ -1113,32 +1164,34 @@ impl AnimationPlayer {
     #[cold]
     #[inline(never)]
     fn advance_with_events_and_root_motion(&mut self, dt: f32) {
-        if let Some(rm) = &self.root_motion {
+        let Some(extras) = self.extras.as_mut() else {
+            return;
+        };
+        if let Some(rm) = &extras.root_motion {
             for l in &mut self.layers {
-                let (clip, time) = (l.clip, l.sample_time());
-                let root = l.root.get_or_insert_with(|| {
-                    Box::new(LayerRoot {
-                        prev: None,
-                        cursor: rm.cursor(clip),
-                        wraps: 0.0,
-                    })
-                });
-                if root.prev.is_none() {
-                    root.prev = Some(rm.sample(clip, &mut root.cursor, time));
-                }
+                let (clip, time) = (l.clip(), l.sample_time());
                 let to = if l.paused {
                     l.time
                 } else {
                     l.time + dt * l.speed
                 };
-                root.wraps = if l.mode == LoopMode::Repeat && l.duration > 0.0 {
+                let wraps = if l.mode == LoopMode::Repeat && l.duration > 0.0 {
                     (to / l.duration).floor() - (l.time / l.duration).floor()
                 } else {
                     0.0
                 };
+                let root = l.extras_mut().root.get_or_insert_with(|| LayerRoot {
+                    prev: None,
+                    cursor: rm.cursor(clip),
+                    wraps: 0.0,
+                });
+                if root.prev.is_none() {
+                    root.prev = Some(rm.sample(clip, &mut root.cursor, time));
+                }
+                root.wraps = wraps;
             }
         }
-        match &mut self.events {
+        match &mut extras.events {
             None => {
                 for l in &mut self.layers {
                     l.advance(dt);
@@ -1153,8 +1206,8 @@ impl AnimationPlayer {
                     .iter_mut()
                     .chain(self.additive.iter_mut().map(|a| &mut a.playing));
                 for l in layers {
-                    let markers = &self.animations[l.clip].markers;
-                    l.advance_recording(dt, markers, &mut self.crossings, events);
+                    let markers = &self.animations[l.clip()].markers;
+                    l.advance_recording(dt, markers, &mut extras.crossings, events);
                 }
             }
         }
@@ -1163,22 +1216,22 @@ impl AnimationPlayer {
     /// Blends the clips' root movements since the last frame into the root motion delta and
     /// takes the extracted parts out of the root's pose (see [`crate::root_motion`]).
     fn extract_root_motion(&mut self) {
-        let Some(rm) = self.root_motion.as_mut() else {
+        let Some(rm) = self.extras.as_mut().and_then(|x| x.root_motion.as_mut()) else {
             return;
         };
         let node = rm.settings.node;
         // One clip at full weight, nothing added: the pose's root is that clip's sample.
         let posed = (self.layers.len() == 1
             && self.additive.is_empty()
-            && self.layers[0].mask.is_none()
+            && self.layers[0].mask_ref().is_none()
             && self.layers[0].effective_weight() >= 1.0)
             .then(|| self.pose.get(node).copied())
             .flatten();
         let (mut translation, mut turn, mut total) = (Vec3::ZERO, 0.0f32, 0.0f32);
         for l in &mut self.layers {
-            let (clip, time) = (l.clip, l.sample_time());
-            let w = l.effective_weight() * l.mask.as_deref().map_or(1.0, |m| m.weight(node));
-            let Some(root) = l.root.as_mut() else {
+            let (clip, time) = (l.clip(), l.sample_time());
+            let w = l.effective_weight() * l.mask_ref().map_or(1.0, |m| m.weight(node));
+            let Some(root) = l.extras.as_mut().and_then(|x| x.root.as_mut()) else {
                 continue;
             };
             let now = match posed {
@@ -1189,7 +1242,7 @@ impl AnimationPlayer {
             if w <= 0.0 {
                 continue;
             }
-            let (t, y) = rm.clip_delta(l.clip, prev, now, root.wraps);
+            let (t, y) = rm.clip_delta(clip, prev, now, root.wraps);
             translation += t * w;
             turn += y * w;
             total += w;
@@ -1216,7 +1269,7 @@ impl AnimationPlayer {
                 continue;
             }
             total += w;
-            let (clip, time) = (self.layers[li].clip, self.layers[li].sample_time());
+            let (clip, time) = (self.layers[li].clip(), self.layers[li].sample_time());
             let mut cursor = std::mem::take(&mut self.layers[li].cursor);
             self.sample_into_scratch(clip, time, &mut cursor);
             self.layers[li].cursor = cursor;
@@ -1259,13 +1312,13 @@ impl AnimationPlayer {
     /// at `1 − w` (the general rule of [`Self::blend_layers_masked`] for a single clip, without
     /// its accumulators).
     fn blend_single_masked(&mut self) {
-        let (clip, time) = (self.layers[0].clip, self.layers[0].sample_time());
+        let (clip, time) = (self.layers[0].clip(), self.layers[0].sample_time());
         let weight = self.layers[0].effective_weight();
         let mut cursor = std::mem::take(&mut self.layers[0].cursor);
         self.sample_into_scratch(clip, time, &mut cursor);
         self.layers[0].cursor = cursor;
         let b = self.binding.as_ref().expect("bound");
-        let mask = self.layers[0].mask.as_deref().expect("masked");
+        let mask = self.layers[0].mask_ref().expect("masked");
         let blend = |rest: &Transform, sample: &Transform, w: f32| {
             if w >= 1.0 {
                 return *sample;
@@ -1315,10 +1368,11 @@ impl AnimationPlayer {
         let mut acc_w = std::mem::take(&mut self.acc_weights);
         acc_w.clear();
         acc_w.resize(slots, 0.0);
-        let mut totals = std::mem::take(&mut self.totals);
+        let extras = self.extras.get_or_insert_with(Box::default);
+        let mut totals = std::mem::take(&mut extras.totals);
         totals.clear();
         totals.resize(n, 0.0);
-        let mut totals_w = std::mem::take(&mut self.totals_weights);
+        let mut totals_w = std::mem::take(&mut extras.totals_weights);
         totals_w.clear();
         totals_w.resize(slots, 0.0);
         for li in 0..self.layers.len() {
@@ -1326,12 +1380,12 @@ impl AnimationPlayer {
             if w <= 0.0 {
                 continue;
             }
-            let (clip, time) = (self.layers[li].clip, self.layers[li].sample_time());
+            let (clip, time) = (self.layers[li].clip(), self.layers[li].sample_time());
             let mut cursor = std::mem::take(&mut self.layers[li].cursor);
             self.sample_into_scratch(clip, time, &mut cursor);
             self.layers[li].cursor = cursor;
             let b = self.binding.as_ref().expect("bound");
-            let mask = self.layers[li].mask.as_deref();
+            let mask = self.layers[li].mask_ref();
             let node_weight = |i: usize| mask.map_or(w, |m| w * m.weight(i));
             accumulate_per_node(&mut self.acc, &mut totals, &self.scratch, &node_weight);
             accumulate_weights_per_node(
@@ -1378,8 +1432,9 @@ impl AnimationPlayer {
             *o = (a + fill * rest) / (total + fill).max(1.0);
         }
         self.acc_weights = acc_w;
-        self.totals = totals;
-        self.totals_weights = totals_w;
+        let extras = self.extras.get_or_insert_with(Box::default);
+        extras.totals = totals;
+        extras.totals_weights = totals_w;
     }
 
     fn apply_additive(&mut self) {
@@ -1388,7 +1443,7 @@ impl AnimationPlayer {
             if w <= 0.0 {
                 continue;
             }
-            let clip = self.additive[ai].playing.clip;
+            let clip = self.additive[ai].playing.clip();
             if self.additive[ai].reference_pose.is_none() {
                 let b = self.binding.as_ref().expect("bound");
                 let r = match self.additive[ai].reference {
@@ -1406,7 +1461,7 @@ impl AnimationPlayer {
             self.sample_into_scratch(clip, time, &mut cursor);
             self.additive[ai].playing.cursor = cursor;
             let (ref_pose, ref_w) = self.additive[ai].reference_pose.as_ref().expect("set");
-            if let Some(mask) = self.additive[ai].playing.mask.as_deref() {
+            if let Some(mask) = self.additive[ai].playing.mask_ref() {
                 let b = self.binding.as_ref().expect("bound");
                 for (i, ((p, c), r)) in self
                     .pose
