@@ -397,7 +397,7 @@ pub(crate) struct Binding {
     pub(crate) rest: Vec<Transform>,
     pub(crate) rest_weights: Vec<f32>,
     /// (node, start, len) of every node's range of the pose weights (for masks).
-    weight_nodes: Vec<(usize, usize, usize)>,
+    weight_nodes: Box<[(usize, usize, usize)]>,
     /// Per clip: (clip weight offset, pose weight start, len).
     clip_weight_maps: Vec<Vec<(usize, usize, usize)>>,
     /// Where [`crate::animate`] last found `transform_targets` in the world; `None` until it
@@ -1055,7 +1055,7 @@ impl AnimationPlayer {
             weight_targets,
             rest,
             rest_weights,
-            weight_nodes,
+            weight_nodes: weight_nodes.into_boxed_slice(),
             clip_weight_maps,
             located: None,
         });
