@@ -36,7 +36,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut runtime = Runtime::new();
     for frame in 0..=30 {
         let report = runtime.update(&mut world, 1.0 / 30.0)?;
-        for (entity, error) in &report.errors {
+        for (entity, error) in &report.skinning.errors {
             eprintln!("skinning {entity:?}: {error}");
         }
         if frame % 10 != 0 {

@@ -24,7 +24,7 @@
 #![warn(missing_docs)]
 
 mod runtime;
-pub use runtime::{Runtime, RuntimeError};
+pub use runtime::{FrameReport, Runtime, RuntimeError};
 
 #[doc(inline)]
 pub use sinew_animation as animation;
@@ -44,7 +44,7 @@ pub use sinew_scene::hecs;
 
 /// The types most programs need, in one `use sinew::prelude::*;`.
 pub mod prelude {
-    pub use crate::{Runtime, RuntimeError};
+    pub use crate::{FrameReport, Runtime, RuntimeError};
     pub use sinew_animation::AnimationError;
     pub use sinew_gltf::{Error as GltfError, GltfAsset, LoadOptions};
     pub use sinew_scene::{

@@ -1,8 +1,18 @@
 //! [`Runtime`]: the three per-frame systems in the order they must run.
 
-use sinew_scene::hecs::World;
+use sinew_animation::ik::IkError;
+use sinew_scene::hecs::{Entity, World};
 use sinew_skinning::{SkinningReport, SkinningSystem};
 use sinew_transform::{Prefetch, TransformError, TransformPropagation};
+
+/// What one [`Runtime::update`] did, besides the components it wrote.
+#[derive(Debug, Default)]
+pub struct FrameReport {
+    /// Mesh nodes deformed, and those skipped with why.
+    pub skinning: SkinningReport,
+    /// IK constraints refused this frame (their joints kept the animated pose), and why.
+    pub ik_refused: Vec<(Entity, IkError)>,
+}
 
 /// Why a [`Runtime::update`] stopped.
 #[derive(Debug, thiserror::Error)]
@@ -22,7 +32,8 @@ pub enum RuntimeError {
 /// 1. [`sinew_animation::animate`]: advances every `AnimationPlayer`, writes `Transform` and
 ///    `MorphWeights`;
 /// 2. [`TransformPropagation::run`]: writes `GlobalTransform` from `Transform` / `LocalMatrix`
-///    and `Parent`;
+///    and `Parent`, then [`sinew_animation::ik::solve_ik`]: corrects the `GlobalTransform`s of
+///    the chains of any IK constraint components (nothing to do without them);
 /// 3. [`SkinningSystem::run`] (CPU back end): writes `SkinnedMesh` from the mesh and skin
 ///    bindings, `MorphWeights` and the fresh `GlobalTransform`s; or, in a runtime made with
 ///    `Runtime::with_gpu` (features `wgpu`, `vulkan`), the `GpuSkinningSystem` given to it,
@@ -46,7 +57,7 @@ pub enum RuntimeError {
 /// let mut runtime = Runtime::new();
 /// for _frame in 0..3 {
 ///     let report = runtime.update(&mut world, 1.0 / 60.0)?;
-///     assert!(report.errors.is_empty());
+///     assert!(report.skinning.errors.is_empty());
 /// }
 /// // The skinned vertices of the character's mesh node, in that node's space.
 /// let body = instance.entity(1).unwrap();
@@ -142,7 +153,8 @@ impl Runtime {
         self.gpu.as_mut()?.as_any_mut().downcast_mut()
     }
 
-    /// Advances animation by `dt` seconds, propagates transforms and skins every mesh node.
+    /// Advances animation by `dt` seconds, propagates transforms, solves IK constraints and
+    /// skins every mesh node.
     ///
     /// Each step runs in parallel on the current rayon pool; call it from inside the pool
     /// (`ThreadPool::install`, as `sinew bench` does), so that each parallel step does not
@@ -153,13 +165,21 @@ impl Runtime {
     /// calls); every other entity was still updated. With a GPU system, its device errors.
     /// Skinning problems of single nodes (a despawned joint, say) are listed in the returned
     /// report instead, and those nodes are skipped.
-    pub fn update(&mut self, world: &mut World, dt: f32) -> Result<SkinningReport, RuntimeError> {
+    pub fn update(&mut self, world: &mut World, dt: f32) -> Result<FrameReport, RuntimeError> {
         sinew_animation::animate(world, dt);
         self.propagation.run(world)?;
+        let ik_refused = sinew_animation::ik::solve_ik(world);
         #[cfg(any(feature = "wgpu", feature = "vulkan"))]
         if let Some(gpu) = &mut self.gpu {
-            return Ok(gpu.run(world)?);
+            let skinning = gpu.run(world)?;
+            return Ok(FrameReport {
+                skinning,
+                ik_refused,
+            });
         }
-        Ok(self.skinning.run(world))
+        Ok(FrameReport {
+            skinning: self.skinning.run(world),
+            ik_refused,
+        })
     }
 }

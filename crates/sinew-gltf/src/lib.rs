@@ -70,6 +70,7 @@ mod error;
 mod interop;
 mod json;
 mod load;
+mod markers;
 mod source;
 mod spawn;
 
@@ -86,6 +87,7 @@ use sinew_scene::{
 pub use error::{Error, Result};
 pub use load::SUPPORTED_EXTENSIONS;
 pub use source::Resolver;
+pub use spawn::Placement;
 
 /// How a file is loaded.
 #[derive(Clone)]
