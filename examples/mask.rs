@@ -13,6 +13,9 @@ use sinew::glam::Quat;
 use sinew::hecs::World;
 use sinew::prelude::*;
 
+/// Any error, for the example's `?`.
+type BoxError = Box<dyn std::error::Error>;
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = std::env::args().nth(1);
     let asset = match &path {
@@ -49,15 +52,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     // Three instances: the masked layering, and each clip alone for comparison.
     let mut world = World::new();
-    let mut spawn =
-        |setup: &dyn Fn(&mut AnimationPlayer) -> Result<(), Box<dyn std::error::Error>>| {
-            let instance = asset.spawn(&mut world)?;
-            let mut player = AnimationPlayer::new(&instance)?;
-            setup(&mut player)?;
-            player.set_loop_mode(LoopMode::Repeat);
-            world.spawn((player,));
-            Ok::<_, Box<dyn std::error::Error>>(instance)
-        };
+    let mut spawn = |setup: &dyn Fn(&mut AnimationPlayer) -> Result<(), BoxError>| {
+        let instance = asset.spawn(&mut world)?;
+        let mut player = AnimationPlayer::new(&instance)?;
+        setup(&mut player)?;
+        player.set_loop_mode(LoopMode::Repeat);
+        world.spawn((player,));
+        Ok::<_, Box<dyn std::error::Error>>(instance)
+    };
     let layered = spawn(&|p| {
         p.play_named(lower)?.set_mask(mask.invert());
         p.blend_named(upper, 1.0)?.set_mask(mask.clone());
