@@ -903,3 +903,58 @@ fn per_instance_data_is_bounded() {
     let mut world = hecs::World::new();
     assert_eq!(asset.spawn(&mut world).unwrap().entities().count(), n);
 }
+
+// ---------------------------------------------------------------------------------------
+// Panics that were reachable from input, each kept as a regression test.
+
+/// A buffer or image `uri` whose fifth byte falls inside a multi-byte UTF-8 character used to
+/// panic in the `data:` prefix check ("byte index 5 is not a char boundary").
+#[test]
+fn uris_with_multi_byte_characters_at_byte_five_load() {
+    for name in ["模型.bin", "abcdé.bin", "data\u{e9}.bin"] {
+        let served = name.to_owned();
+        let bin = base_bin();
+        let options = LoadOptions {
+            resolver: Some(std::sync::Arc::new(move |uri: &str| {
+                if uri == served {
+                    Ok(base_bin())
+                } else {
+                    Err(format!("no {uri}"))
+                }
+            })),
+            ..LoadOptions::default()
+        };
+        let mut doc = base_doc(&bin);
+        doc["buffers"][0]["uri"] = name.into();
+        let image = format!("{name}.png");
+        doc["images"] = json!([{"uri": image}]);
+        let asset = GltfAsset::from_slice(&serde_json::to_vec(&doc).unwrap(), &options)
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(asset.meshes[0].primitives[0].positions.len(), 3, "{name}");
+        assert!(
+            asset.warnings.iter().any(|w| w.starts_with("images[0].uri")),
+            "{name}: the unserved image is a warning: {:?}",
+            asset.warnings
+        );
+    }
+}
+
+/// A CUBICSPLINE rotation sampler whose input accessor has no bufferView and a count near
+/// 2·10¹⁸: the number of values needed overflows `usize`, which used to panic (debug) or print
+/// a wrapped number (release) while building the error message.
+#[test]
+fn cubicspline_output_count_overflow_is_reported_exactly() {
+    let keys: u64 = 2_000_000_000_000_000_000;
+    let e = load_case(|d, _| {
+        d["accessors"][2] = json!({"componentType": 5126, "count": keys, "type": "SCALAR"});
+        d["animations"][0]["samplers"][0]["interpolation"] = "CUBICSPLINE".into();
+    })
+    .unwrap_err();
+    assert_eq!(
+        e.element_path(),
+        Some("animations[0].samplers[0].output"),
+        "{e}"
+    );
+    let need = keys as u128 * 3 * 4;
+    assert!(e.to_string().contains(&format!("need {need}")), "{e}");
+}

@@ -1258,7 +1258,8 @@ fn parse_animations(
                     format!(
                         "has {out_count} values, but {keys} keyframes of {} need {}",
                         interpolation.as_gltf_str(),
-                        keys * per_key * components
+                        // In u128: a count near 2^61 (no bufferView) overflows usize here.
+                        keys as u128 * per_key as u128 * components as u128
                     ),
                 ));
             }

@@ -124,7 +124,10 @@ pub(crate) enum Uri {
 
 /// Decodes a `data:` URI or checks and percent-decodes a relative path (RFC 3986 §2.1).
 pub(crate) fn parse_uri(uri: &str, allow_outside: bool) -> std::result::Result<Uri, String> {
-    if uri.len() >= 5 && uri[..5].eq_ignore_ascii_case("data:") {
+    // Compared as bytes: the fifth byte of a URI may fall inside a multi-byte character
+    // (`"模型.bin"`), where slicing the `str` would panic.
+    if uri.as_bytes().get(..5).is_some_and(|p| p.eq_ignore_ascii_case(b"data:")) {
+        // The first five bytes are ASCII, so byte 5 is a character boundary.
         let rest = &uri[5..];
         let comma = rest.find(',').ok_or("data URI without ','")?;
         let (header, payload) = (&rest[..comma], &rest[comma + 1..]);
@@ -337,6 +340,18 @@ mod tests {
         }
         assert!(matches!(parse_uri("../x.bin", true), Ok(Uri::Path(p)) if p == "../x.bin"));
         assert!(matches!(parse_uri("file:///tmp/x", true), Ok(Uri::Path(p)) if p == "/tmp/x"));
+    }
+
+    #[test]
+    fn multi_byte_characters_around_the_fifth_byte_are_paths() {
+        // Each has a character that straddles byte 5, where the `data:` check looks.
+        for uri in ["模型.bin", "abcdé.bin", "abc模型", "\u{1F600}\u{1F600}.bin", "data\u{e9}"] {
+            assert!(matches!(path(uri), Ok(p) if p == uri), "{uri}");
+        }
+        assert!(matches!(
+            parse_uri("DATA:,\u{e9}", false),
+            Ok(Uri::Data { bytes, .. }) if bytes == "\u{e9}".as_bytes()
+        ));
     }
 
     #[test]
