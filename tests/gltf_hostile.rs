@@ -33,7 +33,6 @@ fn expected(name: &str) -> Option<Option<&'static str>> {
         "ok_baseline"
         | "image_ok_file"
         | "image_missing_file"
-        | "image_png_huge_dims"
         | "image_uri_bad_percent"
         | "position_u16"
         | "sparse_nobv_1e9_loop" => return Some(None),
@@ -43,6 +42,8 @@ fn expected(name: &str) -> Option<Option<&'static str>> {
         | "stride_small_used"
         | "sparse_nobv_huge" => "accessors[0]",
         "count_zero" => "accessors[0].count",
+        // 60,000² pixels declared in its PNG header (LoadOptions::max_image_pixels).
+        "image_png_huge_dims" => "images[0]",
         "indices_past_view" => "accessors[1]",
         "sparse_count_zero" => "accessors[2].sparse.count",
         "sparse_unsorted" => "accessors[4].sparse.indices",
@@ -134,7 +135,8 @@ fn baseline() -> Value {
     }
 }
 
-/// The three large cases of `gen.py`, built here: a 200,000-node chain (valid), and JSON
+/// The three large cases of `gen.py`, built here: a 200,000-node chain (valid, and deeper
+/// than the default hierarchy depth limit), and JSON
 /// nested 100,000 deep in an unknown property and in `extras`.
 #[test]
 fn gen_py_large_cases_do_not_overflow_the_stack() {
@@ -148,8 +150,17 @@ fn gen_py_large_cases_do_not_overflow_the_stack() {
     nodes.push(json!({"mesh": 0, "translation": [0, 1, 0]}));
     doc["nodes"] = Value::Array(nodes);
     doc["scenes"] = json!([{"nodes": [0]}]);
-    let asset =
-        GltfAsset::from_slice(&serde_json::to_vec(&doc).unwrap(), &LoadOptions::default()).unwrap();
+    let bytes = serde_json::to_vec(&doc).unwrap();
+    // Deeper than the default LoadOptions::max_hierarchy_depth (1,024) …
+    let e = GltfAsset::from_slice(&bytes, &LoadOptions::default()).unwrap_err();
+    assert_eq!(e.element_path(), Some("nodes[1024]"), "{e}");
+    assert!(e.to_string().contains("max_hierarchy_depth"), "{e}");
+    // … and loaded, spawned and propagated without recursion when the limit is raised.
+    let options = LoadOptions {
+        max_hierarchy_depth: n,
+        ..LoadOptions::default()
+    };
+    let asset = GltfAsset::from_slice(&bytes, &options).unwrap();
     let mut world = hecs::World::new();
     let instance = asset.spawn(&mut world).unwrap();
     assert_eq!(instance.entities().count(), n);
@@ -866,8 +877,11 @@ fn many_scenes_over_one_hierarchy_load_lazily() {
     doc["scenes"] = Value::Array(vec![json!({"nodes": [0]}); n]);
     doc["skins"] = json!([]);
     doc["animations"] = json!([]);
-    let asset =
-        GltfAsset::from_slice(&serde_json::to_vec(&doc).unwrap(), &LoadOptions::default()).unwrap();
+    let options = LoadOptions {
+        max_hierarchy_depth: n,
+        ..LoadOptions::default()
+    };
+    let asset = GltfAsset::from_slice(&serde_json::to_vec(&doc).unwrap(), &options).unwrap();
     let mut world = hecs::World::new();
     let instance = asset.spawn_scene(&mut world, n - 1).unwrap();
     assert_eq!(instance.entities().count(), n);
@@ -932,7 +946,10 @@ fn uris_with_multi_byte_characters_at_byte_five_load() {
             .unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(asset.meshes[0].primitives[0].positions.len(), 3, "{name}");
         assert!(
-            asset.warnings.iter().any(|w| w.starts_with("images[0].uri")),
+            asset
+                .warnings
+                .iter()
+                .any(|w| w.starts_with("images[0].uri")),
             "{name}: the unserved image is a warning: {:?}",
             asset.warnings
         );
@@ -945,11 +962,23 @@ fn uris_with_multi_byte_characters_at_byte_five_load() {
 #[test]
 fn cubicspline_output_count_overflow_is_reported_exactly() {
     let keys: u64 = 2_000_000_000_000_000_000;
-    let e = load_case(|d, _| {
-        d["accessors"][2] = json!({"componentType": 5126, "count": keys, "type": "SCALAR"});
-        d["animations"][0]["samplers"][0]["interpolation"] = "CUBICSPLINE".into();
-    })
-    .unwrap_err();
+    let mut doc = base_doc(&base_bin());
+    doc["accessors"][2] = json!({"componentType": 5126, "count": keys, "type": "SCALAR"});
+    doc["animations"][0]["samplers"][0]["interpolation"] = "CUBICSPLINE".into();
+    let bytes = serde_json::to_vec(&doc).unwrap();
+    // The keyframe limit refuses the count first …
+    let e = GltfAsset::from_slice(&bytes, &LoadOptions::default()).unwrap_err();
+    assert_eq!(
+        e.element_path(),
+        Some("animations[0].samplers[0].input"),
+        "{e}"
+    );
+    // … and without it the output count check reports the overflowing product.
+    let unlimited = LoadOptions {
+        max_keyframes: usize::MAX,
+        ..LoadOptions::default()
+    };
+    let e = GltfAsset::from_slice(&bytes, &unlimited).unwrap_err();
     assert_eq!(
         e.element_path(),
         Some("animations[0].samplers[0].output"),

@@ -62,6 +62,7 @@ mod accessor;
 pub mod demo;
 mod error;
 mod json;
+mod limits;
 mod load;
 mod source;
 mod spawn;
@@ -93,12 +94,32 @@ pub struct LoadOptions {
     /// Allow URIs that are absolute, `file:`, or escape the asset's folder with `..`
     /// (refused by default: a downloaded asset must not read `/etc/passwd`).
     pub allow_outside_paths: bool,
-    /// Largest file (asset, buffer or image) the loader reads, in bytes. Default 1 GiB.
+    /// Largest file (asset, buffer or image) the loader reads, and the most bytes
+    /// [`GltfAsset::from_slice`] accepts. Default 1 GiB.
     pub max_file_bytes: u64,
     /// Most bytes of decoded vertex, index and keyframe data the loader may allocate.
     /// `None` (the default) allows 64 MiB plus 32 times the size of the file's JSON and
     /// buffers, which every valid file fits in unless it declares huge zero-filled accessors.
     pub max_decoded_bytes: Option<u64>,
+    /// Most nodes a document may have (`nodes`). Default 1,048,576 (2²⁰), far above the few
+    /// thousand of a large character or level chunk.
+    pub max_nodes: usize,
+    /// Deepest node hierarchy, a root being at depth 1. Default 1,024: skeletons are tens of
+    /// joints deep, and engines that walk hierarchies recursively need a bound.
+    pub max_hierarchy_depth: usize,
+    /// Most joints one skin may list (`skins[i].joints`). Default 65,536, the most that 16-bit
+    /// `JOINTS_n` values can address.
+    pub max_joints_per_skin: usize,
+    /// Most keyframes of one animation sampler (the count of its `input` accessor). Default
+    /// 1,048,576 (2²⁰): over 9 hours of keys at 30 per second.
+    pub max_keyframes: usize,
+    /// Most morph targets of one primitive (`targets`). Default 1,024 (facial rigs use tens to
+    /// a few hundred).
+    pub max_morph_targets: usize,
+    /// Largest image, in pixels (width × height as its PNG, JPEG, WebP, KTX2, … header declares,
+    /// read without decoding). Default 268,435,456 (16,384²), the largest 2D texture of
+    /// common GPUs.
+    pub max_image_pixels: u64,
     /// Read external image files into [`sinew_scene::ImageSource::Bytes`] (default `true`);
     /// when `false` they stay [`sinew_scene::ImageSource::Uri`].
     pub load_images: bool,
@@ -112,6 +133,12 @@ impl Default for LoadOptions {
             allow_outside_paths: false,
             max_file_bytes: 1 << 30,
             max_decoded_bytes: None,
+            max_nodes: 1 << 20,
+            max_hierarchy_depth: 1024,
+            max_joints_per_skin: 1 << 16,
+            max_keyframes: 1 << 20,
+            max_morph_targets: 1024,
+            max_image_pixels: 1 << 28,
             load_images: true,
         }
     }
@@ -125,6 +152,12 @@ impl std::fmt::Debug for LoadOptions {
             .field("allow_outside_paths", &self.allow_outside_paths)
             .field("max_file_bytes", &self.max_file_bytes)
             .field("max_decoded_bytes", &self.max_decoded_bytes)
+            .field("max_nodes", &self.max_nodes)
+            .field("max_hierarchy_depth", &self.max_hierarchy_depth)
+            .field("max_joints_per_skin", &self.max_joints_per_skin)
+            .field("max_keyframes", &self.max_keyframes)
+            .field("max_morph_targets", &self.max_morph_targets)
+            .field("max_image_pixels", &self.max_image_pixels)
             .field("load_images", &self.load_images)
             .finish()
     }
@@ -233,6 +266,7 @@ impl GltfAsset {
     /// Loads glTF JSON or GLB bytes. External resources go through
     /// [`LoadOptions::resolver`] (or [`LoadOptions::base_dir`]).
     pub fn from_slice(bytes: &[u8], options: &LoadOptions) -> Result<Self> {
+        limits::check_input(bytes.len(), options)?;
         let fetcher = match (&options.resolver, &options.base_dir) {
             (Some(r), _) => source::Fetcher::Custom(r.clone()),
             (None, Some(dir)) => source::Fetcher::Dir(dir.clone()),

@@ -76,6 +76,7 @@ pub(crate) fn load(bytes: &[u8], options: &LoadOptions, fetcher: &Fetcher) -> Re
         ));
     }
     check_extensions(&mut cx)?;
+    crate::limits::check_document(root, options)?;
 
     // Buffers.
     let mut buffers: Vec<Buf<'_>> = Vec::new();
@@ -172,6 +173,7 @@ pub(crate) fn load(bytes: &[u8], options: &LoadOptions, fetcher: &Fetcher) -> Re
 
     let samplers = parse_samplers(root)?;
     let images = parse_images(&mut cx, &buffers, &views, options, fetcher)?;
+    crate::limits::check_images(&images, options)?;
     let textures = parse_textures(root, images.len(), samplers.len())?;
     let materials = parse_materials(root, textures.len())?;
     let cameras = parse_cameras(root)?;
@@ -191,10 +193,10 @@ pub(crate) fn load(bytes: &[u8], options: &LoadOptions, fetcher: &Fetcher) -> Re
     let mut per_instance: u64 = 0;
     for node in &nodes {
         if let Some(s) = node.skin {
-            per_instance += skins[s].joints.len() as u64 * 8;
+            per_instance = per_instance.saturating_add(skins[s].joints.len() as u64 * 8);
         }
         if let Some(m) = node.mesh {
-            per_instance += meshes[m].morph_target_count() as u64 * 4;
+            per_instance = per_instance.saturating_add(meshes[m].morph_target_count() as u64 * 4);
         }
     }
     if per_instance > budget {
@@ -205,6 +207,7 @@ pub(crate) fn load(bytes: &[u8], options: &LoadOptions, fetcher: &Fetcher) -> Re
     }
     let animations = parse_animations(&mut cx, &dec, &mut nodes, &meshes)?;
     check_forest(&mut nodes)?;
+    crate::limits::check_depth(&nodes, options)?;
     let scenes = parse_scenes(root, &nodes)?;
     let default_scene = match json::opt_index(root, "scene", "", scenes.len(), "scenes")? {
         Some(s) => Some(s),

@@ -126,7 +126,11 @@ pub(crate) enum Uri {
 pub(crate) fn parse_uri(uri: &str, allow_outside: bool) -> std::result::Result<Uri, String> {
     // Compared as bytes: the fifth byte of a URI may fall inside a multi-byte character
     // (`"模型.bin"`), where slicing the `str` would panic.
-    if uri.as_bytes().get(..5).is_some_and(|p| p.eq_ignore_ascii_case(b"data:")) {
+    if uri
+        .as_bytes()
+        .get(..5)
+        .is_some_and(|p| p.eq_ignore_ascii_case(b"data:"))
+    {
         // The first five bytes are ASCII, so byte 5 is a character boundary.
         let rest = &uri[5..];
         let comma = rest.find(',').ok_or("data URI without ','")?;
@@ -239,7 +243,9 @@ impl Fetcher {
             bytes.truncate(cap as usize);
         }
         if bytes.len() as u64 > cap {
-            return Err(format!("resource is larger than the {cap}-byte limit"));
+            return Err(format!(
+                "resource is larger than the {cap}-byte limit (LoadOptions::max_file_bytes)"
+            ));
         }
         Ok(bytes)
     }
@@ -265,7 +271,7 @@ pub(crate) fn read_capped(
     if bytes.len() as u64 > cap {
         if !truncate {
             return Err(format!(
-                "{} is larger than the {cap}-byte limit",
+                "{} is larger than the {cap}-byte limit (LoadOptions::max_file_bytes)",
                 path.display()
             ));
         }
@@ -345,7 +351,13 @@ mod tests {
     #[test]
     fn multi_byte_characters_around_the_fifth_byte_are_paths() {
         // Each has a character that straddles byte 5, where the `data:` check looks.
-        for uri in ["模型.bin", "abcdé.bin", "abc模型", "\u{1F600}\u{1F600}.bin", "data\u{e9}"] {
+        for uri in [
+            "模型.bin",
+            "abcdé.bin",
+            "abc模型",
+            "\u{1F600}\u{1F600}.bin",
+            "data\u{e9}",
+        ] {
             assert!(matches!(path(uri), Ok(p) if p == uri), "{uri}");
         }
         assert!(matches!(
