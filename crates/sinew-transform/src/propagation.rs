@@ -70,9 +70,9 @@ pub enum Prefetch {
 /// **Reads** [`Transform`] and [`LocalMatrix`] (which, when present, takes precedence: a glTF
 /// `matrix` is used exactly) and [`Parent`]. **Writes** [`GlobalTransform`] (inserted on
 /// entities that lack it). The nodes are the entities that have a `Transform` or a
-/// `LocalMatrix`; an entity whose `Parent` is not such a node is a root. [`Children`] is not
-/// read: `Parent` is the source of truth, and the [`hierarchy`](crate::hierarchy) helpers keep
-/// both in step for everyone else.
+/// `LocalMatrix`; an entity whose `Parent` is not such a node is a root (an *orphan*, see
+/// below). [`Children`] is not read: `Parent` is the source of truth, and the
+/// [`hierarchy`](crate::hierarchy) helpers keep both in step for everyone else.
 ///
 /// **Order in a frame:** run it *after* animation (which writes `Transform`) and *before*
 /// skinning, cameras, lights and rendering (which read `GlobalTransform`).
@@ -112,6 +112,21 @@ pub enum Prefetch {
 /// read), and moving a node (writing `Transform` or `LocalMatrix`) or spawning entities that
 /// are not nodes never causes a rebuild.
 /// [`mark_hierarchy_changed`](Self::mark_hierarchy_changed) forces a rebuild anyway.
+///
+/// # Faults made by game code
+///
+/// * **A `Parent` naming a despawned entity** (a plain `World::despawn` of a parent instead of
+///   [`despawn_recursive`](crate::despawn_recursive)), or an entity that is not a node: the
+///   child is an orphan, propagated as a root — its global matrix is its local one, and its
+///   subtree follows it. [`take_orphans`](Self::take_orphans) reports each such link once;
+///   [`orphans`](Self::orphans) lists the current ones. No error, no panic, and no other
+///   node changes.
+/// * **NaN or infinite values written into a `Transform` or `LocalMatrix`**: not checked (a
+///   test per node would cost every frame of every valid scene). They reach the global
+///   matrices of that node and of its descendants, and no others: each global is computed
+///   from its own ancestors only, in every code path (parallel or not), so other trees —
+///   other instances — keep their exact bits. Nothing accumulates from frame to frame: once the
+///   values are finite again, the next run gives the right matrices.
 ///
 /// # Why unchanged subtrees are recomputed
 ///
@@ -191,6 +206,13 @@ pub struct TransformPropagation {
     roots: usize,
     /// Nodes left out because they have no root, with the `Parent` they had.
     cyclic: Vec<(Entity, Option<Entity>)>,
+    /// Orphans as of the last rebuild: nodes whose `Parent` names an entity that is not a
+    /// live node, with that entity.
+    orphans: Vec<(Entity, Entity)>,
+    /// Orphans found by a rebuild and not yet returned by `take_orphans`.
+    unreported_orphans: Vec<(Entity, Entity)>,
+    /// Orphans already returned by `take_orphans` that are still orphans.
+    reported_orphans: std::collections::HashSet<(Entity, Entity)>,
     /// `Entity::id()` → slot in `entities`, or `NO_SLOT`.
     slot_of: Vec<u32>,
     /// Global matrix of each node, in `entities` order.
@@ -336,6 +358,48 @@ impl TransformPropagation {
         &self.entities
     }
 
+    /// The orphans as of the last rebuild of the cached order: each node whose [`Parent`]
+    /// names an entity that is not a live node (despawned with plain `hecs` calls rather than
+    /// [`despawn_recursive`](crate::despawn_recursive), or never one), with that entity.
+    ///
+    /// An orphan is propagated as a root: its global matrix is its local one, and its
+    /// subtree follows it. Its `Parent` component is left as it is (reparent it with
+    /// [`set_parent`](crate::set_parent) or drop it with [`remove_parent`](crate::remove_parent)).
+    pub fn orphans(&self) -> &[(Entity, Entity)] {
+        &self.orphans
+    }
+
+    /// The orphans (see [`orphans`](Self::orphans)) not returned by an earlier call: each
+    /// dangling `Parent` is reported once, however many frames it stays, and again only if it
+    /// is fixed and then dangles anew. Cheap: orphans are found when the order is rebuilt,
+    /// which the despawn that made them causes, not every frame.
+    ///
+    /// ```
+    /// use sinew_scene::{GlobalTransform, Transform};
+    /// use sinew_transform::{set_parent, TransformPropagation};
+    /// use glam::Vec3;
+    ///
+    /// let mut world = hecs::World::new();
+    /// let parent = world.spawn((Transform::from_translation(Vec3::X),));
+    /// let child = world.spawn((Transform::from_translation(Vec3::Y),));
+    /// set_parent(&mut world, child, parent)?;
+    /// let mut propagation = TransformPropagation::new();
+    /// propagation.run(&mut world)?;
+    ///
+    /// world.despawn(parent)?; // a plain despawn leaves child's Parent dangling
+    /// propagation.run(&mut world)?;
+    /// assert_eq!(propagation.take_orphans(), vec![(child, parent)]);
+    /// assert_eq!(world.get::<&GlobalTransform>(child)?.0.translation(), Vec3::Y);
+    /// propagation.run(&mut world)?;
+    /// assert!(propagation.take_orphans().is_empty(), "reported once");
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn take_orphans(&mut self) -> Vec<(Entity, Entity)> {
+        let taken = std::mem::take(&mut self.unreported_orphans);
+        self.reported_orphans.extend(taken.iter().copied());
+        taken
+    }
+
     /// Propagates: writes every node's [`GlobalTransform`], on the current rayon pool.
     ///
     /// Returns [`TransformError::Cycle`] when some `Parent` links form a cycle (possible only
@@ -427,14 +491,22 @@ impl TransformPropagation {
             let k = *slot_of.get(e.id() as usize)?;
             (k != NO_SLOT && nodes[k as usize].0 == e).then_some(k)
         };
-        // Parent query index per node (NO_PARENT: a root).
+        // Parent query index per node (NO_PARENT: a root). A `Parent` naming an entity that
+        // is not a live node makes an orphan, propagated as a root.
+        self.orphans.clear();
         let parent_of: Vec<u32> = nodes
             .iter()
-            .map(|&(_, p)| {
-                p.and_then(|p| index_of(p, &self.slot_of, &nodes))
-                    .unwrap_or(NO_PARENT)
+            .map(|&(e, p)| {
+                let p = p?;
+                let k = index_of(p, &self.slot_of, &nodes);
+                if k.is_none() {
+                    self.orphans.push((e, p));
+                }
+                k
             })
+            .map(|k| k.unwrap_or(NO_PARENT))
             .collect();
+        self.note_orphans();
 
         // Children in compressed rows: child_start[k]..child_start[k+1] indexes `child_list`.
         let mut child_start = vec![0u32; n + 1];
@@ -641,6 +713,24 @@ impl TransformPropagation {
             }
         }
         st.rows = rows;
+    }
+
+    /// After a rebuild: forgets reported orphans that are no longer orphans and queues the
+    /// new ones for `take_orphans`.
+    fn note_orphans(&mut self) {
+        if self.orphans.is_empty() && self.reported_orphans.is_empty() {
+            self.unreported_orphans.clear();
+            return;
+        }
+        let current: std::collections::HashSet<(Entity, Entity)> =
+            self.orphans.iter().copied().collect();
+        self.reported_orphans.retain(|o| current.contains(o));
+        self.unreported_orphans = self
+            .orphans
+            .iter()
+            .copied()
+            .filter(|o| !self.reported_orphans.contains(o))
+            .collect();
     }
 
     /// The fused pass, straight on the archetype columns, one block of trees at a time (see
