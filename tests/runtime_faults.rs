@@ -63,11 +63,19 @@ fn a_despawned_joint_skips_that_mesh_only() {
     let last_joint = *joints.last().unwrap();
     // Same pose again (dt 0), one joint of instance 0 gone.
     let before = snapshot(&world, &instances[1]);
+    let body_before = world.get::<&SkinnedMesh>(body).unwrap().primitives[0]
+        .positions
+        .clone();
     world.despawn(last_joint).unwrap();
     let report = runtime.update(&mut world, 0.0).unwrap();
     assert_eq!(report.errors.len(), 1, "{:?}", report.errors);
     assert_eq!(report.errors[0].0, body);
     assert_eq!(snapshot(&world, &instances[1]), before);
+    // The skipped node keeps its last skinned vertices.
+    let body_after = world.get::<&SkinnedMesh>(body).unwrap().primitives[0]
+        .positions
+        .clone();
+    assert_eq!(body_after, body_before);
 }
 
 /// NaN and infinity written into one instance's `MorphWeights` and `Transform`s by game code:
