@@ -253,14 +253,27 @@ pub struct Generated {
     pub file: Vec<u8>,
     /// What the resolver returns for every external URI (also buffer 0's data).
     pub bin: Vec<u8>,
+    /// One value in `rarity` was made hostile.
+    pub rarity: u32,
 }
 
 /// Builds glTF documents whose shape is right (the properties the spec names, in the types it
 /// gives, mostly) and whose values are chosen to be hostile: indices in and just out of range,
 /// counts, offsets and strides near the limits of `u32`/`u64`/`f64` integers, URIs with any
 /// Unicode, extreme and non-finite-after-rounding floats, and deep, wide or cyclic hierarchies.
+///
+/// How often a value is hostile is chosen once per document (from about one value in 200 to
+/// one in 3), so that some documents are nearly valid and reach animation, propagation and
+/// skinning while others probe the validation; references to accessors are mostly to ones of
+/// the type their use needs (a `SCALAR` `FLOAT` input, a `VEC4` joints accessor, …).
 pub struct Generator<'a, 'b> {
     u: &'b mut Unstructured<'a>,
+    /// A value is hostile with probability 1 / `rarity`.
+    rarity: u32,
+    /// The accessors' types and component types, as generated.
+    kinds: Vec<(&'static str, u64)>,
+    /// The count most accessors get, so that a primitive's attributes agree.
+    common_count: u64,
     buffers: usize,
     views: usize,
     accessors: usize,
@@ -277,13 +290,28 @@ pub struct Generator<'a, 'b> {
 
 type G<T> = arbitrary::Result<T>;
 
+/// What a use of an accessor needs: element types and component types.
+type Want = (&'static [&'static str], &'static [u64]);
+const TIMES: Want = (&["SCALAR"], &[5126]);
+const VEC3_FLOAT: Want = (&["VEC3"], &[5126]);
+const VEC4_FLOAT: Want = (&["VEC4"], &[5126]);
+const JOINTS: Want = (&["VEC4"], &[5121, 5123]);
+const INDICES: Want = (&["SCALAR"], &[5121, 5123, 5125]);
+const MATRICES: Want = (&["MAT4"], &[5126]);
+const WEIGHTS: Want = (&["SCALAR"], &[5126]);
+const TEXCOORDS: Want = (&["VEC2"], &[5126]);
+
 impl<'a, 'b> Generator<'a, 'b> {
     /// One document from `u`.
     pub fn generate(u: &'b mut Unstructured<'a>) -> G<Generated> {
+        let rarity = *u.choose(&[100_000u32, 1000, 200, 40, 8])?;
         let mut g = Generator {
-            buffers: 1 + u.int_in_range(0..=2)?,
-            views: u.int_in_range(0..=8)?,
-            accessors: u.int_in_range(0..=12)?,
+            rarity,
+            kinds: Vec::new(),
+            common_count: u.int_in_range(1..=8)?,
+            buffers: 1 + usize::from(u.ratio(1, 4)?),
+            views: u.int_in_range(1..=8)?,
+            accessors: u.int_in_range(7..=16)?,
             meshes: u.int_in_range(0..=3)?,
             nodes: 0,
             skins: u.int_in_range(0..=2)?,
@@ -305,50 +333,60 @@ impl<'a, 'b> Generator<'a, 'b> {
         let doc = g.document(&bin, glb)?;
         let text = serde_json::to_vec(&doc).expect("a Value serializes");
         let file = if glb { glb_file(&text, &bin) } else { text };
-        Ok(Generated { file, bin })
+        Ok(Generated {
+            file,
+            bin,
+            rarity: g.rarity,
+        })
     }
 
     fn pick<T: Clone>(&mut self, items: &[T]) -> G<T> {
         Ok(self.u.choose(items)?.clone())
     }
 
-    /// Four-byte words: increasing floats (valid keyframe times), small floats, small
-    /// integers, extremes, or raw bytes.
+    /// Whether this value is hostile.
+    fn rare(&mut self) -> G<bool> {
+        self.u.ratio(1, self.rarity)
+    }
+
+    /// Runs of four-byte words, each run one kind: increasing floats (valid keyframe times),
+    /// small floats, unit quaternions, joint indices, weights, extremes, or raw bytes.
     fn bin(&mut self) -> G<Vec<u8>> {
-        let words = self.u.int_in_range(0..=160)?;
+        let words = self.u.int_in_range(64..=512)?;
         let mut out = Vec::with_capacity(words * 4);
-        for k in 0..words {
-            let word: [u8; 4] = match self.u.int_in_range(0..=7)? {
-                0 | 1 => (k as f32 * 0.25).to_le_bytes(),
-                2 => self
-                    .pick(&[0.0f32, 1.0, -1.0, 0.5, 2.0, -0.0, 1e-3])?
-                    .to_le_bytes(),
-                3 => self
-                    .pick(&[
-                        f32::NAN,
-                        f32::INFINITY,
-                        f32::MAX,
-                        f32::MIN_POSITIVE,
-                        1e-45,
-                        -1e30,
-                    ])?
-                    .to_le_bytes(),
-                4 => {
-                    let a: u16 = self.u.int_in_range(0..=4)?;
-                    let b: u16 = self.u.int_in_range(0..=4)?;
-                    let [a0, a1] = a.to_le_bytes();
-                    let [b0, b1] = b.to_le_bytes();
-                    [a0, a1, b0, b1]
-                }
-                5 => [
-                    self.u.int_in_range(0..=3)?,
-                    self.u.int_in_range(0..=3)?,
-                    self.u.int_in_range(0..=3)?,
-                    self.u.int_in_range(0..=3)?,
-                ],
-                _ => self.u.arbitrary()?,
-            };
-            out.extend_from_slice(&word);
+        let mut k = 0usize;
+        while k < words {
+            let run = self.u.int_in_range(4..=48)?.min(words - k);
+            let kind = self.u.int_in_range(0..=7)?;
+            for r in 0..run {
+                let word: [u8; 4] = match kind {
+                    0 | 1 => ((k + r) as f32 * 0.25).to_le_bytes(),
+                    2 => self
+                        .pick(&[0.0f32, 1.0, -1.0, 0.5, 2.0, -0.0, 1e-3])?
+                        .to_le_bytes(),
+                    3 => [0.0f32, 0.0, 0.0, 1.0][r % 4].to_le_bytes(),
+                    4 => [
+                        self.u.int_in_range(0..=3)?,
+                        self.u.int_in_range(0..=3)?,
+                        self.u.int_in_range(0..=3)?,
+                        self.u.int_in_range(0..=3)?,
+                    ],
+                    5 => [1.0f32, 0.0, 0.0, 0.0][r % 4].to_le_bytes(),
+                    6 => self
+                        .pick(&[
+                            f32::NAN,
+                            f32::INFINITY,
+                            f32::MAX,
+                            f32::MIN_POSITIVE,
+                            1e-45,
+                            -1e30,
+                        ])?
+                        .to_le_bytes(),
+                    _ => self.u.arbitrary()?,
+                };
+                out.extend_from_slice(&word);
+            }
+            k += run;
         }
         Ok(out)
     }
@@ -356,7 +394,7 @@ impl<'a, 'b> Generator<'a, 'b> {
     /// An index into an array of `len`: mostly in range, else just past it, huge, negative,
     /// fractional or of the wrong JSON type.
     fn index(&mut self, len: usize) -> G<Value> {
-        if len > 0 && self.u.ratio(7, 8)? {
+        if len > 0 && !self.rare()? {
             return Ok(json!(self.u.int_in_range(0..=len - 1)?));
         }
         Ok(match self.u.int_in_range(0..=8)? {
@@ -372,16 +410,34 @@ impl<'a, 'b> Generator<'a, 'b> {
         })
     }
 
+    /// An accessor index, mostly of one that fits `want`.
+    fn accessor_index(&mut self, want: Want) -> G<Value> {
+        let fitting: Vec<usize> = (0..self.kinds.len())
+            .filter(|&i| want.0.contains(&self.kinds[i].0) && want.1.contains(&self.kinds[i].1))
+            .collect();
+        if !fitting.is_empty() && !self.rare()? {
+            return Ok(json!(self.pick(&fitting)?));
+        }
+        self.index(self.accessors)
+    }
+
+    /// Half the time, `obj[key]` = an index into an array of `len` (when `len` is 0, only as
+    /// a hostile value).
     fn opt_index(&mut self, obj: &mut Map<String, Value>, key: &str, len: usize) -> G<()> {
-        if self.u.ratio(1, 2)? {
+        let insert = if len == 0 {
+            self.rare()?
+        } else {
+            self.u.ratio(1, 2)?
+        };
+        if insert {
             obj.insert(key.into(), self.index(len)?);
         }
         Ok(())
     }
 
-    /// A count: mostly 1..=8, else 0 or sizes whose products overflow.
+    /// A count: mostly small, else 0 or sizes whose products overflow.
     fn count(&mut self) -> G<Value> {
-        if self.u.ratio(4, 5)? {
+        if !self.rare()? {
             return Ok(json!(self.u.int_in_range(1..=8u64)?));
         }
         Ok(json!(self.pick(&[
@@ -400,10 +456,10 @@ impl<'a, 'b> Generator<'a, 'b> {
         ])?))
     }
 
-    /// A byte offset or length: mostly small multiples of 4, else odd or huge.
+    /// A byte offset: mostly a small multiple of 4, else odd or huge.
     fn bytes(&mut self) -> G<Value> {
-        if self.u.ratio(4, 5)? {
-            return Ok(json!(4 * self.u.int_in_range(0..=40u64)?));
+        if !self.rare()? {
+            return Ok(json!(4 * self.u.int_in_range(0..=16u64)?));
         }
         Ok(json!(self.pick(&[
             1u64,
@@ -419,7 +475,7 @@ impl<'a, 'b> Generator<'a, 'b> {
 
     /// A number for a float property: mostly ordinary, else extreme.
     fn float(&mut self) -> G<Value> {
-        if self.u.ratio(3, 4)? {
+        if !self.rare()? {
             return Ok(json!(self.pick(&[0.0, 1.0, -1.0, 0.5, 2.0, 0.7071, 10.0])?));
         }
         Ok(json!(self.pick(&[
@@ -434,8 +490,9 @@ impl<'a, 'b> Generator<'a, 'b> {
         ])?))
     }
 
+    /// `n` numbers (another count when hostile).
     fn floats(&mut self, n: usize) -> G<Value> {
-        let n = if self.u.ratio(1, 10)? {
+        let n = if self.rare()? {
             self.u.int_in_range(0..=n + 2)?
         } else {
             n
@@ -449,18 +506,22 @@ impl<'a, 'b> Generator<'a, 'b> {
     /// A URI: a data URI of the buffer, a relative file name (the resolver serves the buffer),
     /// or a hostile one (any Unicode, escapes, absolute paths, bad percent-encoding).
     fn uri(&mut self, bin: &[u8]) -> G<Value> {
-        Ok(json!(match self.u.int_in_range(0..=9)? {
-            0..=2 => data_uri(bin),
-            3 | 4 => self
-                .pick(&[
-                    "a.bin",
-                    "模型.bin",
-                    "abcdé.bin",
-                    "dir/../a.bin",
-                    "a%20b.bin"
-                ])?
-                .to_owned(),
-            5 => self
+        if !self.rare()? {
+            return Ok(json!(match self.u.int_in_range(0..=3)? {
+                0 | 1 => data_uri(bin),
+                _ => self
+                    .pick(&[
+                        "a.bin",
+                        "模型.bin",
+                        "abcdé.bin",
+                        "dir/../a.bin",
+                        "a%20b.bin"
+                    ])?
+                    .to_owned(),
+            }));
+        }
+        Ok(json!(match self.u.int_in_range(0..=1)? {
+            0 => self
                 .pick(&[
                     "../a.bin",
                     "/etc/passwd",
@@ -481,20 +542,22 @@ impl<'a, 'b> Generator<'a, 'b> {
 
     fn document(&mut self, bin: &[u8], glb: bool) -> G<Value> {
         let mut doc = Map::new();
-        doc.insert(
-            "asset".into(),
-            json!({"version": self.pick(&["2.0", "2.0", "2.1", "1.0", "2"])?}),
-        );
+        let version = if self.rare()? {
+            self.pick(&["2.1", "1.0", "2", "", "3.0"])?
+        } else {
+            "2.0"
+        };
+        doc.insert("asset".into(), json!({ "version": version }));
         let mut buffers = Vec::new();
         for b in 0..self.buffers {
             let mut o = Map::new();
-            let len = if self.u.ratio(3, 4)? {
-                json!(bin.len())
-            } else {
+            let len = if self.rare()? {
                 self.bytes()?
+            } else {
+                json!(bin.len())
             };
             o.insert("byteLength".into(), len);
-            if !(glb && b == 0) || self.u.ratio(1, 8)? {
+            if !(glb && b == 0) || self.rare()? {
                 o.insert("uri".into(), self.uri(bin)?);
             }
             buffers.push(Value::Object(o));
@@ -504,15 +567,20 @@ impl<'a, 'b> Generator<'a, 'b> {
             .map(|_| {
                 let mut o = Map::new();
                 o.insert("buffer".into(), self.index(self.buffers)?);
-                if self.u.ratio(1, 2)? {
+                // Mostly a view from a multiple of 16 to the end of the buffer.
+                let offset = 16 * self.u.int_in_range(0..=bin.len() / 32)?;
+                if self.rare()? {
                     o.insert("byteOffset".into(), self.bytes()?);
+                    o.insert("byteLength".into(), self.bytes()?);
+                } else {
+                    o.insert("byteOffset".into(), json!(offset));
+                    o.insert("byteLength".into(), json!(bin.len() - offset));
                 }
-                o.insert("byteLength".into(), self.bytes()?);
-                if self.u.ratio(1, 4)? {
-                    let stride = if self.u.ratio(3, 4)? {
-                        json!(4 * self.u.int_in_range(1..=20u64)?)
-                    } else {
+                if self.u.ratio(1, 6)? {
+                    let stride = if self.rare()? {
                         json!(self.pick(&[0u64, 1, 3, 256, 1 << 32])?)
+                    } else {
+                        json!(4 * self.u.int_in_range(16..=40u64)?)
                     };
                     o.insert("byteStride".into(), stride);
                 }
@@ -530,6 +598,9 @@ impl<'a, 'b> Generator<'a, 'b> {
         doc.insert("meshes".into(), Value::Array(meshes));
         let nodes = self.hierarchy()?;
         doc.insert("nodes".into(), Value::Array(nodes));
+        if self.nodes == 0 && !self.rare()? {
+            self.skins = 0;
+        }
         let skins = (0..self.skins)
             .map(|_| self.skin())
             .collect::<G<Vec<_>>>()?;
@@ -542,17 +613,24 @@ impl<'a, 'b> Generator<'a, 'b> {
         let scenes = self.u.int_in_range(0..=2)?;
         let scene_list = (0..scenes)
             .map(|_| {
-                let roots = (0..self.u.int_in_range(0..=3)?)
-                    .map(|_| self.index(self.nodes))
-                    .collect::<G<Vec<_>>>()?;
+                // Mostly roots that are roots: node 0 and a few more.
+                let roots = if self.rare()? {
+                    (0..self.u.int_in_range(0..=3)?)
+                        .map(|_| self.index(self.nodes))
+                        .collect::<G<Vec<_>>>()?
+                } else if self.nodes > 0 {
+                    vec![json!(0)]
+                } else {
+                    Vec::new()
+                };
                 Ok(json!({ "nodes": roots }))
             })
             .collect::<G<Vec<_>>>()?;
         doc.insert("scenes".into(), Value::Array(scene_list));
-        if self.u.ratio(1, 2)? {
+        if scenes > 0 && self.u.ratio(1, 2)? || self.rare()? {
             doc.insert("scene".into(), self.index(scenes)?);
         }
-        if self.u.ratio(1, 6)? {
+        if self.rare()? {
             let e = self.pick(&[
                 "KHR_mesh_quantization",
                 "KHR_texture_transform",
@@ -564,9 +642,14 @@ impl<'a, 'b> Generator<'a, 'b> {
             }
         }
         if self.lights > 0 {
+            let kind = if self.rare()? {
+                "area"
+            } else {
+                self.pick(&["point", "spot", "directional"])?
+            };
             doc.insert(
                 "extensions".into(),
-                json!({"KHR_lights_punctual": {"lights": [{"type": self.pick(&["point", "spot", "directional", "area"])?, "range": self.float()?}]}}),
+                json!({"KHR_lights_punctual": {"lights": [{"type": kind, "range": self.float()?}]}}),
             );
         }
         Ok(Value::Object(doc))
@@ -574,26 +657,63 @@ impl<'a, 'b> Generator<'a, 'b> {
 
     fn accessor(&mut self) -> G<Value> {
         let mut o = Map::new();
-        self.opt_index(&mut o, "bufferView", self.views)?;
-        if self.u.ratio(1, 3)? {
+        if !self.rare()? {
+            o.insert("bufferView".into(), self.index(self.views)?);
+        }
+        if self.u.ratio(1, 8)? || self.rare()? {
             o.insert("byteOffset".into(), self.bytes()?);
         }
-        let ct = if self.u.ratio(9, 10)? {
-            self.pick(&[5126u64, 5126, 5126, 5120, 5121, 5122, 5123, 5125])?
+        // The first accessors are one of each kind that some use needs.
+        const KINDS: [(&str, u64); 7] = [
+            ("SCALAR", 5126),
+            ("VEC3", 5126),
+            ("VEC4", 5126),
+            ("VEC4", 5121),
+            ("SCALAR", 5123),
+            ("MAT4", 5126),
+            ("VEC2", 5126),
+        ];
+        let (ty, ct) = if self.kinds.len() < KINDS.len() && !self.rare()? {
+            KINDS[self.kinds.len()]
+        } else if self.rare()? {
+            (
+                self.pick(&["VEC5", "MAT2", "MAT3", "SCALAR"])?,
+                self.pick(&[5124u64, 0, 70_000, 5122])?,
+            )
         } else {
-            self.pick(&[5124u64, 0, 70_000])?
+            self.pick(&[
+                ("SCALAR", 5126),
+                ("SCALAR", 5126),
+                ("VEC3", 5126),
+                ("VEC3", 5126),
+                ("VEC4", 5126),
+                ("VEC4", 5126),
+                ("VEC4", 5121),
+                ("VEC4", 5123),
+                ("SCALAR", 5123),
+                ("SCALAR", 5125),
+                ("MAT4", 5126),
+                ("VEC2", 5126),
+                ("VEC3", 5122),
+                ("VEC4", 5120),
+            ])?
         };
+        self.kinds.push((ty, ct));
         o.insert("componentType".into(), json!(ct));
-        o.insert("count".into(), self.count()?);
-        let ty = self.pick(&[
-            "SCALAR", "SCALAR", "VEC2", "VEC3", "VEC3", "VEC4", "VEC4", "MAT2", "MAT3", "MAT4",
-            "VEC5",
-        ])?;
+        let count = if self.rare()? {
+            self.count()?
+        } else if ty == "MAT4" {
+            json!(self.u.int_in_range(1..=self.common_count)?)
+        } else {
+            json!(self.common_count)
+        };
+        o.insert("count".into(), count);
         o.insert("type".into(), json!(ty));
-        if self.u.ratio(1, 5)? {
+        let first_kinds = self.kinds.len() <= KINDS.len();
+        if !first_kinds && (5120..=5123).contains(&ct) && self.u.ratio(1, 4)? || self.rare()? {
             o.insert("normalized".into(), json!(self.u.arbitrary::<bool>()?));
         }
-        if self.u.ratio(1, 6)? {
+        if self.u.ratio(1, 48)? {
             let mut indices = Map::new();
             indices.insert("bufferView".into(), self.index(self.views)?);
             if self.u.ratio(1, 3)? {
@@ -601,16 +721,25 @@ impl<'a, 'b> Generator<'a, 'b> {
             }
             indices.insert(
                 "componentType".into(),
-                json!(self.pick(&[5121u64, 5123, 5125, 5126])?),
+                json!(if self.rare()? {
+                    5126
+                } else {
+                    self.pick(&[5121u64, 5123, 5125])?
+                }),
             );
             let mut values = Map::new();
             values.insert("bufferView".into(), self.index(self.views)?);
             if self.u.ratio(1, 3)? {
                 values.insert("byteOffset".into(), self.bytes()?);
             }
+            let count = if self.rare()? {
+                self.count()?
+            } else {
+                json!(1)
+            };
             o.insert(
                 "sparse".into(),
-                json!({"count": self.count()?, "indices": indices, "values": values}),
+                json!({"count": count, "indices": indices, "values": values}),
             );
         }
         Ok(Value::Object(o))
@@ -621,7 +750,11 @@ impl<'a, 'b> Generator<'a, 'b> {
         let primitives = (0..self.u.int_in_range(1..=2)?)
             .map(|_| {
                 let mut attributes = Map::new();
-                for _ in 0..self.u.int_in_range(0..=5)? {
+                if !self.rare()? {
+                    let index = self.accessor_index(VEC3_FLOAT)?;
+                    attributes.insert("POSITION".into(), index);
+                }
+                for _ in 0..self.u.int_in_range(0..=4)? {
                     let name = self.pick(&[
                         "POSITION",
                         "POSITION",
@@ -637,20 +770,39 @@ impl<'a, 'b> Generator<'a, 'b> {
                         "_CUSTOM",
                         "TEXCOORD_99999999999999999999",
                     ])?;
-                    attributes.insert(name.into(), self.index(self.accessors)?);
+                    let want = match name {
+                        "POSITION" | "NORMAL" => VEC3_FLOAT,
+                        "TANGENT" | "COLOR_0" | "WEIGHTS_0" | "WEIGHTS_1" => VEC4_FLOAT,
+                        "JOINTS_0" | "JOINTS_1" => JOINTS,
+                        "TEXCOORD_0" | "TEXCOORD_1" => TEXCOORDS,
+                        _ => TIMES,
+                    };
+                    let index = self.accessor_index(want)?;
+                    attributes.insert(name.into(), index);
                 }
                 let mut p = Map::new();
                 p.insert("attributes".into(), Value::Object(attributes));
-                self.opt_index(&mut p, "indices", self.accessors)?;
+                if self.u.ratio(1, 3)? {
+                    let index = self.accessor_index(INDICES)?;
+                    p.insert("indices".into(), index);
+                }
                 self.opt_index(&mut p, "material", self.materials)?;
                 if self.u.ratio(1, 5)? {
-                    p.insert("mode".into(), json!(self.u.int_in_range(0..=8u64)?));
+                    let mode = if self.rare()? {
+                        8
+                    } else {
+                        self.u.int_in_range(0..=6u64)?
+                    };
+                    p.insert("mode".into(), json!(mode));
                 }
                 let targets = (0..targets)
                     .map(|_| {
                         let mut t = Map::new();
                         for name in ["POSITION", "NORMAL", "TANGENT"] {
-                            self.opt_index(&mut t, name, self.accessors)?;
+                            if self.u.ratio(1, 2)? {
+                                let index = self.accessor_index(VEC3_FLOAT)?;
+                                t.insert(name.into(), index);
+                            }
                         }
                         Ok(Value::Object(t))
                     })
@@ -704,13 +856,9 @@ impl<'a, 'b> Generator<'a, 'b> {
             }
             if n <= 64 || i < 8 {
                 self.opt_index(&mut o, "mesh", self.meshes)?;
-                if self.u.ratio(1, 3)? {
-                    o.insert("skin".into(), self.index(self.skins)?);
-                }
-                if self.u.ratio(1, 8)? {
-                    o.insert("camera".into(), self.index(self.cameras)?);
-                }
-                if self.u.ratio(1, 8)? {
+                self.opt_index(&mut o, "skin", self.skins)?;
+                self.opt_index(&mut o, "camera", self.cameras)?;
+                if self.lights > 0 && self.u.ratio(1, 4)? || self.rare()? {
                     o.insert(
                         "extensions".into(),
                         json!({"KHR_lights_punctual": {"light": self.index(self.lights)?}}),
@@ -751,7 +899,10 @@ impl<'a, 'b> Generator<'a, 'b> {
             .collect::<G<Vec<_>>>()?;
         let mut o = Map::new();
         o.insert("joints".into(), Value::Array(joints));
-        self.opt_index(&mut o, "inverseBindMatrices", self.accessors)?;
+        if self.u.ratio(1, 2)? {
+            let index = self.accessor_index(MATRICES)?;
+            o.insert("inverseBindMatrices".into(), index);
+        }
         if self.u.ratio(1, 4)? {
             o.insert("skeleton".into(), self.index(self.nodes)?);
         }
@@ -763,18 +914,30 @@ impl<'a, 'b> Generator<'a, 'b> {
         let sampler_list = (0..samplers)
             .map(|_| {
                 let mut o = Map::new();
-                o.insert("input".into(), self.index(self.accessors)?);
-                o.insert("output".into(), self.index(self.accessors)?);
+                let input = self.accessor_index(TIMES)?;
+                o.insert("input".into(), input);
+                let want = *self.u.choose(&[VEC3_FLOAT, VEC4_FLOAT, WEIGHTS])?;
+                let output = self.accessor_index(want)?;
+                o.insert("output".into(), output);
                 if self.u.ratio(2, 3)? {
                     o.insert(
                         "interpolation".into(),
-                        json!(self.pick(&["LINEAR", "STEP", "CUBICSPLINE", "CUBIC"])?),
+                        json!(if self.rare()? {
+                            "CUBIC"
+                        } else {
+                            self.pick(&["LINEAR", "STEP", "CUBICSPLINE"])?
+                        }),
                     );
                 }
                 Ok(Value::Object(o))
             })
             .collect::<G<Vec<_>>>()?;
-        let channels = (0..self.u.int_in_range(0..=4)?)
+        let channels = if samplers > 0 || self.rare()? {
+            self.u.int_in_range(0..=4)?
+        } else {
+            0
+        };
+        let channels = (0..channels)
             .map(|_| {
                 let mut target = Map::new();
                 if self.u.ratio(7, 8)? {
@@ -782,14 +945,11 @@ impl<'a, 'b> Generator<'a, 'b> {
                 }
                 target.insert(
                     "path".into(),
-                    json!(self.pick(&[
-                        "translation",
-                        "rotation",
-                        "scale",
-                        "weights",
-                        "pointer",
-                        "matrix"
-                    ])?),
+                    json!(if self.rare()? {
+                        self.pick(&["pointer", "matrix"])?
+                    } else {
+                        self.pick(&["translation", "rotation", "scale", "weights"])?
+                    }),
                 );
                 Ok(json!({"sampler": self.index(samplers)?, "target": target}))
             })
@@ -831,20 +991,27 @@ impl<'a, 'b> Generator<'a, 'b> {
         doc.insert("textures".into(), Value::Array(textures));
         let materials = (0..self.materials)
             .map(|_| {
-                let texture = json!({
-                    "index": self.index(self.textures)?,
-                    "texCoord": self.count()?,
-                    "extensions": {"KHR_texture_transform": {
-                        "offset": self.floats(2)?, "rotation": self.float()?, "scale": self.floats(2)?
-                    }}
-                });
+                let mut pbr = Map::new();
+                pbr.insert("baseColorFactor".into(), self.floats(4)?);
+                pbr.insert("metallicFactor".into(), self.float()?);
+                if self.textures > 0 || self.rare()? {
+                    let texture = json!({
+                        "index": self.index(self.textures)?,
+                        "texCoord": if self.rare()? { self.count()? } else { json!(0) },
+                        "extensions": {"KHR_texture_transform": {
+                            "offset": self.floats(2)?, "rotation": self.float()?, "scale": self.floats(2)?
+                        }}
+                    });
+                    pbr.insert("baseColorTexture".into(), texture);
+                }
+                let alpha_mode = if self.rare()? {
+                    "CLEAR"
+                } else {
+                    self.pick(&["OPAQUE", "MASK", "BLEND"])?
+                };
                 Ok(json!({
-                    "pbrMetallicRoughness": {
-                        "baseColorFactor": self.floats(4)?,
-                        "baseColorTexture": texture,
-                        "metallicFactor": self.float()?
-                    },
-                    "alphaMode": self.pick(&["OPAQUE", "MASK", "BLEND", "CLEAR"])?,
+                    "pbrMetallicRoughness": pbr,
+                    "alphaMode": alpha_mode,
                     "alphaCutoff": self.float()?
                 }))
             })
@@ -852,8 +1019,13 @@ impl<'a, 'b> Generator<'a, 'b> {
         doc.insert("materials".into(), Value::Array(materials));
         let cameras = (0..self.cameras)
             .map(|_| {
+                let (yfov, znear, zfar) = if self.rare()? {
+                    (self.float()?, self.float()?, self.float()?)
+                } else {
+                    (json!(0.8), json!(0.1), json!(100.0))
+                };
                 Ok(json!({"type": "perspective", "perspective": {
-                    "yfov": self.float()?, "znear": self.float()?, "zfar": self.float()?
+                    "yfov": yfov, "znear": znear, "zfar": zfar
                 }}))
             })
             .collect::<G<Vec<_>>>()?;
