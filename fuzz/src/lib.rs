@@ -476,7 +476,7 @@ impl<'a, 'b> Generator<'a, 'b> {
     /// A number for a float property: mostly ordinary, else extreme.
     fn float(&mut self) -> G<Value> {
         if !self.rare()? {
-            return Ok(json!(self.pick(&[0.0, 1.0, -1.0, 0.5, 2.0, 0.7071, 10.0])?));
+            return Ok(json!(self.pick(&[0.0, 1.0, -1.0, 0.5, 2.0, 0.75, 10.0])?));
         }
         Ok(json!(self.pick(&[
             3.402_823_5e38,
