@@ -54,7 +54,22 @@
 //! recursion limit (deeper nesting is an error, not a stack overflow); every walk of the node
 //! graph is iterative; decoded data is charged to [`LoadOptions::max_decoded_bytes`]; a file
 //! or buffer view named by many buffers or images is read and held once; the spawn plan of a
-//! scene is built on first use.
+//! scene is built on first use. The document's shape is bounded too — nodes, hierarchy depth,
+//! joints per skin, keyframes per sampler, morph targets per primitive, image pixels (the
+//! `max_*` fields of [`LoadOptions`]) — and an exceeded limit is an [`Error`] naming the
+//! element and the field to raise:
+//!
+//! ```
+//! use sinew_gltf::{GltfAsset, LoadOptions};
+//!
+//! let chain = r#"{"asset": {"version": "2.0"},
+//!   "nodes": [{"children": [1]}, {"children": [2]}, {}]}"#;
+//! let tight = LoadOptions { max_hierarchy_depth: 2, ..LoadOptions::default() };
+//! let e = GltfAsset::from_slice(chain.as_bytes(), &tight).unwrap_err();
+//! assert_eq!(e.element_path(), Some("nodes[2]"));
+//! assert!(e.to_string().contains("LoadOptions::max_hierarchy_depth"));
+//! assert!(GltfAsset::from_slice(chain.as_bytes(), &LoadOptions::default()).is_ok());
+//! ```
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
