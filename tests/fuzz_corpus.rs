@@ -30,6 +30,7 @@ fn regressions(target: &str) -> Vec<PathBuf> {
 
 fn replay(target: &str, body: fn(&[u8])) -> usize {
     let files = regressions(target);
+    assert!(!files.is_empty(), "no committed inputs for {target}");
     for path in &files {
         let bytes = std::fs::read(path).unwrap();
         eprintln!("{target}: {}", path.display());
