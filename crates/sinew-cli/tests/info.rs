@@ -131,21 +131,25 @@ fn unloadable_files_fail_with_one_line() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// A chain as deep as the loader's default `LoadOptions::max_hierarchy_depth` (1,024) prints in
+/// linear size (an indented tree would be quadratic); one node deeper is refused in one line
+/// naming the limit.
 #[test]
-fn info_prints_a_200000_node_chain_in_linear_size() {
-    let n = 200_000;
-    let mut nodes: Vec<String> = (0..n - 1)
-        .map(|i| format!("{{\"children\":[{}]}}", i + 1))
-        .collect();
-    nodes.push("{}".into());
-    let doc = format!(
-        "{{\"asset\":{{\"version\":\"2.0\"}},\"nodes\":[{}],\"scenes\":[{{\"nodes\":[0]}}]}}",
-        nodes.join(",")
-    );
+fn info_prints_a_chain_as_deep_as_the_limit_in_linear_size() {
+    let chain = |n: usize| {
+        let mut nodes: Vec<String> = (0..n - 1)
+            .map(|i| format!("{{\"children\":[{}]}}", i + 1))
+            .collect();
+        nodes.push("{}".into());
+        format!(
+            "{{\"asset\":{{\"version\":\"2.0\"}},\"nodes\":[{}],\"scenes\":[{{\"nodes\":[0]}}]}}",
+            nodes.join(",")
+        )
+    };
+    let n = 1024;
     let path = std::env::temp_dir().join(format!("sinew-cli-chain-{}.gltf", std::process::id()));
-    std::fs::write(&path, doc).unwrap();
+    std::fs::write(&path, chain(n)).unwrap();
     let out = sinew(&["info", path.to_str().unwrap()]);
-    std::fs::remove_file(&path).unwrap();
     assert!(
         out.status.success(),
         "{}",
@@ -153,8 +157,19 @@ fn info_prints_a_200000_node_chain_in_linear_size() {
     );
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(
-        text.contains("(depth 200000) - nodes[199999]"),
+        text.contains("(depth 1024) - nodes[1023]"),
         "deepest node shown with its depth"
     );
     assert!(text.len() < n * 120, "{} bytes", text.len());
+
+    std::fs::write(&path, chain(n + 1)).unwrap();
+    let out = sinew(&["info", path.to_str().unwrap()]);
+    std::fs::remove_file(&path).unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("nodes[1024]") && err.contains("max_hierarchy_depth"),
+        "{err}"
+    );
 }
