@@ -84,6 +84,7 @@ pub(crate) fn load_container(
         ));
     }
     check_extensions(&mut cx)?;
+    crate::limits::check_document(root, options)?;
 
     // Buffers.
     let mut buffers: Vec<Buf<'_>> = Vec::new();
@@ -180,6 +181,7 @@ pub(crate) fn load_container(
 
     let samplers = parse_samplers(root)?;
     let images = parse_images(&mut cx, &buffers, &views, options, fetcher)?;
+    crate::limits::check_images(&images, options)?;
     let textures = parse_textures(root, images.len(), samplers.len())?;
     let materials = parse_materials(root, textures.len())?;
     let cameras = parse_cameras(root)?;
@@ -199,10 +201,10 @@ pub(crate) fn load_container(
     let mut per_instance: u64 = 0;
     for node in &nodes {
         if let Some(s) = node.skin {
-            per_instance += skins[s].joints.len() as u64 * 8;
+            per_instance = per_instance.saturating_add(skins[s].joints.len() as u64 * 8);
         }
         if let Some(m) = node.mesh {
-            per_instance += meshes[m].morph_target_count() as u64 * 4;
+            per_instance = per_instance.saturating_add(meshes[m].morph_target_count() as u64 * 4);
         }
     }
     if per_instance > budget {
@@ -213,6 +215,7 @@ pub(crate) fn load_container(
     }
     let animations = parse_animations(&mut cx, &dec, &mut nodes, &meshes)?;
     check_forest(&mut nodes)?;
+    crate::limits::check_depth(&nodes, options)?;
     let scenes = parse_scenes(root, &nodes)?;
     let default_scene = match json::opt_index(root, "scene", "", scenes.len(), "scenes")? {
         Some(s) => Some(s),
@@ -1267,7 +1270,8 @@ fn parse_animations(
                     format!(
                         "has {out_count} values, but {keys} keyframes of {} need {}",
                         interpolation.as_gltf_str(),
-                        keys * per_key * components
+                        // In u128: a count near 2^61 (no bufferView) overflows usize here.
+                        keys as u128 * per_key as u128 * components as u128
                     ),
                 ));
             }
