@@ -600,6 +600,43 @@ mod wgpu_back_end {
         );
     }
 
+    /// The device lost in the middle of a game: the system's next frame is a `GpuError`, not a
+    /// panic, and a system on a new device takes over every node (`compare` checks that each
+    /// node's component is its slot in the new system's batches and the vertices are right).
+    #[test]
+    fn device_lost_then_a_new_device() {
+        let Some(skinner) = available(WgpuSkinner::standalone) else {
+            return;
+        };
+        let asset = GltfAsset::demo();
+        let mut world = World::new();
+        asset.spawn(&mut world).unwrap();
+        TransformPropagation::new().run(&mut world).unwrap();
+        let expected = cpu_vertices(&mut world, &mut SkinningSystem::new());
+        let device = skinner.device().clone();
+        let mut gpu = GpuSkinningSystem::new(skinner);
+        gpu.run(&mut world).unwrap();
+        device.destroy();
+        let lost = gpu.run(&mut world).and_then(|_| gpu.backend_mut().wait());
+        assert!(
+            matches!(
+                lost,
+                Err(GpuError::DeviceLost(_)) | Err(GpuError::Backend(_))
+            ),
+            "{lost:?}"
+        );
+        drop(gpu);
+
+        let mut gpu = GpuSkinningSystem::new(WgpuSkinner::standalone().unwrap());
+        compare(
+            &mut gpu,
+            &mut world,
+            &expected,
+            2e-4,
+            "wgpu after device loss",
+        );
+    }
+
     /// A buffer without STORAGE usage is refused with an error, not a panic.
     #[test]
     fn engine_buffer_without_storage_is_an_error() {
