@@ -15,7 +15,7 @@ use core::arch::x86_64::{__m128, __m256};
 use glam::Mat4;
 use pulp::x86::V3;
 
-use crate::kernel::{morph_block, Dst, Src, BLOCK};
+use crate::block::{morph_block, Dst, Src, BLOCK};
 use crate::Influence4;
 
 /// Runs the AVX2+FMA loop if this CPU has it; `false` (nothing done) otherwise.

@@ -3,7 +3,8 @@
 use glam::Mat4;
 use sinew_scene::MorphTarget;
 
-use crate::kernel::{self, Dst, Src};
+use crate::block::{Dst, Src, BLOCK};
+use crate::kernel;
 use crate::{Influences, SkinningError};
 
 /// Vertices per parallel task in [`SkinningJob::run_parallel`] when the caller has no better
@@ -177,7 +178,7 @@ impl<'a> SkinningJob<'a> {
         if self.positions.is_empty() {
             return Ok(());
         }
-        let chunk = chunk_vertices.max(kernel::BLOCK);
+        let chunk = chunk_vertices.max(BLOCK);
         let (src, dst) = self.split();
         split_run(&src, 0, dst, chunk);
         Ok(())
@@ -283,7 +284,7 @@ fn split_run(src: &Src<'_>, start: usize, mut dst: Dst<'_>, chunk: usize) {
     }
     // Split on a block boundary so that blocks have the same shape as in a serial run
     // (not needed for identical results, but keeps the vector loops full).
-    let mid = (len / 2).div_ceil(kernel::BLOCK) * kernel::BLOCK;
+    let mid = (len / 2).div_ceil(BLOCK) * BLOCK;
     let (a, b) = dst.split_at(mid);
     rayon::join(
         || split_run(src, start, a, chunk),

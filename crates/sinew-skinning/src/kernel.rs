@@ -9,64 +9,9 @@
 //! chunked and parallel runs give bit-identical results.
 
 use glam::Mat4;
-use sinew_scene::MorphTarget;
 
+use crate::block::{madd, morph_block, Dst, Src, BLOCK};
 use crate::Influence4;
-
-/// Vertices per block: morphed inputs and squared lengths of a block live on the stack.
-pub(crate) const BLOCK: usize = 64;
-
-/// Inputs of one job, validated; absent streams are empty slices.
-pub(crate) struct Src<'a> {
-    /// Joint matrices; empty when the mesh is not skinned (morph targets only).
-    pub mats: &'a [Mat4],
-    pub influences: &'a [Influence4],
-    pub groups: usize,
-    /// Morph targets and weights, `None` when no target has a non-zero weight.
-    pub morph: Option<(&'a [MorphTarget], &'a [f32])>,
-    pub positions: &'a [[f32; 3]],
-    pub normals: &'a [[f32; 3]],
-    pub tangents: &'a [[f32; 4]],
-}
-
-/// Outputs of one range of vertices; absent streams are empty slices.
-pub(crate) struct Dst<'a> {
-    pub positions: &'a mut [[f32; 3]],
-    pub normals: &'a mut [[f32; 3]],
-    pub tangents: &'a mut [[f32; 4]],
-}
-
-impl<'a> Dst<'a> {
-    pub fn len(&self) -> usize {
-        self.positions.len()
-    }
-
-    /// Splits at vertex `mid` (`mid <= len`).
-    pub fn split_at(self, mid: usize) -> (Dst<'a>, Dst<'a>) {
-        fn split<T>(s: &mut [T], mid: usize) -> (&mut [T], &mut [T]) {
-            if s.is_empty() {
-                (Default::default(), Default::default())
-            } else {
-                s.split_at_mut(mid)
-            }
-        }
-        let (p0, p1) = split(self.positions, mid);
-        let (n0, n1) = split(self.normals, mid);
-        let (t0, t1) = split(self.tangents, mid);
-        (
-            Dst {
-                positions: p0,
-                normals: n0,
-                tangents: t0,
-            },
-            Dst {
-                positions: p1,
-                normals: n1,
-                tangents: t1,
-            },
-        )
-    }
-}
 
 /// The name of the code version the skinning loop runs on this CPU: `"x86-64-v3 (AVX2+FMA)"`
 /// or `"portable"` (SSE2 on x86-64 via the compiler's vectorizer, the compile-time target
@@ -119,17 +64,6 @@ fn portable(src: &Src<'_>, start: usize, dst: &mut Dst<'_>) {
         (false, true, false) => range::<FMA, false, true, false>(src, start, dst),
         (false, false, true) => range::<FMA, false, false, true>(src, start, dst),
         (false, true, true) => range::<FMA, false, true, true>(src, start, dst),
-    }
-}
-
-/// `a * b + c`, fused when the version has FMA (a separate multiply and add otherwise:
-/// `f32::mul_add` without hardware FMA is a slow library call).
-#[inline(always)]
-fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
-    if FMA {
-        a.mul_add(b, c)
-    } else {
-        a * b + c
     }
 }
 
@@ -194,62 +128,6 @@ fn range<const FMA: bool, const S: bool, const N: bool, const T: bool>(
             normalize_block::<4>(to);
         }
         off += l;
-    }
-}
-
-/// base + Σ_k w_k · Δ_k for one block (glTF 2.0 §3.7.2.2), skipping zero weights. A target
-/// without a stream displaces nothing; tangent deltas move xyz and keep the base's w.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn morph_block<const FMA: bool, const N: bool, const T: bool>(
-    src: &Src<'_>,
-    targets: &[MorphTarget],
-    weights: &[f32],
-    v0: usize,
-    l: usize,
-    pb: &mut [[f32; 3]; BLOCK],
-    nb: &mut [[f32; 3]; BLOCK],
-    tb: &mut [[f32; 4]; BLOCK],
-) {
-    let pb = &mut pb[..l];
-    pb.copy_from_slice(&src.positions[v0..v0 + l]);
-    let nb = &mut nb[..l];
-    if N {
-        nb.copy_from_slice(&src.normals[v0..v0 + l]);
-    }
-    let tb = &mut tb[..l];
-    if T {
-        tb.copy_from_slice(&src.tangents[v0..v0 + l]);
-    }
-    for (target, &w) in targets.iter().zip(weights) {
-        if w == 0.0 {
-            continue;
-        }
-        if let Some(d) = &target.positions {
-            for (o, d) in pb.iter_mut().zip(&d[v0..v0 + l]) {
-                for c in 0..3 {
-                    o[c] = madd::<FMA>(w, d[c], o[c]);
-                }
-            }
-        }
-        if N {
-            if let Some(d) = &target.normals {
-                for (o, d) in nb.iter_mut().zip(&d[v0..v0 + l]) {
-                    for c in 0..3 {
-                        o[c] = madd::<FMA>(w, d[c], o[c]);
-                    }
-                }
-            }
-        }
-        if T {
-            if let Some(d) = &target.tangents {
-                for (o, d) in tb.iter_mut().zip(&d[v0..v0 + l]) {
-                    for c in 0..3 {
-                        o[c] = madd::<FMA>(w, d[c], o[c]);
-                    }
-                }
-            }
-        }
     }
 }
 

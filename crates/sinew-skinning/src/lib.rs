@@ -54,6 +54,7 @@
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+mod block;
 mod bounds;
 mod error;
 #[cfg(any(feature = "wgpu", feature = "vulkan"))]

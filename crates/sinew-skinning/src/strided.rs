@@ -4,8 +4,9 @@
 use glam::Mat4;
 use sinew_scene::MorphTarget;
 
+use crate::block::Dst;
 use crate::job::{check_inputs, source, MorphInput};
-use crate::kernel::{self, Dst};
+use crate::kernel;
 use crate::{Influences, SkinningError};
 
 /// Vertices deformed per pass through the kernel before they are scattered to the caller's

@@ -10,9 +10,77 @@
 //! never contracts `a * b + c`). (Only which NaN comes out of a NaN input is unspecified, as
 //! everywhere in Rust.)
 
+use glam::{Mat4, Vec4};
 use sinew_scene::{Affine3x4, Transform};
 
-use crate::job::{trs_x4, NO_PARENT};
+/// The parent index of a root node.
+pub const NO_PARENT: u32 = u32::MAX;
+
+/// `T · R · S` of four transforms with one SIMD lane per transform (structure of arrays, as
+/// ozz-animation does), bit-identical to the rows of `Mat4::from_scale_rotation_translation`
+/// of each: every lane performs exactly glam's scalar operations, in the same order
+/// (quaternion to rotation matrix as in glam's `quat_to_axes`, then each axis times its
+/// scale).
+#[inline(always)]
+pub(crate) fn trs_x4(t: [&Transform; 4]) -> [Affine3x4; 4] {
+    // Transposing four quaternions gives x, y, z, w across the four transforms.
+    let q = Mat4::from_cols(
+        Vec4::from(t[0].rotation),
+        Vec4::from(t[1].rotation),
+        Vec4::from(t[2].rotation),
+        Vec4::from(t[3].rotation),
+    )
+    .transpose();
+    let (x, y, z, w) = (q.x_axis, q.y_axis, q.z_axis, q.w_axis);
+    let (x2, y2, z2) = (x + x, y + y, z + z);
+    let (xx, xy, xz) = (x * x2, x * y2, x * z2);
+    let (yy, yz, zz) = (y * y2, y * z2, z * z2);
+    let (wx, wy, wz) = (w * x2, w * y2, w * z2);
+    let one = Vec4::ONE;
+    // Component `axis` of four vectors, one transform per lane.
+    let across = |v: [&glam::Vec3; 4], axis: usize| {
+        Vec4::new(v[0][axis], v[1][axis], v[2][axis], v[3][axis])
+    };
+    let scales = [&t[0].scale, &t[1].scale, &t[2].scale, &t[3].scale];
+    let (sx, sy, sz) = (across(scales, 0), across(scales, 1), across(scales, 2));
+    let translations = [
+        &t[0].translation,
+        &t[1].translation,
+        &t[2].translation,
+        &t[3].translation,
+    ];
+    let translation = |axis: usize| across(translations, axis);
+    // Row r of the matrix across the four transforms (the entries of rotation·scale column
+    // j are glam's `quat_to_axes` axis j times scale j), transposed to one row per transform.
+    let row0 = Mat4::from_cols(
+        (one - (yy + zz)) * sx,
+        (xy - wz) * sy,
+        (xz + wy) * sz,
+        translation(0),
+    )
+    .transpose();
+    let row1 = Mat4::from_cols(
+        (xy + wz) * sx,
+        (one - (xx + zz)) * sy,
+        (yz - wx) * sz,
+        translation(1),
+    )
+    .transpose();
+    let row2 = Mat4::from_cols(
+        (xz - wy) * sx,
+        (yz + wx) * sy,
+        (one - (xx + yy)) * sz,
+        translation(2),
+    )
+    .transpose();
+    [
+        [row0.x_axis, row1.x_axis, row2.x_axis],
+        [row0.y_axis, row1.y_axis, row2.y_axis],
+        [row0.z_axis, row1.z_axis, row2.z_axis],
+        [row0.w_axis, row1.w_axis, row2.w_axis],
+    ]
+    .map(|rows| Affine3x4 { rows })
+}
 
 /// The arithmetic of the propagation loops.
 pub(crate) trait Math: Copy {
@@ -388,6 +456,38 @@ pub(crate) fn dispatch<F: WithMath>(f: F) -> F::Output {
 mod tests {
     use super::*;
     use glam::{Quat, Vec3, Vec4};
+
+    #[test]
+    fn trs_x4_is_bit_identical_to_glam() {
+        let mut ts = Vec::new();
+        for i in 0..64 {
+            let f = i as f32;
+            let q = Quat::from_xyzw((f * 0.7).sin(), (f * 1.3).cos(), -(f * 0.2).sin(), f * 0.1);
+            ts.push(Transform {
+                translation: Vec3::new(f, -0.0, 1e-3 * f),
+                // Normalized, not normalized, identity, a half turn (exact zeros).
+                rotation: match i % 4 {
+                    0 => q.normalize(),
+                    1 => q,
+                    2 => Quat::IDENTITY,
+                    _ => Quat::from_rotation_z(std::f32::consts::PI),
+                },
+                // Negative and zero scales give signed zeros in the w row.
+                scale: Vec3::new(1.0 + f, if i % 3 == 0 { -2.0 } else { 0.5 }, -0.0),
+            });
+        }
+        for four in ts.chunks_exact(4) {
+            let got = trs_x4([&four[0], &four[1], &four[2], &four[3]]);
+            for (g, t) in got.iter().zip(four) {
+                assert_eq!(
+                    g.to_rows_array().map(f32::to_bits),
+                    Affine3x4::from_mat4(t.compute_matrix())
+                        .to_rows_array()
+                        .map(f32::to_bits)
+                );
+            }
+        }
+    }
 
     /// Bits of a matrix, every NaN the same: which NaN a product yields is unspecified
     /// (Rust's float semantics; the compiler may commute operands), only that it is NaN.
