@@ -95,7 +95,9 @@ fn measure(settings: &Settings<'_>, threads: usize) -> Result<Report, String> {
     let mut timings = Timings::default();
     // Frame 0 is a warm-up: it binds the players, builds the propagation order and prepares
     // (or uploads) the meshes, which later frames reuse.
+    let bar = crate::progress::bar(settings.frames as u64 + 1, "bench: frames");
     for frame in 0..=settings.frames {
+        bar.inc(1);
         let t0 = Instant::now();
         animate(&mut world, FRAME_DT);
         let t1 = Instant::now();
@@ -114,6 +116,7 @@ fn measure(settings: &Settings<'_>, threads: usize) -> Result<Report, String> {
             }
         }
     }
+    bar.finish_and_clear();
     let report = Report {
         label,
         backend: backend.describe(),

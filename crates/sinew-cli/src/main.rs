@@ -11,6 +11,7 @@ mod bench;
 #[cfg(any(feature = "wgpu", feature = "vulkan"))]
 mod gpu;
 mod info;
+mod progress;
 #[cfg(feature = "wgpu")]
 mod render;
 mod sample;
@@ -19,6 +20,9 @@ mod sample;
 #[derive(Parser)]
 #[command(name = "sinew", version, about)]
 struct Cli {
+    /// No progress bars (they are only drawn when standard error is a terminal anyway).
+    #[arg(short, long, global = true)]
+    quiet: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -112,6 +116,7 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    progress::set_quiet(cli.quiet);
     #[cfg(any(feature = "wgpu", feature = "vulkan"))]
     ensure_runtime_dir();
     let result = match cli.command {

@@ -243,7 +243,9 @@ pub fn sample_json(
         .map(|mesh| mesh.primitives.iter().map(weight_sum_range).collect())
         .collect();
     let mut first = true;
+    let bar = crate::progress::bar(anims.len() as u64, "sample: animations");
     for anim in anims {
+        bar.inc(1);
         let duration = anim.map_or(0.0, |a| asset.animations[a].duration);
         let sample_times: Vec<f32> = match (&times, anim) {
             (_, None) => vec![0.0],
@@ -396,6 +398,7 @@ pub fn sample_json(
             out.push_str("]}");
         }
     }
+    bar.finish_and_clear();
     out.push_str("]}\n");
     Ok(out)
 }

@@ -431,11 +431,14 @@ pub fn render_gif(request: &Request, out: impl std::io::Write) -> Result<Movie, 
     encoder
         .set_repeat(image::codecs::gif::Repeat::Infinite)
         .map_err(|e| format!("GIF: {e}"))?;
+    let bar = crate::progress::bar(frames as u64, "render: GIF frames");
     let adapter = request.draw(&times, |_, picture| {
         let frame =
             image::Frame::from_parts(picture, 0, 0, image::Delay::from_saturating_duration(delay));
+        bar.inc(1);
         encoder.encode_frame(frame).map_err(|e| format!("GIF: {e}"))
     })?;
+    bar.finish_and_clear();
     Ok(Movie {
         delay,
         drawn: Drawn {
