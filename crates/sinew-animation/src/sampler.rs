@@ -158,17 +158,14 @@ impl SamplingCursor {
     }
 }
 
-/// A rotation keyframe value as the loader stores it: divided by its length (glTF 2.0
-/// §3.11: rotation outputs are unit quaternions), CUBICSPLINE tangents (`is_value` false)
-/// and zero quaternions left as they are. A value already of unit length to within float
-/// rounding (as every loaded one is) is kept bit for bit, so a loaded clip samples exactly as
-/// before and a clip built in code gets the loader's normalization.
+/// A rotation key (`is_value`) normalized by the loader's rule, a CUBICSPLINE tangent as is.
 fn normalized_key(q: &[f32], is_value: bool) -> Quat {
-    let len = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-    if !is_value || len == 0.0 || (len - 1.0).abs() <= 1e-6 {
-        return Quat::from_slice(q);
-    }
-    Quat::from_xyzw(q[0] / len, q[1] / len, q[2] / len, q[3] / len)
+    let q = [q[0], q[1], q[2], q[3]];
+    Quat::from_array(if is_value {
+        sinew_scene::normalize_rotation_key(q)
+    } else {
+        q
+    })
 }
 
 fn to_u32(n: usize) -> Result<u32, AnimationError> {

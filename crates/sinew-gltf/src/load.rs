@@ -1322,10 +1322,8 @@ fn parse_animations(
                     if per_key == 3 && e % 3 != 1 {
                         continue;
                     }
-                    let len = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-                    if len > 0.0 {
-                        q.iter_mut().for_each(|c| *c /= len);
-                    }
+                    let n = sinew_scene::normalize_rotation_key([q[0], q[1], q[2], q[3]]);
+                    q.copy_from_slice(&n);
                 }
             }
             if target_path != TargetPath::Weights {

@@ -76,6 +76,19 @@ pub struct Channel {
     pub components: usize,
 }
 
+/// A rotation keyframe value as sinew stores it: divided by its length (glTF 2.0 §3.11:
+/// rotation outputs are unit quaternions). A zero quaternion is left as it is, and one already
+/// of unit length to within float rounding (|length − 1| ≤ 1e-6) is kept bit for bit. The one
+/// rule of the loader and of clips built in code (`sinew-animation`'s `RuntimeClip`).
+/// CUBICSPLINE tangents are not keyframe values and are never normalized.
+pub fn normalize_rotation_key(q: [f32; 4]) -> [f32; 4] {
+    let len = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+    if len == 0.0 || (len - 1.0).abs() <= 1e-6 {
+        return q;
+    }
+    q.map(|c| c / len)
+}
+
 impl Channel {
     /// Elements stored per keyframe: 3 for `CUBICSPLINE`, else 1.
     pub fn elements_per_key(&self) -> usize {

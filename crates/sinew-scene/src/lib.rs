@@ -43,7 +43,9 @@ pub mod mesh;
 pub mod skin;
 
 pub use affine::Affine3x4;
-pub use animation::{AnimationClip, Channel, Interpolation, Marker, TargetPath};
+pub use animation::{
+    normalize_rotation_key, AnimationClip, Channel, Interpolation, Marker, TargetPath,
+};
 pub use camera::{Camera, Projection};
 pub use components::{
     Children, GlobalTransform, GltfNode, LocalMatrix, MeshBinding, MorphWeights, Name, Parent,

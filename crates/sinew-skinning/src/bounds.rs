@@ -24,6 +24,12 @@ pub struct SkinnedBounds {
 }
 
 impl SkinnedBounds {
+    /// The point box at the origin: what a mesh without positions gets.
+    pub const ZERO: Self = Self {
+        min: Vec3::ZERO,
+        max: Vec3::ZERO,
+    };
+
     /// The box around `points`, `None` when there are none.
     pub fn around(points: impl IntoIterator<Item = Vec3>) -> Option<Self> {
         points.into_iter().fold(None, |b, p| {
@@ -127,16 +133,7 @@ impl JointBounds {
                             min: position,
                             max: position,
                         };
-                        (
-                            point,
-                            vec![
-                                SkinnedBounds {
-                                    min: Vec3::ZERO,
-                                    max: Vec3::ZERO
-                                };
-                                targets
-                            ],
-                        )
+                        (point, vec![SkinnedBounds::ZERO; targets])
                     });
                     *b = b.union(SkinnedBounds {
                         min: position,
@@ -152,6 +149,12 @@ impl JointBounds {
             }
         }
         Self { joints }
+    }
+
+    /// The box of the rest pose with the mesh's default morph `weights` (what a node gets
+    /// before its first frame is skinned); [`SkinnedBounds::ZERO`] without positions.
+    pub fn rest(&self, weights: &[f32]) -> SkinnedBounds {
+        self.bounds(&[], weights).unwrap_or(SkinnedBounds::ZERO)
     }
 
     /// This frame's box in the mesh node's space, from the skin's `joint_matrices` (one per

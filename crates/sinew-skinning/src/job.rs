@@ -115,17 +115,7 @@ impl<'a> SkinningJob<'a> {
     /// one delta per vertex.
     pub fn validate(&self) -> Result<(), SkinningError> {
         let n = self.positions.len();
-        let check = |stream: &'static str, len: usize| {
-            if len == n {
-                Ok(())
-            } else {
-                Err(SkinningError::LengthMismatch {
-                    stream,
-                    len,
-                    expected: n,
-                })
-            }
-        };
+        let check = |stream, len| same_len(stream, len, n);
         check("output positions", self.out_positions.len())?;
         if let Some(out) = &self.out_normals {
             check("output normals", out.len())?;
@@ -185,6 +175,19 @@ impl<'a> SkinningJob<'a> {
     }
 }
 
+/// `Ok` when `stream` has `expected` elements, else the [`SkinningError::LengthMismatch`].
+fn same_len(stream: &'static str, len: usize, expected: usize) -> Result<(), SkinningError> {
+    if len == expected {
+        Ok(())
+    } else {
+        Err(SkinningError::LengthMismatch {
+            stream,
+            len,
+            expected,
+        })
+    }
+}
+
 /// Checks a job's inputs against its `n` vertices: the rest normals and tangents when their
 /// outputs are asked for (`Some(input)`), the influences and joint matrices, and every morph
 /// target with a non-zero weight (only the streams that are output).
@@ -195,17 +198,7 @@ pub(crate) fn check_inputs(
     skin: Option<(&[Mat4], &Influences)>,
     morph: Option<MorphInput<'_>>,
 ) -> Result<(), SkinningError> {
-    let check = |stream: &'static str, len: usize| {
-        if len == n {
-            Ok(())
-        } else {
-            Err(SkinningError::LengthMismatch {
-                stream,
-                len,
-                expected: n,
-            })
-        }
-    };
+    let check = |stream, len| same_len(stream, len, n);
     if let Some(normals) = normals {
         check(
             "normals",

@@ -552,14 +552,7 @@ impl SkinningSystem {
         }
         for (entity, skinned) in new {
             // Filled by the first deformation; the rest-pose box until then.
-            let bounds = skinned
-                .prepared
-                .bounds
-                .bounds(&[], &skinned.prepared.mesh.weights)
-                .unwrap_or(SkinnedBounds {
-                    min: glam::Vec3::ZERO,
-                    max: glam::Vec3::ZERO,
-                });
+            let bounds = skinned.prepared.bounds.rest(&skinned.prepared.mesh.weights);
             // The entity was just returned by a query, so it exists.
             let _ = world.insert(entity, (skinned, bounds));
         }

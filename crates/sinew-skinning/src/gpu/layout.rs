@@ -360,6 +360,18 @@ impl ReadBack {
         let n = self.vertex_count as usize;
         i as usize * n..(i as usize + 1) * n
     }
+
+    /// Instance `i`'s vertices alone (a copy; `instance_count` 1).
+    pub fn instance(&self, i: u32) -> ReadBack {
+        let range = self.instance_range(i);
+        ReadBack {
+            vertex_count: self.vertex_count,
+            instance_count: 1,
+            positions: self.positions[range.clone()].to_vec(),
+            normals: self.normals.as_ref().map(|n| n[range.clone()].to_vec()),
+            tangents: self.tangents.as_ref().map(|t| t[range].to_vec()),
+        }
+    }
 }
 
 #[cfg(test)]

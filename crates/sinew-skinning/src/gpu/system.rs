@@ -430,15 +430,7 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
             .ok_or_else(|| {
                 GpuError::InvalidInput(format!("{node:?}: primitive {primitive} is not skinned"))
             })?;
-        let all = self.backend.read_back(batch)?;
-        let range = all.instance_range(instance);
-        Ok(ReadBack {
-            vertex_count: all.vertex_count,
-            instance_count: 1,
-            positions: all.positions[range.clone()].to_vec(),
-            normals: all.normals.as_ref().map(|n| n[range.clone()].to_vec()),
-            tangents: all.tangents.as_ref().map(|t| t[range].to_vec()),
-        })
+        Ok(self.backend.read_back(batch)?.instance(instance))
     }
 
     /// Every skinned node's vertices, per primitive, copied back from the GPU (waits; one
@@ -453,19 +445,8 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
                 let Some(prim) = prim else { continue };
                 for ((batch, _), slots) in prim.in_use(group.nodes.len()) {
                     let all = self.backend.read_back(batch)?;
-                    for (i, &node) in group.nodes[slots.clone()].iter().enumerate() {
-                        let range = all.instance_range(i as u32);
-                        out.push((
-                            node,
-                            p,
-                            ReadBack {
-                                vertex_count: all.vertex_count,
-                                instance_count: 1,
-                                positions: all.positions[range.clone()].to_vec(),
-                                normals: all.normals.as_ref().map(|n| n[range.clone()].to_vec()),
-                                tangents: all.tangents.as_ref().map(|t| t[range].to_vec()),
-                            },
-                        ));
+                    for (i, &node) in group.nodes[slots].iter().enumerate() {
+                        out.push((node, p, all.instance(i as u32)));
                     }
                 }
             }
@@ -713,6 +694,7 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
                 continue;
             }
             group.moved = false;
+            let rest = group.joint_bounds.rest(&group.mesh.weights);
             for (slot, &node) in group.nodes.iter().enumerate() {
                 let slot = slot as u32;
                 let primitives = group
@@ -727,13 +709,6 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
                         })
                     })
                     .collect();
-                let rest = group
-                    .joint_bounds
-                    .bounds(&[], &group.mesh.weights)
-                    .unwrap_or(SkinnedBounds {
-                        min: glam::Vec3::ZERO,
-                        max: glam::Vec3::ZERO,
-                    });
                 if self.write_bounds {
                     let _ = world.insert(node, (GpuSkinnedMesh { primitives }, rest));
                 } else {
@@ -780,11 +755,7 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
                 .joint_matrices
                 .resize(joints.max(1) * count, Mat4::IDENTITY);
             group.morph_weights.resize(targets.max(1) * count, 0.0);
-            let zero = SkinnedBounds {
-                min: glam::Vec3::ZERO,
-                max: glam::Vec3::ZERO,
-            };
-            group.bounds.resize(count, zero);
+            group.bounds.resize(count, SkinnedBounds::ZERO);
             let default_weights = &group.mesh.weights;
             let joint_bounds = self.write_bounds.then_some(&group.joint_bounds);
             let failed: Vec<(Entity, SkinningError)> = group
@@ -820,7 +791,9 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
                     let matrices = if joints > 0 { &matrices[..] } else { &[] };
                     let weights = if targets > 0 { &weights[..] } else { &[] };
                     if let Some(joint_bounds) = joint_bounds {
-                        *bounds = joint_bounds.bounds(matrices, weights).unwrap_or(zero);
+                        *bounds = joint_bounds
+                            .bounds(matrices, weights)
+                            .unwrap_or(SkinnedBounds::ZERO);
                     }
                     None
                 })

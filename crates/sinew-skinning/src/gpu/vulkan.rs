@@ -710,40 +710,13 @@ impl VulkanSkinner {
     }
 
     fn one_shot_inner(&mut self, f: impl FnOnce(&ash::Device, vk::CommandBuffer)) -> Result<()> {
-        let d = &self.shared.device;
-        let cmd = self.command_buffer;
-        // SAFETY: the fence and command buffer are ours; waiting on the fence first means the
-        // command buffer is no longer pending when it is reset and re-recorded.
-        unsafe {
-            d.wait_for_fences(&[self.fence], true, FENCE_TIMEOUT_NS)
-                .map_err(|e| vk_err("vkWaitForFences", e))?;
-            d.reset_command_buffer(cmd, vk::CommandBufferResetFlags::empty())
-                .map_err(|e| vk_err("vkResetCommandBuffer", e))?;
-            let begin = vk::CommandBufferBeginInfo::default()
-                .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
-            d.begin_command_buffer(cmd, &begin)
-                .map_err(|e| vk_err("vkBeginCommandBuffer", e))?;
-        }
-        f(d, cmd);
-        let cmds = [cmd];
-        let submit = [vk::SubmitInfo::default().command_buffers(&cmds)];
-        // SAFETY: the command buffer is in the recording state; the queue is ours to use for
-        // the duration of the call (external synchronization is the caller's, see `new`).
-        unsafe {
-            d.end_command_buffer(cmd)
-                .map_err(|e| vk_err("vkEndCommandBuffer", e))?;
-            d.reset_fences(&[self.fence])
-                .map_err(|e| vk_err("vkResetFences", e))?;
-            d.queue_submit(self.queue, &submit, self.fence)
-                .map_err(|e| vk_err("vkQueueSubmit", e))?;
-            match d.wait_for_fences(&[self.fence], true, FENCE_TIMEOUT_NS) {
-                Ok(()) => Ok(()),
-                Err(vk::Result::TIMEOUT) => Err(GpuError::DeviceLost(
-                    "GPU work did not finish within 120 s".into(),
-                )),
-                Err(e) => Err(vk_err("vkWaitForFences", e)),
-            }
-        }
+        let (cmd, fence) = (self.command_buffer, self.fence);
+        // The command buffer must not be pending when it is reset and re-recorded.
+        self.wait_fences(&[fence])?;
+        // SAFETY: the fence was waited on, so `cmd` is not pending; the queue is ours to use
+        // for the duration of the call (external synchronization is the caller's, see `new`).
+        unsafe { record_and_submit(&self.shared.device, self.queue, cmd, fence, f) }?;
+        self.wait_fences(&[fence])
     }
 
     /// Uploads a primitive's static streams once (device-local memory, through a staging
@@ -1125,28 +1098,15 @@ impl VulkanSkinner {
         // The slot's previous submission (FRAMES_IN_FLIGHT ago) must be done before its
         // command buffer is re-recorded.
         self.wait_serial(self.frames[frame].serial)?;
-        let d = &self.shared.device;
         let FrameSlot { cmd, fence, .. } = self.frames[frame];
-        // SAFETY: the fence was waited on, so the command buffer is not pending; it is reset,
-        // recorded (pipeline, layout and sets alive) and submitted with the fence.
+        // SAFETY: the fence was waited on, so `cmd` is not pending; pipeline, layout and sets
+        // are alive, and `record`'s contract holds for a command buffer of ours.
         unsafe {
-            d.reset_command_buffer(cmd, vk::CommandBufferResetFlags::empty())
-                .map_err(|e| vk_err("vkResetCommandBuffer", e))?;
-            let begin = vk::CommandBufferBeginInfo::default()
-                .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
-            d.begin_command_buffer(cmd, &begin)
-                .map_err(|e| vk_err("vkBeginCommandBuffer", e))?;
-            self.record(cmd, batches);
-            memory_barrier(d, cmd, SHADER_WRITE, both(VERTEX_READ, TRANSFER_READ));
-            d.end_command_buffer(cmd)
-                .map_err(|e| vk_err("vkEndCommandBuffer", e))?;
-            d.reset_fences(&[fence])
-                .map_err(|e| vk_err("vkResetFences", e))?;
-            let cmds = [cmd];
-            let submit = [vk::SubmitInfo::default().command_buffers(&cmds)];
-            d.queue_submit(self.queue, &submit, fence)
-                .map_err(|e| vk_err("vkQueueSubmit", e))?;
-        }
+            record_and_submit(&self.shared.device, self.queue, cmd, fence, |d, cmd| {
+                self.record(cmd, batches);
+                memory_barrier(d, cmd, SHADER_WRITE, both(VERTEX_READ, TRANSFER_READ));
+            })
+        }?;
         self.frames[frame].serial = serial;
         self.next_serial += 1;
         for batch in batches {
@@ -1321,6 +1281,39 @@ impl super::GpuSkinningSystem<VulkanSkinner> {
         let batches = self.backend_batches();
         // SAFETY: the caller's contract.
         unsafe { self.backend().record(cmd, &batches) };
+    }
+}
+
+/// Resets `cmd`, records `f` into it (one-time submit), and submits it on `queue` to signal
+/// `fence` (reset first). Does not wait.
+///
+/// # Safety
+/// `cmd` and `fence` belong to `d`, `cmd` is not pending and its pool allows resetting it, and
+/// the caller has the external synchronization of `queue`.
+unsafe fn record_and_submit(
+    d: &ash::Device,
+    queue: vk::Queue,
+    cmd: vk::CommandBuffer,
+    fence: vk::Fence,
+    f: impl FnOnce(&ash::Device, vk::CommandBuffer),
+) -> Result<()> {
+    // SAFETY: the function's contract; `cmd` is recording between begin and end.
+    unsafe {
+        d.reset_command_buffer(cmd, vk::CommandBufferResetFlags::empty())
+            .map_err(|e| vk_err("vkResetCommandBuffer", e))?;
+        let begin = vk::CommandBufferBeginInfo::default()
+            .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
+        d.begin_command_buffer(cmd, &begin)
+            .map_err(|e| vk_err("vkBeginCommandBuffer", e))?;
+        f(d, cmd);
+        d.end_command_buffer(cmd)
+            .map_err(|e| vk_err("vkEndCommandBuffer", e))?;
+        d.reset_fences(&[fence])
+            .map_err(|e| vk_err("vkResetFences", e))?;
+        let cmds = [cmd];
+        let submit = [vk::SubmitInfo::default().command_buffers(&cmds)];
+        d.queue_submit(queue, &submit, fence)
+            .map_err(|e| vk_err("vkQueueSubmit", e))
     }
 }
 
