@@ -112,6 +112,26 @@ enum Command {
         #[arg(long, default_value = "cpu")]
         backend: String,
     },
+    /// Play a glTF file in a window: clips, crossfades, speed, a crowd, CPU or GPU skinning,
+    /// frame times (needs the `wgpu` cargo feature, a display and a Vulkan driver). Drop a
+    /// `.gltf` or `.glb` on the window to open it; keys: space pauses, arrows step a frame,
+    /// 1 to 9 pick a clip, F frames the model, H hides the panel, Escape quits.
+    View {
+        /// A `.gltf` or `.glb` file; the built-in demo asset when omitted.
+        file: Option<PathBuf>,
+        /// Who skins at the start: `cpu` or `wgpu` (the panel switches at run time).
+        #[arg(long, default_value = "cpu")]
+        backend: String,
+        /// Instances at the start, on a grid at different phases.
+        #[arg(long, default_value_t = 1)]
+        instances: usize,
+        /// Close the window after this many seconds.
+        #[arg(long)]
+        exit_after: Option<f64>,
+        /// The window's size, WIDTHxHEIGHT.
+        #[arg(long, default_value = "1280x720")]
+        size: String,
+    },
 }
 
 fn main() -> ExitCode {
@@ -177,6 +197,13 @@ fn main() -> ExitCode {
             };
             rendered
         }
+        Command::View {
+            file,
+            backend,
+            instances,
+            exit_after,
+            size,
+        } => view(file, &backend, instances, exit_after, &size),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -185,6 +212,66 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// `sinew view`: the arguments checked, then the viewer (`sinew-view`) runs; its summary is
+/// printed at exit.
+#[cfg(feature = "wgpu")]
+fn view(
+    file: Option<PathBuf>,
+    backend: &str,
+    instances: usize,
+    exit_after: Option<f64>,
+    size: &str,
+) -> Result<(), String> {
+    let skinning = match backend {
+        "cpu" => sinew_view::Skinning::Cpu,
+        "wgpu" => sinew_view::Skinning::Gpu,
+        other => return Err(format!("--backend {other:?}: expected cpu or wgpu")),
+    };
+    if !(1..=sinew_view::scene::MAX_INSTANCES).contains(&instances) {
+        return Err(format!(
+            "--instances {instances}: expected 1 to {}",
+            sinew_view::scene::MAX_INSTANCES
+        ));
+    }
+    if let Some(s) = exit_after.filter(|s| !(s.is_finite() && *s >= 0.0)) {
+        return Err(format!("--exit-after {s}: expected seconds, 0 or more"));
+    }
+    let size = parse_window_size(size)?;
+    let summary = sinew_view::run(sinew_view::Options {
+        file,
+        skinning,
+        instances,
+        exit_after,
+        size,
+    })?;
+    println!("{summary}");
+    Ok(())
+}
+
+#[cfg(not(feature = "wgpu"))]
+fn view(
+    _: Option<PathBuf>,
+    _: &str,
+    _: usize,
+    _: Option<f64>,
+    _: &str,
+) -> Result<(), String> {
+    Err("view: sinew was built without wgpu (rebuild with `--features wgpu`)".into())
+}
+
+/// Parses `WIDTHxHEIGHT` for the window (each 16 to 8192).
+#[cfg(feature = "wgpu")]
+fn parse_window_size(size: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("--size {size:?}: expected WIDTHxHEIGHT, e.g. 1280x720 (16 to 8192 each)");
+    let (w, h) = size.split_once(['x', 'X']).ok_or_else(bad)?;
+    let w: u32 = w.trim().parse().map_err(|_| bad())?;
+    let h: u32 = h.trim().parse().map_err(|_| bad())?;
+    if !(16..=8192).contains(&w) || !(16..=8192).contains(&h) {
+        return Err(bad());
+    }
+    Ok((w, h))
 }
 
 /// Gives the process a private `XDG_RUNTIME_DIR` when it has none (a headless machine, a CI
