@@ -4,40 +4,37 @@
 //! in one PNG, or, for a `.gif` output, an animated GIF of the clip at its own pace.
 //!
 //! Each tile or frame is one frame of the whole pipeline (`animate` → `TransformPropagation`
-//! → `SkinningSystem` on the CPU, or with `--backend wgpu|vulkan` that GPU back end's output
-//! read back; the clip sampled alone from the rest pose as `sinew sample` does), then every
-//! primitive of every mesh node of the default scene drawn in world space: base colour (factor × `COLOR_0` × base colour texture, with `KHR_texture_transform` and
-//! the glTF sampler; the diffuse ones for `KHR_materials_pbrSpecularGlossiness`), alpha
-//! modes (`MASK` cut out, `BLEND` blended after the opaque ones), emissive factor, and a
-//! Lambert light from above the camera, both faces lit (no culling, so the winding that a
-//! negative-determinant node flips does not matter). A preview, not a PBR renderer: metal,
-//! roughness, normal and occlusion maps and punctual lights are not drawn.
+//! → skinning; the clip sampled alone from the rest pose as `sinew sample` does), then every
+//! primitive of every mesh node of the default scene drawn by `sinew-render` (what it draws:
+//! [`sinew_render::Renderer`]). Who skins: `SkinningSystem` on the CPU, its vertices uploaded
+//! (`--backend cpu`); the wgpu `GpuSkinningSystem` on the renderer's own device, its output
+//! buffers drawn in place (`--backend wgpu`); or the Vulkan back end on a device of its own,
+//! its output read back and uploaded (`--backend vulkan`).
 //!
 //! The camera is the same for every tile or frame: by default framed on the union of all
-//! their vertices, looking at the model's front (+Z, glTF 2.0 §3.4) from a little above and
-//! to the right; with `--camera INDEX`, the first node of the scene that uses
-//! `cameras[INDEX]`, with the spec's projection (§3.10.3) mapped to wgpu's 0..1 depth.
+//! their vertices (for a GPU back end, read back once for this), looking at the model's front
+//! (+Z, glTF 2.0 §3.4) from a little above and to the right; with `--camera INDEX`, the first
+//! node of the scene that uses `cameras[INDEX]`, with the spec's projection (§3.10.3) mapped
+//! to wgpu's 0..1 depth.
+//!
+//! This module is the command: its arguments, the posing loop, tile sheets and GIFs.
 
-use std::collections::HashMap;
 use std::path::Path;
 
-use bytemuck::{Pod, Zeroable};
 use sinew_animation::AnimationPlayer;
 use sinew_gltf::GltfAsset;
-use sinew_scene::glam::{Mat3, Mat4, Vec3, Vec4};
-use sinew_scene::hecs::{Entity, World};
-use sinew_scene::{
-    Camera, GlobalTransform, Material, MeshBinding, Primitive, PrimitiveMode, Projection,
-    TextureRef,
+use sinew_render::{
+    gather_with, gpu_batches, wgpu, Bounds, Draw, Frame, GatherOptions, GpuBatch, Offscreen,
+    Renderer, View,
 };
-use sinew_skinning::{SkinnedMesh, SkinningSystem};
+use sinew_scene::glam::Mat4;
+use sinew_scene::hecs::World;
+use sinew_scene::{Camera, GlobalTransform};
+use sinew_skinning::SkinningSystem;
 use sinew_transform::TransformPropagation;
 
-use crate::gpu::{Deformed, GpuCrowd};
+use crate::gpu::GpuCrowd;
 use crate::sample::{parse_times, pose_clip, select, Selection};
-use draw::Renderer;
-
-mod draw;
 
 /// What `sinew render` was asked for.
 pub struct Settings<'a> {
@@ -274,28 +271,40 @@ impl<'a> Request<'a> {
         };
         let mut propagation = TransformPropagation::new();
         let mut skinning = SkinningSystem::new();
-        // A GPU back end skins every deformed primitive instead, read back for drawing.
         let mut crowd = match self.backend {
             "cpu" => None,
             name => Some(GpuCrowd::new(name, &mut world)?),
         };
-        // One frame of the pipeline at `time`: the draws in world space, and the glTF
-        // camera's world matrix and projection if one was asked for.
-        let mut pose = |time: f32| -> Result<Posed, String> {
+        let (mut renderer, adapter) = renderer_for(crowd.as_ref())?;
+        let materials = renderer.materials(asset);
+        for warning in &materials.warnings {
+            eprintln!("warning: {warning}");
+        }
+        // One frame of the pipeline at `time`: the draws in world space (and the GPU batches
+        // when they are drawn in place), and the glTF camera's world matrix and projection if
+        // one was asked for. `read_back`: a GPU back end's vertices come back to the CPU.
+        let mut pose = |time: f32, read_back: bool| -> Result<Posed, String> {
             pose_clip(&mut world, player, anim, time, &mut propagation)?;
-            let deformed = match &mut crowd {
+            let mut replaced = None;
+            let mut batches = Vec::new();
+            match &mut crowd {
                 Some(crowd) => {
                     crowd.skin(&mut world)?;
-                    Some(crowd.read_back()?)
+                    match crowd {
+                        #[cfg(feature = "wgpu")]
+                        GpuCrowd::Wgpu(system) if !read_back => {
+                            batches = gpu_batches(system, &world);
+                        }
+                        _ => replaced = Some(crowd.read_back()?),
+                    }
                 }
                 None => {
                     let report = skinning.run(&mut world);
                     if let Some((_, e)) = report.errors.first() {
                         return Err(format!("skinning: {e}"));
                     }
-                    None
                 }
-            };
+            }
             let camera = match camera_node {
                 Some(node) => {
                     let global = world
@@ -308,7 +317,16 @@ impl<'a> Request<'a> {
                 }
                 None => None,
             };
-            Ok((gather(&world, asset, deformed.as_ref()), camera))
+            let options = GatherOptions {
+                replaced: replaced.as_ref(),
+                skip_gpu_skinned: !batches.is_empty(),
+            };
+            let draws = gather_with(&world, &asset.materials, &options);
+            Ok(Posed {
+                draws,
+                batches,
+                camera,
+            })
         };
 
         // The automatic camera is the same for every time, framed on all of them: a first
@@ -319,22 +337,47 @@ impl<'a> Request<'a> {
             None => {
                 let mut bounds = Bounds::default();
                 for &time in times {
-                    bounds.add(&pose(time)?.0);
+                    bounds.add(&pose(time, true)?.draws);
                 }
                 Some(bounds.view(aspect))
             }
         };
-        let mut gpu = Renderer::new(asset, size)?;
+        let offscreen = Offscreen::new(&renderer, size).map_err(|e| format!("--size: {e}"))?;
         for (k, &time) in times.iter().enumerate() {
-            let (draws, camera) = pose(time)?;
-            let view = match &camera {
+            let posed = pose(time, false)?;
+            let view = match &posed.camera {
                 Some((global, camera)) => View::from_camera(global, camera, aspect),
                 None => framing.unwrap_or_else(|| Bounds::default().view(aspect)),
             };
-            each(k, gpu.draw(&draws, &view)?)?;
+            let frame = Frame {
+                draws: &posed.draws,
+                batches: &posed.batches,
+                ..Frame::new(view, &materials)
+            };
+            let picture = renderer
+                .render_image(&offscreen, &frame)
+                .map_err(|e| format!("render: {e}"))?;
+            each(k, picture)?;
         }
-        Ok(gpu.adapter.clone())
+        Ok(adapter)
     }
+}
+
+/// The renderer: on the wgpu skinning system's own device (its output drawn in place), else
+/// on a device of its own; and the adapter's name.
+fn renderer_for(crowd: Option<&GpuCrowd>) -> Result<(Renderer, String), String> {
+    #[cfg(feature = "wgpu")]
+    if let Some(GpuCrowd::Wgpu(system)) = crowd {
+        let skinner = system.backend();
+        // sRGB RGBA8 with 4 samples a pixel: WebGPU guarantees both on every adapter.
+        let format = wgpu::TextureFormat::Rgba8UnormSrgb;
+        let renderer = Renderer::new(skinner.device(), skinner.queue(), format, 4);
+        return Ok((renderer, skinner.adapter_name()));
+    }
+    let _ = crowd;
+    let renderer = Renderer::headless().map_err(|e| format!("render: {e}"))?;
+    let adapter = renderer.adapter_name().to_owned();
+    Ok((renderer, adapter))
 }
 
 /// What a render drew.
@@ -449,289 +492,12 @@ pub fn render_gif(request: &Request, out: impl std::io::Write) -> Result<Movie, 
     })
 }
 
-/// One posed frame: its draws, and the chosen glTF camera's world matrix and projection.
-type Posed = (Vec<Draw>, Option<(Mat4, Camera)>);
-
-/// One vertex as the shader reads it, in world space.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable)]
-struct Vertex {
-    position: [f32; 3],
-    /// Zero when the primitive has no normals (the shader then shades the face flat).
-    normal: [f32; 3],
-    color: [f32; 4],
-    uv: [f32; 2],
-}
-
-/// How a draw's indices connect its vertices.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Topology {
-    Triangles,
-    Lines,
-    Points,
-}
-
-/// One primitive of one mesh node, ready to draw.
-struct Draw {
-    /// Index into the asset's materials; `None`: the default material.
-    material: Option<usize>,
-    topology: Topology,
-    vertices: Vec<Vertex>,
-    /// As a list of `topology` (strips, fans and loops unrolled).
-    indices: Vec<u32>,
-}
-
-/// Every primitive of every mesh node in `world`, in world space: deformed as a GPU back end
-/// read them back (`gpu`, by node and primitive), else as `SkinningSystem` deformed them,
-/// else as the mesh has them.
-fn gather(
-    world: &World,
-    asset: &GltfAsset,
-    gpu: Option<&HashMap<(Entity, usize), Deformed>>,
-) -> Vec<Draw> {
-    let mut draws = Vec::new();
-    let mut query = world.query::<(Entity, &MeshBinding, &GlobalTransform, Option<&SkinnedMesh>)>();
-    for (entity, binding, global, deformed) in query.iter() {
-        let g = global.0.to_mat4();
-        // Normals go through the inverse transpose of the upper 3×3 (non-uniform scale).
-        let normal_matrix = Mat3::from_mat4(g).inverse().transpose();
-        for (index, prim) in binding.mesh.primitives.iter().enumerate() {
-            if prim.positions.is_empty() {
-                continue; // clients may skip primitives without POSITION (glTF 2.0 §3.7.2.1)
-            }
-            let from_gpu = gpu.and_then(|g| g.get(&(entity, index)));
-            let from_cpu = deformed.and_then(|d| d.primitives.get(index));
-            let (positions, normals) = match (from_gpu, from_cpu) {
-                (Some((p, n)), _) if p.len() == prim.positions.len() => (p, n.as_ref()),
-                (_, Some(d)) if d.positions.len() == prim.positions.len() => {
-                    (&d.positions, d.normals.as_ref())
-                }
-                _ => (&prim.positions, prim.normals.as_ref()),
-            };
-            let material = binding.materials.get(index).copied().flatten();
-            let texture = material
-                .and_then(|m| asset.materials.get(m))
-                .and_then(|m| base_color(m).1);
-            // KHR_texture_transform's `uv' = T · R · S · uv`, with R the rotation matrix its
-            // spec gives ((cos, sin), (−sin, cos)): its sine and cosine once a primitive.
-            let uvs = texture.and_then(|t| {
-                let set = t.transform.and_then(|x| x.tex_coord).unwrap_or(t.tex_coord);
-                let transform = t
-                    .transform
-                    .map(|x| (x.rotation.sin_cos(), x.scale, x.offset));
-                prim.texcoords.get(set as usize).map(|uv| (uv, transform))
-            });
-            let vertices = (0..positions.len())
-                .map(|v| {
-                    let n = normals.and_then(|n| n.get(v)).map_or(Vec3::ZERO, |&n| {
-                        (normal_matrix * Vec3::from(n)).normalize_or_zero()
-                    });
-                    let uv = uvs.and_then(|(uv, transform)| {
-                        let [u, w] = *uv.get(v)?;
-                        Some(match transform {
-                            Some(((s, c), scale, offset)) => {
-                                let (su, sv) = (scale[0] * u, scale[1] * w);
-                                [c * su + s * sv + offset[0], -s * su + c * sv + offset[1]]
-                            }
-                            None => [u, w],
-                        })
-                    });
-                    Vertex {
-                        position: g.transform_point3(Vec3::from(positions[v])).to_array(),
-                        normal: n.to_array(),
-                        color: prim
-                            .colors
-                            .first()
-                            .and_then(|c| c.get(v))
-                            .copied()
-                            .unwrap_or([1.0; 4]),
-                        uv: uv.unwrap_or([0.0; 2]),
-                    }
-                })
-                .collect();
-            let (topology, indices) = list_indices(prim);
-            draws.push(Draw {
-                material,
-                topology,
-                vertices,
-                indices,
-            });
-        }
-    }
-    draws
-}
-
-/// The base colour factor and texture the shader multiplies: the metallic-roughness ones,
-/// or the diffuse ones of `KHR_materials_pbrSpecularGlossiness`.
-fn base_color(material: &Material) -> ([f32; 4], Option<TextureRef>) {
-    match &material.specular_glossiness {
-        Some(sg) => (sg.diffuse_factor, sg.diffuse_texture),
-        None => (material.base_color_factor, material.base_color_texture),
-    }
-}
-
-/// The primitive's indices as a plain list of its topology (glTF 2.0 §3.7.2.1): strips and
-/// fans unrolled into triangles, strips and loops into line segments.
-fn list_indices(prim: &Primitive) -> (Topology, Vec<u32>) {
-    let index: Vec<u32> = match &prim.indices {
-        Some(i) => i.clone(),
-        None => (0..prim.positions.len() as u32).collect(),
-    };
-    let n = index.len();
-    match prim.mode {
-        PrimitiveMode::Points => (Topology::Points, index),
-        PrimitiveMode::Lines => (Topology::Lines, index[..n - n % 2].to_vec()),
-        PrimitiveMode::LineStrip | PrimitiveMode::LineLoop => {
-            let mut out: Vec<u32> = index.windows(2).flatten().copied().collect();
-            if prim.mode == PrimitiveMode::LineLoop && n > 2 {
-                out.extend([index[n - 1], index[0]]);
-            }
-            (Topology::Lines, out)
-        }
-        PrimitiveMode::Triangles => (Topology::Triangles, index[..n - n % 3].to_vec()),
-        PrimitiveMode::TriangleStrip => (
-            Topology::Triangles,
-            (0..n.saturating_sub(2))
-                .flat_map(|i| match i % 2 {
-                    0 => [index[i], index[i + 1], index[i + 2]],
-                    _ => [index[i + 1], index[i], index[i + 2]],
-                })
-                .collect(),
-        ),
-        PrimitiveMode::TriangleFan => (
-            Topology::Triangles,
-            (1..n.saturating_sub(1))
-                .flat_map(|i| [index[i], index[i + 1], index[0]])
-                .collect(),
-        ),
-    }
-}
-
-/// Where the camera is and how it projects.
-#[derive(Clone, Copy, Debug)]
-struct View {
-    view_projection: Mat4,
-    eye: Vec3,
-    /// Towards the light, in world space.
-    light: Vec3,
-}
-
-impl View {
-    /// The view of a glTF camera whose node has the global matrix `global`: it looks down
-    /// its local −Z (§3.10.1); the spec's projection is OpenGL's (z in −w..w), mapped here to
-    /// wgpu's 0..w.
-    fn from_camera(global: &Mat4, camera: &Camera, aspect: f32) -> Self {
-        let to_zero_one = Mat4::from_cols(
-            Vec4::X,
-            Vec4::Y,
-            Vec4::Z * 0.5,
-            Vec4::new(0.0, 0.0, 0.5, 1.0),
-        );
-        Self::new(to_zero_one * camera.projection(aspect), *global)
-    }
-
-    /// With the camera's world matrix `camera` (its inverse is the view matrix).
-    fn new(projection: Mat4, camera: Mat4) -> Self {
-        let eye = camera.w_axis.truncate();
-        // From above and to the left of the camera, a little towards the model.
-        let light = (camera.x_axis.truncate() * -0.4
-            + camera.y_axis.truncate() * 0.8
-            + camera.z_axis.truncate() * 0.6)
-            .normalize_or(Vec3::Y);
-        Self {
-            view_projection: projection * camera.inverse(),
-            eye,
-            light,
-        }
-    }
-}
-
-/// The box around the finite vertex positions seen so far.
-#[derive(Clone, Copy, Debug)]
-struct Bounds {
-    lo: Vec3,
-    hi: Vec3,
-}
-
-impl Default for Bounds {
-    fn default() -> Self {
-        Self {
-            lo: Vec3::splat(f32::INFINITY),
-            hi: Vec3::splat(f32::NEG_INFINITY),
-        }
-    }
-}
-
-impl Bounds {
-    fn add(&mut self, draws: &[Draw]) {
-        for v in draws.iter().flat_map(|d| &d.vertices) {
-            let p = Vec3::from(v.position);
-            if p.is_finite() {
-                self.lo = self.lo.min(p);
-                self.hi = self.hi.max(p);
-            }
-        }
-    }
-
-    /// A camera that sees the whole box: looking at it from the front (+Z), 25° to the
-    /// right and 15° above, with a 40° vertical field of view, as close as its corners allow.
-    fn view(self, aspect: f32) -> View {
-        let (lo, hi) = if self.lo.x > self.hi.x {
-            (Vec3::splat(-1.0), Vec3::splat(1.0)) // nothing to see
-        } else {
-            (self.lo, self.hi)
-        };
-        let center = (lo + hi) * 0.5;
-        let radius = ((hi - lo).length() * 0.5).max(1e-4);
-        let yfov = 40f32.to_radians();
-        let (azimuth, elevation) = (25f32.to_radians(), 15f32.to_radians());
-        let direction = Vec3::new(
-            azimuth.sin() * elevation.cos(),
-            elevation.sin(),
-            azimuth.cos() * elevation.cos(),
-        );
-        let forward = -direction;
-        let right = forward.cross(Vec3::Y).normalize_or(Vec3::X);
-        let up = right.cross(forward);
-        // The nearest distance from the centre at which every corner of the box is inside both
-        // fields of view: a corner at (x, y) across and z towards the camera needs
-        // |x| <= tan(half horizontal fov) · (distance − z), and so for y.
-        let (tan_y, tan_x) = ((0.5 * yfov).tan(), (0.5 * yfov).tan() * aspect);
-        let mut distance: f32 = radius * 1e-3;
-        for corner in 0..8 {
-            let pick = |bit: usize, a: f32, b: f32| if corner & bit == 0 { a } else { b };
-            let p = Vec3::new(
-                pick(1, lo.x, hi.x),
-                pick(2, lo.y, hi.y),
-                pick(4, lo.z, hi.z),
-            ) - center;
-            let z = p.dot(direction);
-            distance = distance
-                .max(p.dot(right).abs() / tan_x + z)
-                .max(p.dot(up).abs() / tan_y + z);
-        }
-        let distance = distance * 1.08; // a margin
-        let eye = center + direction * distance;
-        let near = (distance - radius * 1.5).max(distance * 1e-3);
-        let far = distance + radius * 1.5;
-        // The camera's world matrix: it looks down its −Z at the centre, +Y up.
-        let world = Mat4::from_cols(
-            right.extend(0.0),
-            up.extend(0.0),
-            (-forward).extend(0.0),
-            eye.extend(1.0),
-        );
-        let camera = Camera {
-            name: None,
-            projection: Projection::Perspective {
-                yfov,
-                aspect_ratio: Some(aspect),
-                znear: near,
-                zfar: Some(far),
-            },
-        };
-        View::from_camera(&world, &camera, aspect)
-    }
+/// One posed frame: its CPU draws, its GPU batches drawn in place, and the chosen glTF
+/// camera's world matrix and projection.
+struct Posed {
+    draws: Vec<Draw>,
+    batches: Vec<GpuBatch>,
+    camera: Option<(Mat4, Camera)>,
 }
 
 #[cfg(test)]
@@ -761,16 +527,6 @@ mod tests {
         render_gif(&Request::new(asset, anim, times, size, None, "cpu")?, out)
     }
 
-    fn primitive(mode: PrimitiveMode, vertices: usize, indices: Option<Vec<u32>>) -> Primitive {
-        Primitive {
-            mode,
-            indices,
-            vertex_count: vertices,
-            positions: vec![[0.0; 3]; vertices],
-            ..Default::default()
-        }
-    }
-
     #[test]
     fn sizes() {
         assert_eq!(parse_size("320x240"), Ok((320, 240)));
@@ -778,124 +534,6 @@ mod tests {
         for bad in ["0x10", "10x0", "5000x10", "abc", "10", "10x", "-1x5"] {
             assert!(parse_size(bad).is_err(), "{bad}");
         }
-    }
-
-    #[test]
-    fn topologies_become_lists() {
-        // glTF 2.0 §3.7.2.1: strip triangle i is (i, i+1, i+2), odd ones (i+1, i, i+2).
-        let strip = primitive(PrimitiveMode::TriangleStrip, 5, None);
-        assert_eq!(
-            list_indices(&strip),
-            (Topology::Triangles, vec![0, 1, 2, 2, 1, 3, 2, 3, 4])
-        );
-        let fan = primitive(PrimitiveMode::TriangleFan, 4, Some(vec![3, 2, 1, 0]));
-        assert_eq!(
-            list_indices(&fan),
-            (Topology::Triangles, vec![2, 1, 3, 1, 0, 3])
-        );
-        let looped = primitive(PrimitiveMode::LineLoop, 3, None);
-        assert_eq!(
-            list_indices(&looped),
-            (Topology::Lines, vec![0, 1, 1, 2, 2, 0])
-        );
-        let strip = primitive(PrimitiveMode::LineStrip, 3, None);
-        assert_eq!(list_indices(&strip), (Topology::Lines, vec![0, 1, 1, 2]));
-        // Incomplete trailing primitives are dropped; too few vertices draw nothing.
-        let lines = primitive(PrimitiveMode::Lines, 3, None);
-        assert_eq!(list_indices(&lines), (Topology::Lines, vec![0, 1]));
-        let triangles = primitive(PrimitiveMode::Triangles, 4, None);
-        assert_eq!(
-            list_indices(&triangles),
-            (Topology::Triangles, vec![0, 1, 2])
-        );
-        for mode in [PrimitiveMode::TriangleStrip, PrimitiveMode::TriangleFan] {
-            assert!(list_indices(&primitive(mode, 2, None)).1.is_empty());
-        }
-        assert!(list_indices(&primitive(PrimitiveMode::LineStrip, 1, None))
-            .1
-            .is_empty());
-        let points = primitive(PrimitiveMode::Points, 2, None);
-        assert_eq!(list_indices(&points), (Topology::Points, vec![0, 1]));
-    }
-
-    /// Clip-space position of `p` as x/w, y/w, z/w.
-    fn project(view: &View, p: Vec3) -> Vec3 {
-        let c = view.view_projection * p.extend(1.0);
-        c.truncate() / c.w
-    }
-
-    #[test]
-    fn the_automatic_camera_sees_every_vertex() {
-        let points = [
-            [0.0, 0.0, 0.0],
-            [4.0, 1.0, -2.0],
-            [-1.0, 7.0, 3.0],
-            [2.0, -3.0, 0.5],
-        ];
-        let draw = Draw {
-            material: None,
-            topology: Topology::Points,
-            vertices: points
-                .iter()
-                .map(|&position| Vertex {
-                    position,
-                    normal: [0.0; 3],
-                    color: [1.0; 4],
-                    uv: [0.0; 2],
-                })
-                .collect(),
-            indices: vec![0, 1, 2, 3],
-        };
-        for aspect in [0.5, 1.0, 3.0] {
-            let mut bounds = Bounds::default();
-            bounds.add(std::slice::from_ref(&draw));
-            let view = bounds.view(aspect);
-            let mut widest: f32 = 0.0;
-            for p in points {
-                let ndc = project(&view, Vec3::from(p));
-                assert!(ndc.x.abs() <= 1.0 && ndc.y.abs() <= 1.0, "{aspect}: {ndc}");
-                assert!(ndc.z > 0.0 && ndc.z < 1.0, "{aspect}: depth {}", ndc.z);
-                widest = widest.max(ndc.x.abs()).max(ndc.y.abs());
-            }
-            // Framed closely: the box's corners may stick out further than the points.
-            assert!(
-                widest > 0.5,
-                "{aspect}: the model fills {widest} of the frame"
-            );
-            // Looking at the front (+Z) from above.
-            assert!(view.eye.z > 0.0 && view.eye.y > 2.0);
-        }
-    }
-
-    #[test]
-    fn a_gltf_camera_maps_its_depth_range_to_zero_one() {
-        let camera = Camera {
-            name: None,
-            projection: Projection::Perspective {
-                yfov: 1.0,
-                aspect_ratio: None,
-                znear: 0.5,
-                zfar: Some(10.0),
-            },
-        };
-        // The camera at (0, 0, 5), looking down −Z (§3.10.1).
-        let global = Mat4::from_translation(Vec3::new(0.0, 0.0, 5.0));
-        let view = View::from_camera(&global, &camera, 1.0);
-        assert!(project(&view, Vec3::new(0.0, 0.0, 4.5)).z.abs() < 1e-6);
-        assert!((project(&view, Vec3::new(0.0, 0.0, -5.0)).z - 1.0).abs() < 1e-5);
-        assert_eq!(view.eye, Vec3::new(0.0, 0.0, 5.0));
-        let orthographic = Camera {
-            name: None,
-            projection: Projection::Orthographic {
-                xmag: 2.0,
-                ymag: 2.0,
-                znear: 1.0,
-                zfar: 3.0,
-            },
-        };
-        let view = View::from_camera(&global, &orthographic, 1.0);
-        let p = project(&view, Vec3::new(2.0, -2.0, 3.0));
-        assert!((p - Vec3::new(1.0, -1.0, 0.5)).length() < 1e-5, "{p}");
     }
 
     #[test]
