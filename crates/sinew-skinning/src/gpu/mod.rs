@@ -54,6 +54,65 @@
 //! engine may also hand in its own buffer (and a base offset in it) for a batch's output. The
 //! layout is a uniform of the one shader, not a shader variant, so one pipeline serves every
 //! layout.
+//!
+//! # Drawing the output in place
+//! The skinned streams never need to leave the GPU: the engine's draw reads the batch's
+//! output buffer itself (usage `VERTEX | STORAGE | COPY_SRC` for wgpu, `VERTEX_BUFFER |
+//! STORAGE_BUFFER | TRANSFER_SRC` for Vulkan). What it needs is in
+//! [`GpuSkinningSystem::batches`] (per batch: the buffer, its [`OutputLayout`], and the mesh
+//! node of each instance in batch order) or in each node's [`GpuSkinnedMesh`] (per primitive:
+//! the buffer and that instance's own layout).
+//!
+//! **Vertex layout.** Every stream is `f32`s, [`VertexFormat::Float32x3`] (12 bytes) or
+//! [`VertexFormat::Float32x4`] (16 bytes; `w` is 1 for positions, 0 for normals, the
+//! handedness ±1 for tangents), in the order position, normal, tangent (those written):
+//!
+//! | [`OutputFormat`] | vertex `v` of a stream at (from the instance's first byte) | `array_stride` | `instance_stride` |
+//! |---|---|---|---|
+//! | default: `Float32x4`, [`Arrangement::Interleaved`], position + normal + tangent | position `48·v`, normal `48·v + 16`, tangent `48·v + 32` | 48 | `48 · vertex_count` |
+//! | `Float32x3`, interleaved, position + normal | position `24·v`, normal `24·v + 12` | 24 | `24 · vertex_count` |
+//! | `Float32x4`, [`Arrangement::Separate`], position + normal | position `16·v`, normal `16·vertex_count + 16·v` | 16 | `32 · vertex_count` |
+//!
+//! (a stream the primitive lacks is left out, and the later ones move up). Read the numbers
+//! from the layout rather than this table: stream `s` of instance `i`, vertex `v` starts at
+//! byte `base_offset + i · instance_stride + s.offset + v · s.stride`, with `s` one of
+//! [`OutputLayout::position`], [`normal`](OutputLayout::normal),
+//! [`tangent`](OutputLayout::tangent). The vertices are in the mesh node's space: the draw
+//! applies the node's `GlobalTransform` (and its inverse transpose to normals and tangents).
+//! UVs, colours and indices are not deformed: they come from the engine's own static buffers,
+//! made from the primitive as for any mesh.
+//!
+//! **One draw per instance, as a vertex buffer.** For instance `i`, bind the buffer at byte
+//! `base_offset + i · instance_stride + s.offset` with `array_stride = s.stride` and an
+//! attribute of format `s.format` at offset 0 (an interleaved record can be bound once, its
+//! streams as attributes at their `offset`s); or bind it once at `base_offset + s.offset` and
+//! pass a base vertex of `i · instance_stride / s.stride` (always whole for interleaved
+//! outputs). `examples/gpu_skinning_wgpu.rs` draws this way.
+//!
+//! **One draw per batch, as a storage buffer.** Bind the buffer read-only in the vertex
+//! shader (`var<storage, read> skinned: array<f32>`), draw the primitive's indices once with
+//! `instance_count = nodes.len()`, and let the instance index select the vertices: the
+//! position of `(instance_index, vertex_index)` is the float at word
+//! `(base_offset + instance_index · instance_stride + position.offset + vertex_index ·
+//! position.stride) / 4` (every term is a multiple of 4); the instance's node matrix comes from
+//! a per-batch buffer in the same order (`nodes[instance_index]`). `examples/gpu_skin_and_draw.rs`
+//! and `sinew-render` draw this way.
+//!
+//! **Ordering between the compute pass and the draw.**
+//! * wgpu: record `GpuSkinningSystem::encode` into the same command encoder before the
+//!   render pass that draws (or submit the skinning on the same queue earlier, as
+//!   [`GpuSkinningSystem::run`] does). wgpu's resource tracking puts the barrier between the
+//!   compute shader's storage writes and the vertex input's (or vertex shader's) reads; the
+//!   pose uploads of [`GpuSkinningSystem::prepare`] go through `Queue::write_buffer` and land
+//!   before the next submission.
+//! * Vulkan: after `record` into the engine's command buffer, a memory barrier
+//!   `srcStage = COMPUTE_SHADER, srcAccess = SHADER_WRITE → dstStage = VERTEX_INPUT,
+//!   dstAccess = VERTEX_ATTRIBUTE_READ` before the render pass (`record_vertex_barrier`
+//!   records exactly that, a global memory barrier; a buffer memory barrier on the output's
+//!   range is equivalent). An engine reading the output as a storage buffer in its vertex
+//!   shader needs `dstStage = VERTEX_SHADER, dstAccess = SHADER_READ` instead (or both).
+//!   The same command buffer, or a later submission on the same queue, keeps the order; a
+//!   draw on another queue also needs a semaphore.
 
 use glam::Mat4;
 use sinew_scene::Primitive;
