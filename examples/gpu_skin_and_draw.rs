@@ -84,32 +84,8 @@ pub fn run() -> Result<Option<[usize; 2]>, Box<dyn std::error::Error>> {
     assert!(report.errors.is_empty(), "{:?}", report.errors);
 
     // --- The engine's pipeline and offscreen target. ---
-    let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some("draw skinned"),
-        source: wgpu::ShaderSource::Wgsl(DRAW_WGSL.into()),
-    });
     let color = wgpu::TextureFormat::Rgba8Unorm;
-    let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some("draw skinned"),
-        layout: None,
-        vertex: wgpu::VertexState {
-            module: &shader,
-            entry_point: Some("vs"),
-            compilation_options: Default::default(),
-            buffers: &[],
-        },
-        primitive: Default::default(),
-        depth_stencil: None,
-        multisample: Default::default(),
-        fragment: Some(wgpu::FragmentState {
-            module: &shader,
-            entry_point: Some("fs"),
-            compilation_options: Default::default(),
-            targets: &[Some(color.into())],
-        }),
-        multiview_mask: None,
-        cache: None,
-    });
+    let pipeline = draw_pipeline(&device, color);
     let target = device.create_texture(&wgpu::TextureDescriptor {
         label: Some("frame"),
         size: wgpu::Extent3d {
@@ -196,7 +172,57 @@ pub fn run() -> Result<Option<[usize; 2]>, Box<dyn std::error::Error>> {
         pass.draw_indexed(0..indices.len() as u32, 0, 0..instances); // every instance at once
     }
 
-    // --- The check: read the picture back and count lit pixels in each half. ---
+    // --- The check: the picture read back, lit pixels counted in each half. ---
+    let covered = lit_per_half(&device, &queue, encoder, &target)?;
+    let quarter = (SIZE.0 * SIZE.1 / 4) as usize;
+    for (half, &n) in covered.iter().enumerate() {
+        // A character stands in each half: drawn, and not filling it.
+        assert!(
+            n > quarter / 20 && n < quarter * 2,
+            "half {half}: {n} pixels drawn"
+        );
+    }
+    Ok(Some(covered))
+}
+
+/// The engine's pipeline: no vertex buffers (the shader reads sinew's output itself), one
+/// colour target of `color`.
+fn draw_pipeline(device: &wgpu::Device, color: wgpu::TextureFormat) -> wgpu::RenderPipeline {
+    let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("draw skinned"),
+        source: wgpu::ShaderSource::Wgsl(DRAW_WGSL.into()),
+    });
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("draw skinned"),
+        layout: None,
+        vertex: wgpu::VertexState {
+            module: &shader,
+            entry_point: Some("vs"),
+            compilation_options: Default::default(),
+            buffers: &[],
+        },
+        primitive: Default::default(),
+        depth_stencil: None,
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: &shader,
+            entry_point: Some("fs"),
+            compilation_options: Default::default(),
+            targets: &[Some(color.into())],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
+/// Copies `target` out at the end of `encoder`, submits, waits, and counts the pixels that are
+/// not the black background in its left and right halves.
+fn lit_per_half(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    mut encoder: wgpu::CommandEncoder,
+    target: &wgpu::Texture,
+) -> Result<[usize; 2], Box<dyn std::error::Error>> {
     let row = SIZE.0 * 4;
     let readback = device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("picture"),
@@ -226,13 +252,5 @@ pub fn run() -> Result<Option<[usize; 2]>, Box<dyn std::error::Error>> {
             covered[usize::from(k as u32 % SIZE.0 >= SIZE.0 / 2)] += 1; // left or right half
         }
     }
-    let quarter = (SIZE.0 * SIZE.1 / 4) as usize;
-    for (half, &n) in covered.iter().enumerate() {
-        // A character stands in each half: drawn, and not filling it.
-        assert!(
-            n > quarter / 20 && n < quarter * 2,
-            "half {half}: {n} pixels drawn"
-        );
-    }
-    Ok(Some(covered))
+    Ok(covered)
 }
