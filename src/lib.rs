@@ -19,7 +19,9 @@
 //! Every error type is in the [`prelude`] (the loader's as `GltfError`).
 //!
 //! Cargo features: `gltf` (hand over a document parsed by the [`gltf`](https://docs.rs/gltf)
-//! crate: `GltfAsset::from_gltf`), `wgpu` and `vulkan` (GPU skinning back ends).
+//! crate: `GltfAsset::from_gltf`), `wgpu` and `vulkan` (GPU skinning back ends), `render`
+//! (`sinew::render`: the `sinew-render` preview renderer on wgpu, which draws CPU-skinned
+//! meshes and the GPU skinning system's output in place).
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
@@ -36,6 +38,9 @@ pub use sinew_scene as scene;
 pub use sinew_skinning as skinning;
 #[doc(inline)]
 pub use sinew_transform as transform;
+#[cfg(feature = "render")]
+#[doc(inline)]
+pub use sinew_render as render;
 
 pub use rayon;
 
