@@ -16,7 +16,9 @@
 //!   batch, the instance index selecting the instance's vertices);
 //! * materials ([`Materials`]: base colour, texture, sampler, `KHR_texture_transform`, alpha
 //!   modes, emissive) and their textures;
-//! * debug lines: [`skeleton_lines`], [`bounds_lines`];
+//! * debug lines: [`skeleton_lines`], [`bounds_lines`] (pass them in [`Frame::lines`], or
+//!   none, to toggle them);
+//! * crowds: [`grid_positions`] for the instances' anchors;
 //! * pictures: [`Offscreen`] and [`Renderer::render_image`].
 //!
 //! # A frame
@@ -45,6 +47,7 @@
 
 mod camera;
 mod cpu_source;
+mod crowd;
 mod gpu_source;
 mod lines;
 mod material;
@@ -57,6 +60,7 @@ pub use camera::{Bounds, LookAt, View};
 pub use cpu_source::{
     base_color, gather, gather_with, list_indices, Deformed, Draw, GatherOptions, Topology, Vertex,
 };
+pub use crowd::grid_positions;
 pub use gpu_source::{gpu_batches, GpuBatch, StaticVertex};
 pub use lines::{bounds_lines, skeleton_lines, Line, BOUNDS_COLOR, SKELETON_COLOR};
 pub use material::Materials;
