@@ -206,3 +206,80 @@ fn wgpu_errors_are_returned() {
     let huge = Offscreen::new(&renderer, (1 << 20, 8));
     assert!(matches!(huge, Err(RenderError::Unsupported(_))));
 }
+
+/// A renderer on a caller's device, single-sampled into a BGRA target (a window surface's
+/// usual format), draws the picture the RGBA one does: the read-back swaps the channels back.
+#[test]
+fn a_bgra_target_on_a_callers_device_draws_the_same_picture() {
+    let Some(headless) = renderer() else {
+        return;
+    };
+    let asset = GltfAsset::demo();
+    let mut world = crowd(&asset, 1);
+    SkinningSystem::new().run(&mut world);
+    let draws = gather(&world, &asset.materials);
+    let mut bounds = Bounds::default();
+    bounds.add(&draws);
+    let pictures: Vec<image::RgbaImage> = [
+        wgpu::TextureFormat::Rgba8UnormSrgb,
+        wgpu::TextureFormat::Bgra8UnormSrgb,
+    ]
+    .into_iter()
+    .map(|format| {
+        let mut renderer = Renderer::new(headless.device(), headless.queue(), format, 1);
+        assert_eq!((renderer.format(), renderer.sample_count()), (format, 1));
+        let materials = renderer.materials(&asset);
+        let frame = Frame {
+            draws: &draws,
+            ..Frame::new(bounds.view(1.0), &materials)
+        };
+        let offscreen = Offscreen::new(&renderer, (64, 64)).unwrap();
+        renderer.render_image(&offscreen, &frame).unwrap()
+    })
+    .collect();
+    assert!(
+        64 * 64 - background(&pictures[0]) > 200,
+        "the character is drawn"
+    );
+    assert_eq!(differing(&pictures[0], &pictures[1]), 0);
+    headless.check().unwrap();
+}
+
+/// A GPU batch whose layout runs past its buffer is refused with an error naming the sizes,
+/// before anything is recorded that would read out of bounds.
+#[test]
+fn a_gpu_batch_larger_than_its_buffer_is_an_error() {
+    let Some(mut renderer) = renderer() else {
+        return;
+    };
+    let asset = GltfAsset::demo();
+    let materials = renderer.materials(&asset);
+    let mesh = asset.meshes[0].clone();
+    let packed = sinew_skinning::gpu::PackedMesh::from_primitive(&mesh.primitives[0], 0).unwrap();
+    let layout = sinew_skinning::gpu::OutputFormat::default().layout(&packed, 2);
+    let buffer = renderer.device().create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: 256,
+        usage: wgpu::BufferUsages::STORAGE,
+        mapped_at_creation: false,
+    });
+    let batches = [GpuBatch {
+        buffer,
+        layout,
+        mesh,
+        primitive: 0,
+        material: None,
+        models: vec![sinew_scene::glam::Mat4::IDENTITY; 2],
+    }];
+    let frame = Frame {
+        batches: &batches,
+        ..Frame::new(Bounds::default().view(1.0), &materials)
+    };
+    let offscreen = Offscreen::new(&renderer, (8, 8)).unwrap();
+    let error = renderer.render_image(&offscreen, &frame).unwrap_err();
+    assert!(
+        matches!(&error, RenderError::Input(e) if e.contains("GPU batch of 256 bytes")),
+        "{error}"
+    );
+    renderer.check().unwrap();
+}
