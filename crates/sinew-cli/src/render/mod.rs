@@ -7,9 +7,9 @@
 //! → skinning; the clip sampled alone from the rest pose as `sinew sample` does), then every
 //! primitive of every mesh node of the default scene drawn by `sinew-render` (what it draws:
 //! [`sinew_render::Renderer`]). Who skins: `SkinningSystem` on the CPU, its vertices uploaded
-//! (`--backend cpu`); the wgpu `GpuSkinningSystem` on the renderer's own device, its output
-//! buffers drawn in place (`--backend wgpu`); or the Vulkan back end on a device of its own,
-//! its output read back and uploaded (`--backend vulkan`).
+//! (`--backend cpu`); the wgpu `GpuSkinningSystem`, with the renderer on its device drawing
+//! the output buffers in place (`--backend wgpu`); or the Vulkan back end on a device of its
+//! own, its output read back and uploaded (`--backend vulkan`).
 //!
 //! The camera is the same for every tile or frame: by default framed on the union of all
 //! their vertices (for a GPU back end, read back once for this), looking at the model's front
