@@ -7,7 +7,7 @@ use sinew_scene::glam::Vec3;
 use sinew_scene::hecs::World;
 use sinew_scene::{GlobalTransform, Transform};
 use sinew_skinning::gpu::wgpu_backend::WgpuSkinner;
-use sinew_skinning::gpu::GpuSkinningSystem;
+use sinew_skinning::gpu::{Arrangement, GpuSkinningSystem, OutputFormat, VertexFormat};
 use sinew_skinning::SkinningSystem;
 use sinew_transform::{set_parent, TransformPropagation};
 
@@ -88,49 +88,65 @@ fn gpu_batches_drawn_in_place_match_the_cpu_draws() {
     };
     let cpu = renderer.render_image(&offscreen, &cpu_frame).unwrap();
 
-    let skinner = WgpuSkinner::new(renderer.device(), renderer.queue()).unwrap();
-    let mut system = GpuSkinningSystem::new(skinner);
-    // Submitted on the renderer's queue: the draw's later submission sees the output.
-    let report = system.run(&mut world).unwrap();
-    assert!(report.errors.is_empty(), "{:?}", report.errors);
-    let batches = gpu_batches(&system, &world);
-    assert_eq!(
-        batches.len(),
-        1,
-        "the demo's one primitive, all instances in one batch"
-    );
-    assert_eq!(batches[0].models.len(), 3);
-    let rest = gather_with(
-        &world,
-        &asset.materials,
-        &GatherOptions {
-            skip_gpu_skinned: true,
-            ..Default::default()
+    // The default output (Float32x4, interleaved, with normals) and an engine-like one
+    // (packed Float32x3, separate streams): the shader reads both through the layout.
+    let formats = [
+        OutputFormat::default(),
+        OutputFormat {
+            format: VertexFormat::Float32x3,
+            arrangement: Arrangement::Separate,
+            tangents: false,
+            ..OutputFormat::default()
         },
-    );
-    assert!(rest.is_empty(), "everything is skinned on the GPU");
-    let gpu_frame = Frame {
-        batches: &batches,
-        ..Frame::new(view, &materials)
-    };
-    let gpu = renderer.render_image(&offscreen, &gpu_frame).unwrap();
-
-    let covered = size.0 as usize * size.1 as usize - background(&cpu);
-    assert!(covered > 1000, "the crowd covers {covered} pixels");
-    let changed = differing(&cpu, &gpu);
-    assert!(
-        changed <= covered / 50,
-        "{changed} of {covered} pixels differ"
-    );
-    // Each character drawn where the CPU one is: a third of the picture each.
-    for third in 0..3 {
-        let part = |image: &image::RgbaImage| {
-            image::imageops::crop_imm(image, third * 64, 0, 64, 96).to_image()
+    ];
+    for format in formats {
+        let skinner = WgpuSkinner::new(renderer.device(), renderer.queue()).unwrap();
+        let mut system = GpuSkinningSystem::new(skinner).with_output_format(format);
+        // Submitted on the renderer's queue: the draw's later submission sees the output.
+        let report = system.run(&mut world).unwrap();
+        assert!(report.errors.is_empty(), "{:?}", report.errors);
+        let batches = gpu_batches(&system, &world);
+        assert_eq!(
+            batches.len(),
+            1,
+            "the demo's one primitive, all instances in one batch"
+        );
+        assert_eq!(batches[0].models.len(), 3);
+        let rest = gather_with(
+            &world,
+            &asset.materials,
+            &GatherOptions {
+                skip_gpu_skinned: true,
+                ..Default::default()
+            },
+        );
+        assert!(rest.is_empty(), "everything is skinned on the GPU");
+        let gpu_frame = Frame {
+            batches: &batches,
+            ..Frame::new(view, &materials)
         };
-        let (c, g) = (part(&cpu), part(&gpu));
-        let drawn = 64 * 96 - background(&g);
-        assert!(drawn > 200, "character {third}: {drawn} pixels");
-        assert!(differing(&c, &g) <= drawn / 20, "character {third}");
+        let gpu = renderer.render_image(&offscreen, &gpu_frame).unwrap();
+
+        let covered = size.0 as usize * size.1 as usize - background(&cpu);
+        assert!(covered > 1000, "the crowd covers {covered} pixels");
+        let changed = differing(&cpu, &gpu);
+        assert!(
+            changed <= covered / 50,
+            "{format:?}: {changed} of {covered} pixels differ"
+        );
+        // Each character drawn where the CPU one is: a third of the picture each.
+        for third in 0..3 {
+            let part = |image: &image::RgbaImage| {
+                image::imageops::crop_imm(image, third * 64, 0, 64, 96).to_image()
+            };
+            let (c, g) = (part(&cpu), part(&gpu));
+            let drawn = 64 * 96 - background(&g);
+            assert!(drawn > 200, "character {third}: {drawn} pixels");
+            assert!(
+                differing(&c, &g) <= drawn / 20,
+                "{format:?}: character {third}"
+            );
+        }
     }
 }
 
