@@ -32,15 +32,15 @@ pub use runtime::{FrameReport, Runtime, RuntimeError};
 pub use sinew_animation as animation;
 #[doc(inline)]
 pub use sinew_gltf as gltf;
+#[cfg(feature = "render")]
+#[doc(inline)]
+pub use sinew_render as render;
 #[doc(inline)]
 pub use sinew_scene as scene;
 #[doc(inline)]
 pub use sinew_skinning as skinning;
 #[doc(inline)]
 pub use sinew_transform as transform;
-#[cfg(feature = "render")]
-#[doc(inline)]
-pub use sinew_render as render;
 
 pub use rayon;
 

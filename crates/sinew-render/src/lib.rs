@@ -65,7 +65,7 @@ pub use gpu_source::{gpu_batches, GpuBatch, StaticVertex};
 pub use lines::{bounds_lines, skeleton_lines, Line, BOUNDS_COLOR, SKELETON_COLOR};
 pub use material::Materials;
 pub use offscreen::Offscreen;
-pub use renderer::{Frame, Renderer, BACKGROUND};
+pub use renderer::{Frame, Renderer, Viewport, BACKGROUND};
 
 /// The `wgpu` crate the renderer is built with (the same as `sinew_skinning::gpu::wgpu`).
 pub use sinew_skinning::gpu::wgpu;

@@ -1,7 +1,7 @@
 //! [`Offscreen`]: a colour texture of the renderer's format and its read-back buffer, for
 //! pictures (`sinew render`, tests) rather than a window.
 
-use crate::{wgpu, Frame, RenderError, Renderer};
+use crate::{wgpu, Frame, RenderError, Renderer, Viewport};
 
 /// An offscreen target of one size, read back into an [`image::RgbaImage`] after each
 /// [`Renderer::render_image`].
@@ -92,9 +92,36 @@ impl Renderer {
         offscreen: &Offscreen,
         frame: &Frame,
     ) -> Result<image::RgbaImage, RenderError> {
+        let (width, height) = offscreen.size;
+        let whole = Viewport {
+            x: 0,
+            y: 0,
+            width,
+            height,
+        };
+        self.render_image_viewport(offscreen, whole, frame)
+    }
+
+    /// [`render_image`](Self::render_image) with the frame drawn into `viewport` only (see
+    /// [`render_viewport`](Self::render_viewport)).
+    ///
+    /// # Errors
+    /// As [`render_image`](Self::render_image).
+    pub fn render_image_viewport(
+        &mut self,
+        offscreen: &Offscreen,
+        viewport: Viewport,
+        frame: &Frame,
+    ) -> Result<image::RgbaImage, RenderError> {
         let ((width, height), row) = (offscreen.size, offscreen.row);
         let mut encoder = self.device().create_command_encoder(&Default::default());
-        self.render(&mut encoder, &offscreen.view, offscreen.size, frame)?;
+        self.render_viewport(
+            &mut encoder,
+            &offscreen.view,
+            offscreen.size,
+            viewport,
+            frame,
+        )?;
         encoder.copy_texture_to_buffer(
             offscreen.texture.as_image_copy(),
             wgpu::TexelCopyBufferInfo {

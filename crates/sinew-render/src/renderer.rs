@@ -65,6 +65,35 @@ impl<'a> Frame<'a> {
     }
 }
 
+/// A rectangle of a render target in pixels, from its top-left corner.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Viewport {
+    /// Left edge.
+    pub x: u32,
+    /// Top edge.
+    pub y: u32,
+    /// Width.
+    pub width: u32,
+    /// Height.
+    pub height: u32,
+}
+
+impl Viewport {
+    /// The part of it inside a target of `size`; `None` when that is empty.
+    pub fn clamped(self, size: (u32, u32)) -> Option<Self> {
+        let x = self.x.min(size.0);
+        let y = self.y.min(size.1);
+        let width = self.width.min(size.0 - x);
+        let height = self.height.min(size.1 - y);
+        (width > 0 && height > 0).then_some(Self {
+            x,
+            y,
+            width,
+            height,
+        })
+    }
+}
+
 /// The multisampled colour and the depth textures, for one target size.
 struct Attachments {
     size: (u32, u32),
@@ -330,6 +359,30 @@ impl Renderer {
         size: (u32, u32),
         frame: &Frame,
     ) -> Result<(), RenderError> {
+        let whole = Viewport {
+            x: 0,
+            y: 0,
+            width: size.0,
+            height: size.1,
+        };
+        self.render_viewport(encoder, target, size, whole, frame)
+    }
+
+    /// [`render`](Self::render) into the `viewport` part of the target only (the scene's
+    /// part of a window beside a panel): the whole target is cleared, the frame is drawn
+    /// inside the rectangle (clamped to the target), the view's projection fills it (give the
+    /// view the viewport's aspect ratio).
+    ///
+    /// # Errors
+    /// As [`render`](Self::render).
+    pub fn render_viewport(
+        &mut self,
+        encoder: &mut wgpu::CommandEncoder,
+        target: &wgpu::TextureView,
+        size: (u32, u32),
+        viewport: Viewport,
+        frame: &Frame,
+    ) -> Result<(), RenderError> {
         self.frame += 1;
         let globals = GlobalsUniform {
             view_projection: frame.view.view_projection.to_cols_array(),
@@ -372,6 +425,17 @@ impl Renderer {
             occlusion_query_set: None,
             multiview_mask: None,
         });
+        let Some(viewport) = viewport.clamped(size) else {
+            return Ok(()); // nothing of the target to draw in
+        };
+        let Viewport {
+            x,
+            y,
+            width,
+            height,
+        } = viewport;
+        pass.set_viewport(x as f32, y as f32, width as f32, height as f32, 0.0, 1.0);
+        pass.set_scissor_rect(x, y, width, height);
         pass.set_bind_group(0, &self.globals_group, &[]);
         // Opaque and masked first, blended after them (unsorted: a preview).
         for blended in [false, true] {

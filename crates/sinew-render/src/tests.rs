@@ -299,3 +299,93 @@ fn a_gpu_batch_larger_than_its_buffer_is_an_error() {
     );
     renderer.check().unwrap();
 }
+
+/// Drawn into a viewport, the frame stays inside it (the rest of the target is only
+/// cleared), and a viewport outside the target draws nothing.
+#[test]
+fn a_viewport_keeps_the_frame_inside_it() {
+    let Some(mut renderer) = renderer() else {
+        return;
+    };
+    let asset = GltfAsset::demo();
+    let mut world = crowd(&asset, 1);
+    SkinningSystem::new().run(&mut world);
+    let materials = renderer.materials(&asset);
+    let draws = gather(&world, &asset.materials);
+    let mut bounds = Bounds::default();
+    bounds.add(&draws);
+    let frame = Frame {
+        draws: &draws,
+        ..Frame::new(bounds.view(1.0), &materials)
+    };
+    let target = renderer.device().create_texture(&wgpu::TextureDescriptor {
+        label: None,
+        size: wgpu::Extent3d {
+            width: 128,
+            height: 64,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: renderer.format(),
+        usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+        view_formats: &[],
+    });
+    let view = target.create_view(&Default::default());
+    let right = Viewport {
+        x: 64,
+        y: 0,
+        width: 64,
+        height: 64,
+    };
+    let mut encoder = renderer
+        .device()
+        .create_command_encoder(&Default::default());
+    renderer
+        .render_viewport(&mut encoder, &view, (128, 64), right, &frame)
+        .unwrap();
+    renderer.queue().submit([encoder.finish()]);
+    renderer.check().unwrap();
+    // The same frame into a 64 × 64 picture is what the right half must hold.
+    let alone = renderer
+        .render_image(&Offscreen::new(&renderer, (64, 64)).unwrap(), &frame)
+        .unwrap();
+    assert!(64 * 64 - background(&alone) > 200);
+    let beside = right_half_and_left_background(&mut renderer, &frame);
+    assert_eq!(
+        differing(&alone, &beside.0),
+        0,
+        "the right half is the frame"
+    );
+    assert!(beside.1, "the left half is background");
+    assert_eq!(
+        Viewport { x: 200, ..right }.clamped((128, 64)),
+        None,
+        "outside the target"
+    );
+}
+
+/// The frame drawn into the right half of a 128 × 64 offscreen picture (by a viewport on an
+/// offscreen of the whole size): that half, and whether the left half is all background.
+fn right_half_and_left_background(
+    renderer: &mut Renderer,
+    frame: &Frame,
+) -> (image::RgbaImage, bool) {
+    let offscreen = Offscreen::new(renderer, (128, 64)).unwrap();
+    let picture = renderer
+        .render_image_viewport(
+            &offscreen,
+            Viewport {
+                x: 64,
+                y: 0,
+                width: 64,
+                height: 64,
+            },
+            frame,
+        )
+        .unwrap();
+    let left = image::imageops::crop_imm(&picture, 0, 0, 64, 64).to_image();
+    let right = image::imageops::crop_imm(&picture, 64, 0, 64, 64).to_image();
+    (right, background(&left) == 64 * 64)
+}
