@@ -22,8 +22,8 @@
 //! * pictures: [`Offscreen`] and [`Renderer::render_image`].
 //!
 //! # A frame
-//! ```no_run
-//! use sinew_render::{gather, Bounds, Frame, Offscreen, Renderer};
+//! ```
+//! use sinew_render::{gather, Bounds, Frame, Offscreen, RenderError, Renderer};
 //! use sinew_scene::hecs::World;
 //!
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -31,15 +31,21 @@
 //! let mut world = World::new();
 //! asset.spawn(&mut world)?;
 //! // … animate, propagate, skin (sinew's Runtime) …
-//! let mut renderer = Renderer::headless()?;          // or Renderer::new(&device, &queue, format, 4)
+//! // On an engine's device: Renderer::new(&device, &queue, surface_format, 4).
+//! let mut renderer = match Renderer::headless() {
+//!     Ok(renderer) => renderer,
+//!     Err(RenderError::NoAdapter(_)) => return Ok(()), // no Vulkan driver here
+//!     Err(e) => return Err(e.into()),
+//! };
 //! let materials = renderer.materials(&asset);
-//! let draws = gather(&world, &asset.materials);       // the CPU vertex source
+//! let draws = gather(&world, &asset.materials); // the CPU vertex source
 //! let mut bounds = Bounds::default();
 //! bounds.add(&draws);
 //! let frame = Frame { draws: &draws, ..Frame::new(bounds.view(4.0 / 3.0), &materials) };
 //! // Into an engine's encoder and view: renderer.render(&mut encoder, &view, (w, h), &frame)?;
-//! let picture = renderer.render_image(&Offscreen::new(&renderer, (320, 240))?, &frame)?;
-//! picture.save("demo.png")?;
+//! let picture = renderer.render_image(&Offscreen::new(&renderer, (80, 60))?, &frame)?;
+//! let background = *picture.get_pixel(0, 0);
+//! assert!(picture.pixels().any(|&p| p != background)); // the character is drawn
 //! # Ok(()) }
 //! ```
 #![forbid(unsafe_code)]
