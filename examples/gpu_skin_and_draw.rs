@@ -174,12 +174,12 @@ pub fn run() -> Result<Option<[usize; 2]>, Box<dyn std::error::Error>> {
 
     // --- The check: the picture read back, lit pixels counted in each half. ---
     let covered = lit_per_half(&device, &queue, encoder, &target)?;
-    let quarter = (SIZE.0 * SIZE.1 / 4) as usize;
-    for (half, &n) in covered.iter().enumerate() {
-        // A character stands in each half: drawn, and not filling it.
+    let half = (SIZE.0 / 2 * SIZE.1) as usize;
+    for (side, &n) in covered.iter().enumerate() {
+        // A character stands in each half: a few percent of it drawn, far from all.
         assert!(
-            n > quarter / 20 && n < quarter * 2,
-            "half {half}: {n} pixels drawn"
+            n > half / 40 && n < half / 2,
+            "half {side}: {n} pixels drawn"
         );
     }
     Ok(Some(covered))
