@@ -16,7 +16,7 @@ use winit::keyboard::{Key, KeyCode, NamedKey, PhysicalKey};
 use winit::window::{Window, WindowId};
 
 use crate::camera::OrbitCamera;
-use crate::draw::Viewport;
+use crate::draw::{Overlays, SceneRenderer};
 use crate::panel::{self, Action, PanelState};
 use crate::scene::{Scene, Skinning};
 use crate::stats::{FrameTimes, Stats};
@@ -46,7 +46,7 @@ struct Graphics {
     config: wgpu::SurfaceConfiguration,
     /// The first error wgpu reported outside a call's result (its default handler panics).
     error: Arc<Mutex<Option<String>>>,
-    viewport: Viewport,
+    scene_renderer: SceneRenderer,
     egui: egui_wgpu::Renderer,
     egui_state: egui_winit::State,
 }
@@ -191,13 +191,20 @@ impl App {
             view_formats: vec![format.add_srgb_suffix()],
         };
         surface.configure(&device, &config);
-        let viewport = Viewport::new(
-            &device,
-            &queue,
-            &self.scene,
-            format.add_srgb_suffix(),
-            (config.width, config.height),
-        )?;
+        let srgb = format.add_srgb_suffix();
+        // Multisampled where the adapter can (the renderer resolves into the window).
+        let samples = if adapter
+            .get_texture_format_features(srgb)
+            .flags
+            .sample_count_supported(4)
+        {
+            4
+        } else {
+            1
+        };
+        let (scene_renderer, warnings) =
+            SceneRenderer::new(&device, &queue, &self.scene, srgb, samples);
+        self.warn(warnings);
         let egui_renderer = egui_wgpu::Renderer::new(&device, format, Default::default());
         let egui_state = egui_winit::State::new(
             self.egui.clone(),
@@ -214,7 +221,7 @@ impl App {
             queue,
             config,
             error,
-            viewport,
+            scene_renderer,
             egui: egui_renderer,
             egui_state,
         });
@@ -268,29 +275,27 @@ impl App {
                 self.panel.error = Some(e);
             }
         }
+        self.panel.error = None;
         if let Some(g) = &mut self.graphics {
-            match Viewport::new(
-                &g.device,
-                &g.queue,
-                &scene,
-                g.config.format.add_srgb_suffix(),
-                (g.config.width, g.config.height),
-            ) {
-                Ok(viewport) => g.viewport = viewport,
-                Err(e) => {
-                    self.panel.error = Some(e);
-                    return;
-                }
-            }
-            g.window
-                .set_title(&format!("sinew view — {}", scene.label));
+            let warnings = g.scene_renderer.set_scene(&scene);
+            g.window.set_title(&format!("sinew view — {}", scene.label));
+            self.warn(warnings);
         }
         self.scene = scene;
-        self.panel.error = None;
         self.stats.clear();
         // A frame of the new scene first, so that framing sees its skinned bounds.
         let _ = self.scene.update(0.0);
         self.frame_camera();
+    }
+
+    /// Prints the asset's warnings and shows the first in the panel.
+    fn warn(&mut self, warnings: Vec<String>) {
+        for w in &warnings {
+            eprintln!("sinew view: warning: {w}");
+        }
+        if let Some(first) = warnings.into_iter().next() {
+            self.panel.error.get_or_insert(format!("warning: {first}"));
+        }
     }
 
     /// Switches `scene` to GPU skinning on the window's device.
@@ -436,6 +441,10 @@ impl App {
         let draw_start = Instant::now();
         let viewport = self.viewport_size();
         let view = self.view(viewport);
+        let overlays = Overlays {
+            skeleton: self.panel.skeleton,
+            bounds: self.panel.bounds,
+        };
         let Some(g) = &mut self.graphics else {
             return Ok(());
         };
@@ -455,13 +464,14 @@ impl App {
         });
         let plain = texture.texture.create_view(&Default::default());
         let mut encoder = g.device.create_command_encoder(&Default::default());
-        g.viewport.draw(
-            &g.device,
-            &g.queue,
+        g.scene_renderer.draw(
             &mut encoder,
             &srgb,
+            (g.config.width, g.config.height),
+            viewport,
             &self.scene,
-            &view,
+            view,
+            overlays,
         )?;
 
         // The panel, over the scene.
@@ -526,11 +536,10 @@ impl App {
     }
 
     /// The camera of this frame: the orbit camera, or the chosen glTF camera.
-    fn view(&self, (width, height): (u32, u32)) -> crate::draw::View {
+    fn view(&self, (width, height): (u32, u32)) -> sinew_render::View {
         let aspect = width as f32 / height.max(1) as f32;
         let chosen = self.panel.camera.and_then(|c| self.scene.camera(c));
-        let (lo, hi) = self.scene.bounds();
-        crate::draw::View::new(&self.camera, chosen, (lo, hi), aspect, (width, height))
+        crate::draw::view(&self.camera, chosen, self.scene.bounds(), aspect)
     }
 }
 
@@ -555,7 +564,6 @@ impl ApplicationHandler for App {
                 g.config.width = size.width.max(1);
                 g.config.height = size.height.max(1);
                 g.surface.configure(&g.device, &g.config);
-                g.viewport.resize(&g.device, (g.config.width, g.config.height));
             }
             WindowEvent::DroppedFile(path) => self.pending.push(Action::Open(path)),
             WindowEvent::RedrawRequested => {

@@ -1,110 +1,145 @@
-//! The scene's part of a frame, drawn by `sinew-render` into the window's texture.
+//! The scene's part of a frame, drawn by `sinew-render` into the window's texture, left of
+//! the panel: the CPU skinning system's vertices uploaded, or the GPU skinning system's
+//! output buffers drawn in place (one draw per primitive per batch), and the debug lines.
 
 use sinew::glam::{Mat4, Vec3};
-use sinew::scene::{Camera, Projection};
+use sinew::scene::Camera;
 use sinew::skinning::gpu::wgpu;
+use sinew_render::{
+    bounds_lines, gather, gather_with, gpu_batches, skeleton_lines, Frame, GatherOptions, LookAt,
+    Materials, Renderer, View,
+};
 
 use crate::camera::OrbitCamera;
-use crate::scene::Scene;
+use crate::scene::{Scene, Skinning};
 
-/// The camera of one frame.
-pub struct View {
-    /// Projection × view.
-    pub view_projection: Mat4,
-    /// The camera's world matrix.
-    pub world: Mat4,
-    /// The scene's part of the window, pixels.
-    pub size: (u32, u32),
+/// The camera of a frame: the orbit camera's, for a scene of bounds `lo..hi`, or the glTF
+/// camera `chosen` (its world matrix and projection); `aspect` is the viewport's.
+pub fn view(
+    orbit: &OrbitCamera,
+    chosen: Option<(Mat4, Camera)>,
+    (lo, hi): (Vec3, Vec3),
+    aspect: f32,
+) -> View {
+    if let Some((world, camera)) = chosen {
+        return View::from_camera(&world, &camera, aspect);
+    }
+    // The near and far planes hold the whole scene, wherever the target has been moved.
+    let radius = if lo.cmple(hi).all() && lo.is_finite() && hi.is_finite() {
+        let centre = (lo + hi) * 0.5;
+        (hi - lo).length() * 0.5 + (orbit.target - centre).length()
+    } else {
+        1.0
+    };
+    let (znear, zfar) = orbit.clip_planes(radius.max(1e-4));
+    LookAt {
+        eye: orbit.eye(),
+        target: orbit.target,
+        up: Vec3::Y,
+        yfov: orbit.yfov,
+        znear,
+        zfar,
+    }
+    .view(aspect)
 }
 
-impl View {
-    /// The orbit camera's view of a scene of bounds `lo..hi`, or the glTF camera `chosen`
-    /// (its world matrix and projection).
-    pub fn new(
-        orbit: &OrbitCamera,
-        chosen: Option<(Mat4, Camera)>,
-        (lo, hi): (Vec3, Vec3),
-        aspect: f32,
-        size: (u32, u32),
-    ) -> Self {
-        let (world, camera) = chosen.unwrap_or_else(|| {
-            let radius = if lo.cmple(hi).all() {
-                ((hi - lo).length() * 0.5).max((orbit.target - (lo + hi) * 0.5).length())
-            } else {
-                1.0
-            };
-            let (znear, zfar) = orbit.clip_planes(radius.max(1e-4));
-            (
-                orbit.world_matrix(),
-                Camera {
-                    name: None,
-                    projection: Projection::Perspective {
-                        yfov: orbit.yfov,
-                        aspect_ratio: Some(aspect),
-                        znear,
-                        zfar: Some(zfar),
-                    },
-                },
-            )
-        });
-        let _ = camera;
-        Self {
-            view_projection: Mat4::IDENTITY,
-            world,
-            size,
-        }
-    }
+/// `sinew-render`'s renderer on the window's device, and the current asset's materials.
+pub struct SceneRenderer {
+    renderer: Renderer,
+    materials: Materials,
 }
 
-/// The renderer of the scene's part of the window.
-pub struct Viewport {}
+/// What to draw besides the meshes.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Overlays {
+    /// Lines from each joint to its parent.
+    pub skeleton: bool,
+    /// The skinned bounds boxes.
+    pub bounds: bool,
+}
 
-impl Viewport {
-    /// Pipelines and materials for `scene`'s asset, drawing into `format` textures.
+impl SceneRenderer {
+    /// A renderer drawing into `format` textures with `samples` samples a pixel, and the
+    /// materials of `scene`'s asset. Returns the material warnings too (a texture that did
+    /// not decode is drawn without it).
     pub fn new(
-        _device: &wgpu::Device,
-        _queue: &wgpu::Queue,
-        _scene: &Scene,
-        _format: wgpu::TextureFormat,
-        _size: (u32, u32),
-    ) -> Result<Self, String> {
-        Ok(Self {})
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        scene: &Scene,
+        format: wgpu::TextureFormat,
+        samples: u32,
+    ) -> (Self, Vec<String>) {
+        let renderer = Renderer::new(device, queue, format, samples);
+        let materials = renderer.materials(&scene.asset);
+        let warnings = materials.warnings.clone();
+        (
+            Self {
+                renderer,
+                materials,
+            },
+            warnings,
+        )
     }
 
-    /// The window changed size.
-    pub fn resize(&mut self, _device: &wgpu::Device, _size: (u32, u32)) {}
+    /// The materials of a newly loaded asset; returns their warnings.
+    pub fn set_scene(&mut self, scene: &Scene) -> Vec<String> {
+        self.materials = self.renderer.materials(&scene.asset);
+        self.materials.warnings.clone()
+    }
 
-    /// Records the scene's draw into `encoder`, into `target`.
+    /// Records the scene's draw into `encoder`: the whole `target` (`size` pixels) cleared,
+    /// the scene drawn into its left `viewport.0 × viewport.1` pixels.
+    ///
+    /// The GPU skinning system submitted its dispatches on the same queue in
+    /// `Scene::update`, before this encoder is submitted, so the draw reads this frame's
+    /// vertices.
+    ///
+    /// # Errors
+    /// A GPU batch the renderer cannot address, as text.
+    #[allow(clippy::too_many_arguments)]
     pub fn draw(
         &mut self,
-        _device: &wgpu::Device,
-        _queue: &wgpu::Queue,
         encoder: &mut wgpu::CommandEncoder,
         target: &wgpu::TextureView,
-        _scene: &Scene,
-        _view: &View,
+        size: (u32, u32),
+        viewport: (u32, u32),
+        scene: &Scene,
+        view: View,
+        overlays: Overlays,
     ) -> Result<(), String> {
-        let _pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("scene"),
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: target,
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color {
-                        r: 0.02,
-                        g: 0.022,
-                        b: 0.028,
-                        a: 1.0,
-                    }),
-                    store: wgpu::StoreOp::Store,
-                },
-            })],
-            depth_stencil_attachment: None,
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
-        Ok(())
+        let world = &scene.world;
+        let materials = &scene.asset.materials;
+        let (draws, batches) = match (scene.skinning, scene.gpu()) {
+            (Skinning::Gpu, Some(gpu)) => {
+                let options = GatherOptions {
+                    replaced: None,
+                    skip_gpu_skinned: true,
+                };
+                (gather_with(world, materials, &options), gpu_batches(gpu, world))
+            }
+            _ => (gather(world, materials), Vec::new()),
+        };
+        let mut lines = Vec::new();
+        if overlays.skeleton {
+            lines.extend(skeleton_lines(world));
+        }
+        if overlays.bounds {
+            lines.extend(bounds_lines(world));
+        }
+        let frame = Frame {
+            draws: &draws,
+            batches: &batches,
+            lines: &lines,
+            ..Frame::new(view, &self.materials)
+        };
+        let rectangle = sinew_render::Viewport {
+            x: 0,
+            y: 0,
+            width: viewport.0,
+            height: viewport.1,
+        };
+        self.renderer
+            .render_viewport(encoder, target, size, rectangle, &frame)
+            .map_err(|e| format!("draw: {e}"))
     }
 }
