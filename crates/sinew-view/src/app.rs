@@ -259,9 +259,8 @@ impl App {
     /// Loads `path` in place of the current asset (a drop on the window); on failure the
     /// current scene stays and the error is shown in the panel.
     fn open(&mut self, path: &Path) {
-        let loaded = load(Some(path)).and_then(|(label, asset)| {
-            Scene::new(label, asset, self.scene.instances())
-        });
+        let loaded = load(Some(path))
+            .and_then(|(label, asset)| Scene::new(label, asset, self.scene.instances()));
         let mut scene = match loaded {
             Ok(scene) => scene,
             Err(e) => {
@@ -300,7 +299,10 @@ impl App {
 
     /// Switches `scene` to GPU skinning on the window's device.
     fn enable_gpu(&self, scene: &mut Scene) -> Result<(), String> {
-        let g = self.graphics.as_ref().ok_or("GPU skinning: no device yet")?;
+        let g = self
+            .graphics
+            .as_ref()
+            .ok_or("GPU skinning: no device yet")?;
         scene.set_gpu(|| gpu_system(g))
     }
 
@@ -449,7 +451,8 @@ impl App {
             return Ok(());
         };
         let texture = match g.surface.get_current_texture() {
-            wgpu::CurrentSurfaceTexture::Success(t) | wgpu::CurrentSurfaceTexture::Suboptimal(t) => t,
+            wgpu::CurrentSurfaceTexture::Success(t)
+            | wgpu::CurrentSurfaceTexture::Suboptimal(t) => t,
             wgpu::CurrentSurfaceTexture::Timeout | wgpu::CurrentSurfaceTexture::Occluded => {
                 return Ok(());
             }
@@ -523,8 +526,7 @@ impl App {
         for id in textures.free.drain() {
             g.egui.free_texture(&id);
         }
-        g.queue
-            .submit(extra.into_iter().chain([encoder.finish()]));
+        g.queue.submit(extra.into_iter().chain([encoder.finish()]));
         g.window.pre_present_notify();
         g.queue.present(texture);
         if let Some(e) = g.error.lock().unwrap_or_else(|p| p.into_inner()).take() {
@@ -640,6 +642,9 @@ fn load(file: Option<&Path>) -> Result<(String, GltfAsset), String> {
     match loaded {
         Ok(Ok(asset)) => Ok((path.display().to_string(), asset)),
         Ok(Err(e)) => Err(format!("{}: {e}", path.display())),
-        Err(_) => Err(format!("{}: the loader failed (a bug in sinew)", path.display())),
+        Err(_) => Err(format!(
+            "{}: the loader failed (a bug in sinew)",
+            path.display()
+        )),
     }
 }

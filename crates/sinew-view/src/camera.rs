@@ -152,7 +152,11 @@ mod tests {
             let mut widest: f32 = 0.0;
             for corner in 0..8 {
                 let pick = |bit, a: f32, b: f32| if corner & bit == 0 { a } else { b };
-                let p = Vec3::new(pick(1, lo.x, hi.x), pick(2, lo.y, hi.y), pick(4, lo.z, hi.z));
+                let p = Vec3::new(
+                    pick(1, lo.x, hi.x),
+                    pick(2, lo.y, hi.y),
+                    pick(4, lo.z, hi.z),
+                );
                 let ndc = project(&camera, aspect, radius, p);
                 assert!(ndc.x.abs() <= 1.0 && ndc.y.abs() <= 1.0, "{aspect}: {ndc}");
                 assert!((0.0..=1.0).contains(&ndc.z), "{aspect}: depth {}", ndc.z);

@@ -115,7 +115,10 @@ impl SceneRenderer {
                     replaced: None,
                     skip_gpu_skinned: true,
                 };
-                (gather_with(world, materials, &options), gpu_batches(gpu, world))
+                (
+                    gather_with(world, materials, &options),
+                    gpu_batches(gpu, world),
+                )
             }
             _ => (gather(world, materials), Vec::new()),
         };

@@ -62,7 +62,12 @@ pub struct PanelState {
 pub const WIDTH: f32 = 270.0;
 
 /// Draws the panel into `ui` and returns what was asked for.
-pub fn show(ui: &mut egui::Ui, scene: &Scene, state: &mut PanelState, times: &Means) -> Vec<Action> {
+pub fn show(
+    ui: &mut egui::Ui,
+    scene: &Scene,
+    state: &mut PanelState,
+    times: &Means,
+) -> Vec<Action> {
     let mut actions = Vec::new();
     if !state.visible {
         return actions;
@@ -106,7 +111,10 @@ fn clips(ui: &mut egui::Ui, scene: &Scene, actions: &mut Vec<Action>) {
         };
         let duration = scene.asset.animations[clip].duration;
         let text = format!("{key}{} ({duration:.2} s)", scene.clip_name(clip));
-        if ui.selectable_label(scene.clip == Some(clip), text).clicked() {
+        if ui
+            .selectable_label(scene.clip == Some(clip), text)
+            .clicked()
+        {
             actions.push(Action::Play(clip));
         }
     }
@@ -170,12 +178,7 @@ fn playback(ui: &mut egui::Ui, scene: &Scene, actions: &mut Vec<Action>) {
     ui.separator();
 }
 
-fn rendering(
-    ui: &mut egui::Ui,
-    scene: &Scene,
-    state: &mut PanelState,
-    actions: &mut Vec<Action>,
-) {
+fn rendering(ui: &mut egui::Ui, scene: &Scene, state: &mut PanelState, actions: &mut Vec<Action>) {
     ui.horizontal(|ui| {
         ui.label("Skinning:");
         let mut skinning = scene.skinning;
@@ -189,8 +192,7 @@ fn rendering(
         ui.label("Instances:");
         let response = ui.add(egui::DragValue::new(&mut state.instances).range(1..=MAX_INSTANCES));
         // A respawn per dragged pixel would be slow for big crowds: apply when it ends.
-        if state.instances != scene.instances() && !response.dragged() && !response.has_focus()
-        {
+        if state.instances != scene.instances() && !response.dragged() && !response.has_focus() {
             actions.push(Action::Instances(state.instances));
         }
         for n in [1, 100] {
@@ -228,20 +230,22 @@ fn rendering(
 
 fn frame_times(ui: &mut egui::Ui, times: &Means, instances: usize) {
     ui.strong(format!("Frame times ({instances} instances)"));
-    egui::Grid::new("frame times").num_columns(2).show(ui, |ui| {
-        let names = ["animate", "propagate", "skin"];
-        for (name, ms) in names.iter().zip(times.stages) {
-            ui.label(*name);
-            ui.label(format!("{ms:.2} ms"));
+    egui::Grid::new("frame times")
+        .num_columns(2)
+        .show(ui, |ui| {
+            let names = ["animate", "propagate", "skin"];
+            for (name, ms) in names.iter().zip(times.stages) {
+                ui.label(*name);
+                ui.label(format!("{ms:.2} ms"));
+                ui.end_row();
+            }
+            ui.label("draw");
+            ui.label(format!("{:.2} ms", times.draw));
             ui.end_row();
-        }
-        ui.label("draw");
-        ui.label(format!("{:.2} ms", times.draw));
-        ui.end_row();
-        ui.label("frame");
-        ui.label(format!("{:.2} ms, {:.1} FPS", times.frame, times.fps));
-        ui.end_row();
-    });
+            ui.label("frame");
+            ui.label(format!("{:.2} ms, {:.1} FPS", times.frame, times.fps));
+            ui.end_row();
+        });
     ui.separator();
 }
 

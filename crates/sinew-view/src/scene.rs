@@ -395,7 +395,12 @@ impl Scene {
 
     /// A clip's name for lists: its glTF name, or `animations[i]`.
     pub fn clip_name(&self, clip: usize) -> String {
-        match self.asset.animations.get(clip).and_then(|c| c.name.as_ref()) {
+        match self
+            .asset
+            .animations
+            .get(clip)
+            .and_then(|c| c.name.as_ref())
+        {
             Some(name) => name.clone(),
             None => format!("animations[{clip}]"),
         }
@@ -463,9 +468,9 @@ impl Scene {
     pub fn bounds(&self) -> (Vec3, Vec3) {
         let mut lo = Vec3::splat(f32::INFINITY);
         let mut hi = Vec3::splat(f32::NEG_INFINITY);
-        let mut query =
-            self.world
-                .query::<(&MeshBinding, &GlobalTransform, Option<&SkinnedBounds>)>();
+        let mut query = self
+            .world
+            .query::<(&MeshBinding, &GlobalTransform, Option<&SkinnedBounds>)>();
         for (binding, global, skinned) in query.iter() {
             let local = match skinned {
                 Some(b) => Some((b.min, b.max)),
@@ -547,10 +552,7 @@ fn scene_tree(asset: &GltfAsset) -> (Vec<TreeNode>, Vec<usize>) {
                 carries.push(format!("camera {c}"));
             }
             TreeNode {
-                label: node
-                    .name
-                    .clone()
-                    .unwrap_or_else(|| format!("nodes[{n}]")),
+                label: node.name.clone().unwrap_or_else(|| format!("nodes[{n}]")),
                 children: node
                     .children
                     .iter()
@@ -562,7 +564,10 @@ fn scene_tree(asset: &GltfAsset) -> (Vec<TreeNode>, Vec<usize>) {
             }
         })
         .collect();
-    let roots = match asset.default_scene.or((!asset.scenes.is_empty()).then_some(0)) {
+    let roots = match asset
+        .default_scene
+        .or((!asset.scenes.is_empty()).then_some(0))
+    {
         Some(s) => asset.scenes[s].nodes.clone(),
         None => (0..asset.nodes.len())
             .filter(|&n| asset.nodes[n].parent.is_none())
@@ -674,7 +679,10 @@ mod tests {
         assert!(!scene.roots.is_empty());
         let joints = scene.tree.iter().filter(|n| n.joint).count();
         assert_eq!(joints, scene.asset.skins[0].joints.len());
-        assert!(scene.tree.iter().any(|n| n.carries.iter().any(|c| c.starts_with("mesh"))));
+        assert!(scene
+            .tree
+            .iter()
+            .any(|n| n.carries.iter().any(|c| c.starts_with("mesh"))));
         // Every node is reached once from the roots.
         let mut seen = vec![0; scene.tree.len()];
         let mut stack = scene.roots.clone();
