@@ -251,13 +251,7 @@ fn view(
 }
 
 #[cfg(not(feature = "wgpu"))]
-fn view(
-    _: Option<PathBuf>,
-    _: &str,
-    _: usize,
-    _: Option<f64>,
-    _: &str,
-) -> Result<(), String> {
+fn view(_: Option<PathBuf>, _: &str, _: usize, _: Option<f64>, _: &str) -> Result<(), String> {
     Err("view: sinew was built without wgpu (rebuild with `--features wgpu`)".into())
 }
 
