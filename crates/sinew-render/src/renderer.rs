@@ -285,6 +285,23 @@ impl Renderer {
         Ok(renderer)
     }
 
+    /// The sample count a window on `adapter` should ask for in [`new`](Self::new): 4 where
+    /// the adapter can multisample `format`, except on a CPU adapter (Mesa's lavapipe), where
+    /// 4× MSAA at 1280×720 costs some 50 ms a frame (`benches/crowd_frame.rs`); else 1.
+    /// ([`headless`](Self::headless) pictures always take 4 where supported.)
+    pub fn sample_count_for(adapter: &wgpu::Adapter, format: wgpu::TextureFormat) -> u32 {
+        let cpu = adapter.get_info().device_type == wgpu::DeviceType::Cpu;
+        let four = adapter
+            .get_texture_format_features(format)
+            .flags
+            .sample_count_supported(4);
+        if four && !cpu {
+            4
+        } else {
+            1
+        }
+    }
+
     /// The device it draws with.
     pub fn device(&self) -> &wgpu::Device {
         &self.device

@@ -389,3 +389,25 @@ fn right_half_and_left_background(
     let right = image::imageops::crop_imm(&picture, 64, 0, 64, 64).to_image();
     (right, background(&left) == 64 * 64)
 }
+
+/// The sample count for a window: 1 on a CPU adapter (lavapipe), at most 4, and one the
+/// format supports.
+#[test]
+fn a_window_on_a_cpu_adapter_draws_single_sampled() {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    desc.backends = wgpu::Backends::VULKAN;
+    let instance = wgpu::Instance::new(desc);
+    let Ok(adapter) = pollster::block_on(instance.request_adapter(&Default::default())) else {
+        assert_ne!(std::env::var("SINEW_REQUIRE_GPU").as_deref(), Ok("1"));
+        return eprintln!("skipping: no GPU adapter");
+    };
+    let format = wgpu::TextureFormat::Bgra8UnormSrgb;
+    let samples = Renderer::sample_count_for(&adapter, format);
+    if adapter.get_info().device_type == wgpu::DeviceType::Cpu {
+        assert_eq!(samples, 1);
+    } else {
+        assert!(samples == 1 || samples == 4);
+    }
+    let features = adapter.get_texture_format_features(format).flags;
+    assert!(features.sample_count_supported(samples));
+}
