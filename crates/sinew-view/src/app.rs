@@ -192,16 +192,9 @@ impl App {
         };
         surface.configure(&device, &config);
         let srgb = format.add_srgb_suffix();
-        // Multisampled where the adapter can (the renderer resolves into the window).
-        let samples = if adapter
-            .get_texture_format_features(srgb)
-            .flags
-            .sample_count_supported(4)
-        {
-            4
-        } else {
-            1
-        };
+        // Multisampled where it is cheap: not on a CPU adapter such as lavapipe, where 4×
+        // MSAA costs tens of milliseconds a 1280×720 frame.
+        let samples = sinew_render::Renderer::sample_count_for(&adapter, srgb);
         let (scene_renderer, warnings) =
             SceneRenderer::new(&device, &queue, &self.scene, srgb, samples);
         self.warn(warnings);
