@@ -115,7 +115,8 @@ enum Command {
     /// Play a glTF file in a window: clips, crossfades, speed, a crowd, CPU or GPU skinning,
     /// frame times (needs the `wgpu` cargo feature, a display and a Vulkan driver). Drop a
     /// `.gltf` or `.glb` on the window to open it; keys: space pauses, arrows step a frame,
-    /// 1 to 9 pick a clip, F frames the model, H hides the panel, Escape quits.
+    /// 1 to 9 pick a clip, F frames the model, G switches CPU / GPU skinning, S and B toggle
+    /// skeleton lines and bounds, H hides the panel, Escape quits.
     View {
         /// A `.gltf` or `.glb` file; the built-in demo asset when omitted.
         file: Option<PathBuf>,

@@ -368,7 +368,8 @@ impl App {
     }
 
     /// The keyboard: space pauses, the arrows step a frame, 1 to 9 pick clips, F frames the
-    /// model, H hides the panel, Escape and Q quit.
+    /// model, G switches CPU / GPU skinning, S and B toggle the skeleton lines and bounds, H
+    /// hides the panel, Escape and Q quit.
     fn key(&mut self, event_loop: &ActiveEventLoop, key: &Key, code: PhysicalKey) {
         let digit = match code {
             PhysicalKey::Code(c) => [
@@ -402,6 +403,14 @@ impl App {
             Key::Character(c) => match c.as_str() {
                 "f" | "F" => self.pending.push(Action::Frame),
                 "h" | "H" => self.panel.visible = !self.panel.visible,
+                "g" | "G" => self
+                    .pending
+                    .push(Action::Skinning(match self.scene.skinning {
+                        Skinning::Cpu => Skinning::Gpu,
+                        Skinning::Gpu => Skinning::Cpu,
+                    })),
+                "s" | "S" => self.panel.skeleton = !self.panel.skeleton,
+                "b" | "B" => self.panel.bounds = !self.panel.bounds,
                 "q" | "Q" => event_loop.exit(),
                 _ => {}
             },
@@ -470,6 +479,8 @@ impl App {
             overlays,
         )?;
 
+        let scene_drawn = Instant::now();
+
         // The panel, over the scene.
         let input = g.egui_state.take_egui_input(&g.window);
         let (scene, panel_state) = (&self.scene, &mut self.panel);
@@ -519,14 +530,22 @@ impl App {
         for id in textures.free.drain() {
             g.egui.free_texture(&id);
         }
+        let panel_drawn = Instant::now();
         g.queue.submit(extra.into_iter().chain([encoder.finish()]));
         g.window.pre_present_notify();
         g.queue.present(texture);
         if let Some(e) = g.error.lock().unwrap_or_else(|p| p.into_inner()).take() {
             return Err(format!("wgpu: {e}"));
         }
-        self.stats
-            .push(FrameTimes::new(stages, draw_start.elapsed(), frame));
+        self.stats.push(FrameTimes::new(
+            stages,
+            [
+                scene_drawn - draw_start,
+                panel_drawn - scene_drawn,
+                panel_drawn.elapsed(),
+            ],
+            frame,
+        ));
         Ok(())
     }
 

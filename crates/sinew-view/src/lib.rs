@@ -19,7 +19,8 @@
 //! ```
 //!
 //! Keys: space pauses, the left and right arrows step a frame back and on, 1 to 9 pick a
-//! clip (crossfading), F frames the model, H hides the panel, Escape or Q quits. The left
+//! clip (crossfading), F frames the model, G switches between CPU and GPU skinning, S and B
+//! toggle the skeleton lines and the skinned bounds, H hides the panel, Escape or Q quits. The left
 //! mouse button drags the orbit camera round, the wheel zooms; a `.gltf` or `.glb` file
 //! dropped on the window replaces the asset (an error is shown in the panel, the old asset
 //! stays).
@@ -91,7 +92,8 @@ impl std::fmt::Display for Summary {
         write!(
             f,
             "{}: {} instances, {skinning} skinning, {}x{} on {}: {:.1} FPS over {} frames \
-             (ms a frame: animate {:.2}, propagate {:.2}, skin {:.2}, draw {:.2}, frame {:.2})",
+             (ms a frame: animate {:.2}, propagate {:.2}, skin {:.2}, draw: scene {:.2}, \
+             panel {:.2}, submit and present {:.2}; frame {:.2})",
             self.label,
             self.instances,
             self.size.0,
@@ -102,7 +104,9 @@ impl std::fmt::Display for Summary {
             m.stages[0],
             m.stages[1],
             m.stages[2],
-            m.draw,
+            m.draw[0],
+            m.draw[1],
+            m.draw[2],
             m.frame
         )
     }

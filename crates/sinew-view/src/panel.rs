@@ -239,9 +239,12 @@ fn frame_times(ui: &mut egui::Ui, times: &Means, instances: usize) {
                 ui.label(format!("{ms:.2} ms"));
                 ui.end_row();
             }
-            ui.label("draw");
-            ui.label(format!("{:.2} ms", times.draw));
-            ui.end_row();
+            let parts = ["draw: scene", "draw: panel", "submit, present"];
+            for (name, ms) in parts.iter().zip(times.draw) {
+                ui.label(*name);
+                ui.label(format!("{ms:.2} ms"));
+                ui.end_row();
+            }
             ui.label("frame");
             ui.label(format!("{:.2} ms, {:.1} FPS", times.frame, times.fps));
             ui.end_row();

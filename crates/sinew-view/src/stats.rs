@@ -9,21 +9,23 @@ use crate::scene::StageTimes;
 /// Frames the panel's figures average over (about half a second at 60 a second).
 const WINDOW: usize = 30;
 
-/// One frame's times: the three stages, the draw and the whole frame.
+/// One frame's times: the three stages, the three parts of the draw and the whole frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct FrameTimes {
     /// Animate, propagate and skin.
     pub stages: [Duration; 3],
-    /// Recording the draw, submitting it and presenting (the GPU's work, on lavapipe its
-    /// CPU threads, overlaps the next frame until the swap chain waits for it).
-    pub draw: Duration,
+    /// The draw, in three parts: the scene's vertices gathered and its render pass recorded
+    /// (`sinew-render`); the panel laid out, tessellated and recorded (egui); the submission
+    /// and the present, which waits for a free swap chain image, so for the device to finish
+    /// an earlier frame (on lavapipe, its rasterizer threads on the CPU).
+    pub draw: [Duration; 3],
     /// From this frame's start to the next's.
     pub frame: Duration,
 }
 
 impl FrameTimes {
-    /// The stages of `stages` with the draw and whole-frame times.
-    pub fn new(stages: StageTimes, draw: Duration, frame: Duration) -> Self {
+    /// The stages of `stages` with the draw's parts and whole-frame times.
+    pub fn new(stages: StageTimes, draw: [Duration; 3], frame: Duration) -> Self {
         Self {
             stages: [stages.animate, stages.propagate, stages.skin],
             draw,
@@ -37,8 +39,8 @@ impl FrameTimes {
 pub struct Means {
     /// Animate, propagate, skin.
     pub stages: [f64; 3],
-    /// The draw.
-    pub draw: f64,
+    /// The draw's parts: scene, panel, submit and present.
+    pub draw: [f64; 3],
     /// The whole frame.
     pub frame: f64,
     /// Frames a second: 1000 / `frame`.
@@ -65,7 +67,9 @@ impl Stats {
         for (total, t) in self.total.stages.iter_mut().zip(times.stages) {
             *total += t;
         }
-        self.total.draw += times.draw;
+        for (total, t) in self.total.draw.iter_mut().zip(times.draw) {
+            *total += t;
+        }
         self.total.frame += times.frame;
         self.frames += 1;
     }
@@ -83,7 +87,9 @@ impl Stats {
             for (s, x) in sum.stages.iter_mut().zip(t.stages) {
                 *s += x;
             }
-            sum.draw += t.draw;
+            for (s, x) in sum.draw.iter_mut().zip(t.draw) {
+                *s += x;
+            }
             sum.frame += t.frame;
         }
         means(&sum, self.recent.len())
@@ -103,7 +109,7 @@ fn means(sum: &FrameTimes, frames: usize) -> Means {
     let frame = ms(sum.frame);
     Means {
         stages: sum.stages.map(ms),
-        draw: ms(sum.draw),
+        draw: sum.draw.map(ms),
         frame,
         fps: if frame > 0.0 { 1e3 / frame } else { 0.0 },
         frames,
@@ -118,7 +124,7 @@ mod tests {
         let d = Duration::from_millis(ms);
         FrameTimes {
             stages: [d, d * 2, d * 3],
-            draw: d * 4,
+            draw: [d * 4, d, d * 2],
             frame: d * 10,
         }
     }
@@ -139,7 +145,8 @@ mod tests {
         assert!((recent.fps - 1e3 / 30.0).abs() < 1e-9);
         let total = stats.total();
         assert_eq!(total.frames, 2 * WINDOW);
-        assert!((total.draw - 8.0).abs() < 1e-9);
+        assert!((total.draw[0] - 8.0).abs() < 1e-9);
+        assert!((total.draw[2] - 4.0).abs() < 1e-9);
         assert!((total.frame - 20.0).abs() < 1e-9);
         stats.clear();
         assert_eq!(stats.total().frames, 0);
