@@ -1,11 +1,10 @@
 //! The window: winit's event loop, the wgpu surface, egui, input, and one frame of
 //! update → draw → panel → present per redraw.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use sinew::gltf::GltfAsset;
 use sinew::skinning::gpu::wgpu;
 use sinew::skinning::gpu::wgpu_backend::WgpuSkinner;
 use sinew::skinning::gpu::GpuSkinningSystem;
@@ -18,7 +17,7 @@ use winit::window::{Window, WindowId};
 use crate::camera::OrbitCamera;
 use crate::draw::{Overlays, SceneRenderer};
 use crate::panel::{self, Action, PanelState};
-use crate::scene::{Scene, Skinning};
+use crate::scene::{load, Scene, Skinning};
 use crate::stats::{FrameTimes, Stats};
 use crate::{Options, Summary};
 
@@ -640,23 +639,4 @@ fn gpu_system(g: &Graphics) -> Result<GpuSkinningSystem<WgpuSkinner>, String> {
     WgpuSkinner::new(&g.device, &g.queue)
         .map(GpuSkinningSystem::new)
         .map_err(|e| format!("GPU skinning: {e}"))
-}
-
-/// The asset at `file`, or the built-in demo; the error names the file. A panic inside the
-/// loader (a bug: it is written to return errors) is turned into an error too, so that a
-/// dropped file can never take the window down.
-fn load(file: Option<&Path>) -> Result<(String, GltfAsset), String> {
-    let Some(path) = file else {
-        return Ok(("built-in demo".to_owned(), GltfAsset::demo()));
-    };
-    let path: PathBuf = path.to_owned();
-    let loaded = std::panic::catch_unwind(|| GltfAsset::from_path(&path));
-    match loaded {
-        Ok(Ok(asset)) => Ok((path.display().to_string(), asset)),
-        Ok(Err(e)) => Err(format!("{}: {e}", path.display())),
-        Err(_) => Err(format!(
-            "{}: the loader failed (a bug in sinew)",
-            path.display()
-        )),
-    }
 }

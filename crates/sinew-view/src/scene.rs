@@ -8,6 +8,7 @@
 //! the CPU [`SkinningSystem`] or the GPU [`GpuSkinningSystem`]. The viewer has no animation
 //! logic of its own.
 
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -21,6 +22,28 @@ use sinew::skinning::gpu::wgpu_backend::WgpuSkinner;
 use sinew::skinning::gpu::GpuSkinningSystem;
 use sinew::skinning::{SkinnedBounds, SkinningSystem};
 use sinew::transform::{Prefetch, TransformPropagation};
+
+/// The asset at `file`, or the built-in demo; the error names the file. A panic inside the
+/// loader (a bug: it is written to return errors) is turned into an error too, so that a
+/// dropped file can never take the window down.
+///
+/// # Errors
+/// The loader's error, naming the file and the glTF element.
+pub fn load(file: Option<&Path>) -> Result<(String, GltfAsset), String> {
+    let Some(path) = file else {
+        return Ok(("built-in demo".to_owned(), GltfAsset::demo()));
+    };
+    let path: PathBuf = path.to_owned();
+    let loaded = std::panic::catch_unwind(|| GltfAsset::from_path(&path));
+    match loaded {
+        Ok(Ok(asset)) => Ok((path.display().to_string(), asset)),
+        Ok(Err(e)) => Err(format!("{}: {e}", path.display())),
+        Err(_) => Err(format!(
+            "{}: the loader failed (a bug in sinew)",
+            path.display()
+        )),
+    }
+}
 
 /// The most instances the crowd may have (a 100 × 100 grid).
 pub const MAX_INSTANCES: usize = 10_000;
@@ -117,7 +140,8 @@ impl Scene {
     /// looping, at phases spread over the clip.
     ///
     /// # Errors
-    /// The asset's spawn or player errors (a file sinew loaded but cannot play), as text.
+    /// The asset's spawn or player errors (a file sinew loaded but cannot play), as text
+    /// starting with `label`.
     pub fn new(label: String, asset: GltfAsset, instances: usize) -> Result<Self, String> {
         let asset = Arc::new(asset);
         let (tree, roots) = scene_tree(&asset);
@@ -140,8 +164,10 @@ impl Scene {
             roots,
             cameras: Vec::new(),
         };
-        scene.spacing = scene.measure_spacing()?;
-        scene.set_instances(instances)?;
+        let name = scene.label.clone();
+        let named = |e: String| format!("{name}: {e}");
+        scene.spacing = scene.measure_spacing().map_err(named)?;
+        scene.set_instances(instances).map_err(named)?;
         Ok(scene)
     }
 
