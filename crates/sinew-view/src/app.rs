@@ -25,6 +25,10 @@ use crate::{Options, Summary};
 /// window dragged) playback resumes instead of jumping.
 const MAX_DT: f32 = 0.1;
 
+/// The statistics leave out the frames of the first seconds: shader compilation and the
+/// first uploads would weigh on the means of a short run.
+const WARM_UP: Duration = Duration::from_secs(2);
+
 /// Runs the viewer until the window closes (or `--exit-after` passes).
 pub fn run(options: Options) -> Result<Summary, String> {
     let event_loop = EventLoop::new().map_err(|e| format!("cannot open a window: {e}"))?;
@@ -64,6 +68,9 @@ struct App {
     cursor: Option<(f64, f64)>,
     dragging: bool,
     started: Instant,
+    /// Whether the warm-up (the first frames: pipelines compiled, buffers made) has been
+    /// left out of the statistics.
+    warmed_up: bool,
     last_frame: Option<Instant>,
     /// Why the loop stopped early, if it did.
     failure: Option<String>,
@@ -98,6 +105,7 @@ impl App {
             cursor: None,
             dragging: false,
             started: Instant::now(),
+            warmed_up: false,
             last_frame: None,
             failure: None,
         })
@@ -426,6 +434,10 @@ impl App {
             .map_or(0.0, |last| (now - last).as_secs_f32().min(MAX_DT));
         let frame = self.last_frame.map_or(Duration::ZERO, |last| now - last);
         self.last_frame = Some(now);
+        if !self.warmed_up && self.started.elapsed() >= WARM_UP {
+            self.stats.clear();
+            self.warmed_up = true;
+        }
         for action in std::mem::take(&mut self.pending) {
             self.apply(action);
         }

@@ -70,7 +70,8 @@ impl Default for Options {
 pub struct Summary {
     /// What was shown last.
     pub label: String,
-    /// Mean frame times since the last change of file, back end or crowd.
+    /// Mean frame times since the last change of file, back end or crowd (after the first
+    /// two seconds).
     pub means: stats::Means,
     /// The adapter.
     pub adapter: String,
