@@ -65,6 +65,16 @@ fn drop_and_play(path: &Path) -> Result<(), String> {
     }
     scene.update(1.0 / 30.0)?;
     let _ = scene.bounds();
+    // A file with cameras on its scene's nodes offers them, with their world matrices.
+    let used = scene.asset.nodes.iter().any(|n| n.camera.is_some());
+    if used && !scene.cameras.is_empty() {
+        for c in 0..scene.cameras.len() {
+            let (world, _) = scene.camera(c).ok_or("a listed camera has no matrix")?;
+            if !world.is_finite() {
+                return Err(format!("cameras: {world} is not finite"));
+            }
+        }
+    }
     Ok(())
 }
 
@@ -101,5 +111,14 @@ fn every_sample_model_plays() {
     };
     for path in models(&dir) {
         drop_and_play(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    }
+    // Khronos' Cameras sample puts two cameras on its scene's nodes: both can be picked.
+    let cameras = dir.join("khronos/Cameras/glTF/Cameras.gltf");
+    if cameras.is_file() {
+        let (label, asset) = load(Some(&cameras)).unwrap();
+        let mut scene = Scene::new(label, asset, 1).unwrap();
+        scene.update(0.0).unwrap();
+        assert_eq!(scene.cameras.len(), 2, "{:?}", scene.cameras);
+        assert!(scene.camera(1).is_some());
     }
 }
