@@ -502,3 +502,35 @@ mod xdnd {
         ))
     }
 }
+
+/// Bad arguments are refused before any window opens, each naming the flag.
+#[test]
+fn bad_arguments_are_refused_without_a_window() {
+    for (args, expected) in [
+        (
+            &["--backend", "metal"][..],
+            "--backend \"metal\": expected cpu or wgpu",
+        ),
+        (&["--instances", "0"][..], "--instances 0: expected 1 to"),
+        (
+            &["--exit-after=-1"][..],
+            "--exit-after -1: expected seconds",
+        ),
+        (
+            &["--size", "10x10"][..],
+            "--size \"10x10\": expected WIDTHxHEIGHT",
+        ),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_sinew"))
+            .arg("view")
+            .args(args)
+            // No display: an argument check that came too late would fail differently.
+            .env_remove("DISPLAY")
+            .env_remove("WAYLAND_DISPLAY")
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "{args:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(expected), "{args:?}: {stderr}");
+    }
+}
