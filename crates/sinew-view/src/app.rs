@@ -259,8 +259,15 @@ impl App {
     /// Loads `path` in place of the current asset (a drop on the window); on failure the
     /// current scene stays and the error is shown in the panel.
     fn open(&mut self, path: &Path) {
-        let loaded = load(Some(path))
-            .and_then(|(label, asset)| Scene::new(label, asset, self.scene.instances()));
+        let gltf = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("gltf") || e.eq_ignore_ascii_case("glb"));
+        let loaded = if gltf {
+            load(Some(path))
+                .and_then(|(label, asset)| Scene::new(label, asset, self.scene.instances()))
+        } else {
+            Err(format!("{}: not a .gltf or .glb file", path.display()))
+        };
         let mut scene = match loaded {
             Ok(scene) => scene,
             Err(e) => {
