@@ -71,7 +71,8 @@ impl Display {
                 .expect("Xvfb starts");
             let started = Instant::now();
             while started.elapsed() < Duration::from_secs(10) {
-                if socket.exists() {
+                // Ready once it takes connections (its socket appears a little before).
+                if socket.exists() && x11rb::connect(Some(&name)).is_ok() {
                     return Self { name, server };
                 }
                 if server.try_wait().unwrap().is_some() {
@@ -108,6 +109,17 @@ impl Display {
 
 impl Drop for Display {
     fn drop(&mut self) {
+        // SIGTERM, so that the server removes its socket and lock file.
+        let _ = Command::new("kill")
+            .arg(self.server.id().to_string())
+            .status();
+        let started = Instant::now();
+        while started.elapsed() < Duration::from_secs(5) {
+            if self.server.try_wait().ok().flatten().is_some() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
         let _ = self.server.kill();
         let _ = self.server.wait();
     }
@@ -205,6 +217,18 @@ impl Viewer {
             .expect("xdotool types");
     }
 
+    /// Waits for the viewer to exit by itself.
+    fn wait(&mut self, limit: Duration) -> std::process::ExitStatus {
+        let started = Instant::now();
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return status;
+            }
+            assert!(started.elapsed() < limit, "still running after {limit:?}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
     fn still_running(&mut self) -> bool {
         self.child.try_wait().unwrap().is_none()
     }
@@ -262,8 +286,9 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-/// The character is drawn, it moves (two grabs half a second apart differ), and after the
-/// pause key it stands still (two grabs half a second apart are equal).
+/// The character is drawn, it moves (two grabs half a second apart differ), it still does
+/// after G switched the skinning back end, after the pause key it stands still (two grabs
+/// half a second apart are equal), and Escape closes the window.
 fn plays_and_pauses(backend: &str) {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     if !tools_present() {
@@ -288,6 +313,21 @@ fn plays_and_pauses(backend: &str) {
         "{backend}: it animates ({moved} pixels changed)"
     );
 
+    // G switches the skinning back end at run time: still drawn, still moving.
+    viewer.key(&display, "g");
+    std::thread::sleep(Duration::from_millis(1500));
+    let switched = viewer.grab(&display);
+    assert!(
+        model_fraction(&switched) > 0.01,
+        "{backend}: drawn after the switch"
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let moved = differing(&switched, &viewer.grab(&display));
+    assert!(
+        moved > 50,
+        "{backend}: it animates after the switch ({moved})"
+    );
+
     viewer.key(&display, "space");
     // The frame in flight when the key arrived may still show the last step.
     std::thread::sleep(Duration::from_millis(1000));
@@ -301,6 +341,22 @@ fn plays_and_pauses(backend: &str) {
     );
     assert!(model_fraction(&still) > 0.01, "{backend}: still drawn");
     assert!(viewer.still_running(), "{}", viewer.log());
+
+    // Escape closes the window; the summary printed at exit names the back end switched to.
+    viewer.key(&display, "Escape");
+    let status = viewer.wait(Duration::from_secs(30));
+    assert!(
+        status.success(),
+        "{backend}: exit {status}: {}",
+        viewer.log()
+    );
+    let summary = std::fs::read_to_string(dir.join("viewer.out")).unwrap();
+    let now = if backend == "cpu" {
+        "GPU skinning"
+    } else {
+        "CPU skinning"
+    };
+    assert!(summary.contains(now), "{backend}: {summary}");
 }
 
 #[test]
