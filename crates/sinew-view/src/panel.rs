@@ -91,6 +91,9 @@ pub fn show(
 fn header(ui: &mut egui::Ui, scene: &Scene, state: &PanelState) {
     ui.heading("sinew view");
     ui.label(&scene.label);
+    if !state.adapter.is_empty() {
+        ui.small(format!("drawn on {}", state.adapter));
+    }
     ui.small("Drop a .gltf or .glb file on the window to open it.");
     if let Some(error) = &state.error {
         ui.colored_label(egui::Color32::from_rgb(255, 110, 100), error);
