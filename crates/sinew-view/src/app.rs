@@ -500,54 +500,15 @@ impl App {
         let scene_drawn = Instant::now();
 
         // The panel, over the scene.
-        let input = g.egui_state.take_egui_input(&g.window);
-        let (scene, panel_state) = (&self.scene, &mut self.panel);
         let means = self.stats.recent();
-        let mut actions = Vec::new();
-        let output = self.egui.run_ui(input, |ui| {
-            actions = panel::show(ui, scene, panel_state, &means);
-        });
+        let (actions, extra) = record_panel(
+            g,
+            &self.egui,
+            &mut encoder,
+            &plain,
+            (&self.scene, &mut self.panel, &means),
+        );
         self.pending.extend(actions);
-        g.egui_state
-            .handle_platform_output(&g.window, output.platform_output);
-        let jobs = self.egui.tessellate(output.shapes, output.pixels_per_point);
-        let mut textures = output.textures_delta;
-        let screen = egui_wgpu::ScreenDescriptor {
-            size_in_pixels: [g.config.width, g.config.height],
-            pixels_per_point: output.pixels_per_point,
-        };
-        for (id, deltas) in textures.set.drain() {
-            for delta in &deltas {
-                g.egui.update_texture(&g.device, &g.queue, id, delta);
-            }
-        }
-        let extra = g
-            .egui
-            .update_buffers(&g.device, &g.queue, &mut encoder, &jobs, &screen);
-        {
-            let mut pass = encoder
-                .begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("panel"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: &plain,
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations {
-                            load: wgpu::LoadOp::Load,
-                            store: wgpu::StoreOp::Store,
-                        },
-                    })],
-                    depth_stencil_attachment: None,
-                    timestamp_writes: None,
-                    occlusion_query_set: None,
-                    multiview_mask: None,
-                })
-                .forget_lifetime();
-            g.egui.render(&mut pass, &jobs, &screen);
-        }
-        for id in textures.free.drain() {
-            g.egui.free_texture(&id);
-        }
         let panel_drawn = Instant::now();
         g.queue.submit(extra.into_iter().chain([encoder.finish()]));
         g.window.pre_present_notify();
@@ -650,6 +611,64 @@ impl ApplicationHandler for App {
             g.window.request_redraw();
         }
     }
+}
+
+/// Lays out the panel for `scene`, and records its textures' updates, its buffers and its
+/// render pass (over what the target holds) into `encoder`; returns the actions it asked for
+/// and egui's own command buffers, to submit before `encoder`.
+fn record_panel(
+    g: &mut Graphics,
+    egui: &egui::Context,
+    encoder: &mut wgpu::CommandEncoder,
+    target: &wgpu::TextureView,
+    (scene, state, means): (&Scene, &mut PanelState, &crate::stats::Means),
+) -> (Vec<Action>, Vec<wgpu::CommandBuffer>) {
+    let input = g.egui_state.take_egui_input(&g.window);
+    let mut actions = Vec::new();
+    let output = egui.run_ui(input, |ui| {
+        actions = panel::show(ui, scene, state, means);
+    });
+    g.egui_state
+        .handle_platform_output(&g.window, output.platform_output);
+    let jobs = egui.tessellate(output.shapes, output.pixels_per_point);
+    let mut textures = output.textures_delta;
+    let screen = egui_wgpu::ScreenDescriptor {
+        size_in_pixels: [g.config.width, g.config.height],
+        pixels_per_point: output.pixels_per_point,
+    };
+    for (id, deltas) in textures.set.drain() {
+        for delta in &deltas {
+            g.egui.update_texture(&g.device, &g.queue, id, delta);
+        }
+    }
+    let extra = g
+        .egui
+        .update_buffers(&g.device, &g.queue, encoder, &jobs, &screen);
+    {
+        let mut pass = encoder
+            .begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("panel"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: target,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Load,
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            })
+            .forget_lifetime();
+        g.egui.render(&mut pass, &jobs, &screen);
+    }
+    for id in textures.free.drain() {
+        g.egui.free_texture(&id);
+    }
+    (actions, extra)
 }
 
 /// The GPU skinning system on the window's device and queue, so that its output buffers can
