@@ -1,0 +1,350 @@
+//! [`PlayingClip`]: one clip's play head, speed, loop mode, weight and fade.
+
+use std::sync::Arc;
+
+use sinew_scene::{Marker, Transform};
+
+use super::LoopMode;
+use crate::events::{marker_crossings, Crossing};
+use crate::{AnimationEvent, Mask, RuntimeClip, SamplingCursor};
+
+/// One clip being played by an [`AnimationPlayer`](super::AnimationPlayer).
+#[derive(Clone, Debug)]
+pub struct PlayingClip {
+    /// Index in `animations` (u32: keeps the struct at 96 bytes, with `extras`).
+    pub(super) clip: u32,
+    pub(super) duration: f32,
+    /// Play head; in `[0, d]` (Once, Repeat) or `[0, 2d)` (PingPong).
+    pub(super) time: f32,
+    pub(super) speed: f32,
+    pub(super) weight: f32,
+    pub(super) mode: LoopMode,
+    pub(super) paused: bool,
+    pub(super) fade_from: f32,
+    pub(super) fade_to: f32,
+    pub(super) fade_elapsed: f32,
+    pub(super) fade_duration: f32,
+    pub(super) cursor: SamplingCursor,
+    /// Mask, event and root-motion state; `None` (a clip without a mask that started with
+    /// nothing recorded, fresh, no loops counted) keeps the struct as small as before these
+    /// features.
+    pub(super) extras: Option<Box<LayerExtras>>,
+}
+
+/// The state of a [`PlayingClip`] only its optional features use.
+#[derive(Clone, Debug)]
+pub(super) struct LayerExtras {
+    pub(super) mask: Option<Arc<Mask>>,
+    /// Not moved yet since it started (events: a marker at the start time is reported).
+    pub(super) fresh: bool,
+    /// Loop boundaries passed since it started (counted only while recording events).
+    pub(super) loops: u32,
+    pub(super) root: Option<LayerRoot>,
+}
+
+impl Default for LayerExtras {
+    fn default() -> Self {
+        Self {
+            mask: None,
+            fresh: true,
+            loops: 0,
+            root: None,
+        }
+    }
+}
+
+/// What a playing clip keeps for root motion.
+#[derive(Clone, Debug)]
+pub(super) struct LayerRoot {
+    /// The root's local transform at the last sample (`None`: start afresh).
+    pub(super) prev: Option<Transform>,
+    pub(super) cursor: SamplingCursor,
+    /// Loop wraps in the current frame (negative backwards).
+    pub(super) wraps: f32,
+}
+
+impl PlayingClip {
+    pub(super) fn new(clip: usize, runtime: &RuntimeClip) -> Self {
+        Self {
+            clip: clip as u32, // `check` bounded it by the clip count, itself a u32 in sinew
+            duration: runtime.duration(),
+            time: 0.0,
+            speed: 1.0,
+            weight: 1.0,
+            mode: LoopMode::Once,
+            paused: false,
+            fade_from: 1.0,
+            fade_to: 1.0,
+            fade_elapsed: 0.0,
+            fade_duration: 0.0,
+            cursor: runtime.cursor(),
+            extras: None,
+        }
+    }
+
+    pub(super) fn extras_mut(&mut self) -> &mut LayerExtras {
+        self.extras.get_or_insert_with(Box::default)
+    }
+
+    pub(super) fn mask_ref(&self) -> Option<&Mask> {
+        self.extras.as_ref().and_then(|x| x.mask.as_deref())
+    }
+
+    /// The clip's length in seconds (glTF 2.0 §3.11: the latest keyframe time).
+    pub fn duration(&self) -> f32 {
+        self.duration
+    }
+
+    /// [`Self::sample_time`] as a fraction of the duration, in `[0, 1]` (0 for a clip of
+    /// duration 0).
+    pub fn normalized_time(&self) -> f32 {
+        if self.duration > 0.0 {
+            self.sample_time() / self.duration
+        } else {
+            0.0
+        }
+    }
+
+    /// The blend weight set with [`Self::set_weight`] (without the crossfade factor).
+    pub fn weight(&self) -> f32 {
+        self.weight
+    }
+
+    /// Whether the clip's weight is fading (in or out, by a crossfade).
+    pub fn is_fading(&self) -> bool {
+        self.fade_duration > 0.0 && self.fade_elapsed < self.fade_duration
+    }
+
+    /// Seconds left of the clip's fade (0 when not fading).
+    pub fn fade_remaining(&self) -> f32 {
+        if self.is_fading() {
+            self.fade_duration - self.fade_elapsed
+        } else {
+            0.0
+        }
+    }
+
+    /// The weight the fade is heading to: 1 for a clip fading in, 0 for one fading out (it
+    /// is then dropped).
+    pub fn fade_target(&self) -> f32 {
+        self.fade_to
+    }
+
+    /// Restricts the clip to part of the skeleton: on each node its weight is multiplied by
+    /// the mask's (see [`Mask`] for the blending rule).
+    pub fn set_mask(&mut self, mask: impl Into<Arc<Mask>>) {
+        self.extras_mut().mask = Some(mask.into());
+    }
+
+    /// Removes the mask: the clip counts on every node again.
+    pub fn clear_mask(&mut self) {
+        if let Some(x) = self.extras.as_mut() {
+            x.mask = None;
+        }
+    }
+
+    /// The clip's mask, if any.
+    pub fn mask(&self) -> Option<&Arc<Mask>> {
+        self.extras.as_ref().and_then(|x| x.mask.as_ref())
+    }
+
+    /// Loop boundaries passed since the clip started (counted while the player records
+    /// events, see [`AnimationEvent::Looped`]).
+    pub fn loop_count(&self) -> u32 {
+        self.extras.as_ref().map_or(0, |x| x.loops)
+    }
+
+    /// Index of the clip in the instance's `animations`.
+    pub fn clip(&self) -> usize {
+        self.clip as usize
+    }
+
+    /// The time within the clip that is sampled, in `[0, duration]`.
+    pub fn sample_time(&self) -> f32 {
+        let d = self.duration;
+        match self.mode {
+            LoopMode::PingPong if self.time > d => (2.0 * d - self.time).max(0.0),
+            _ => self.time.min(d),
+        }
+    }
+
+    /// Moves the play head to `time` seconds (wrapped for Repeat / PingPong, clamped for Once).
+    pub fn seek(&mut self, time: f32) {
+        self.time = self.wrap(time);
+        if let Some(root) = self.extras.as_mut().and_then(|x| x.root.as_mut()) {
+            root.prev = None;
+        }
+    }
+
+    /// Playback rate; negative plays backwards. Default 1.
+    pub fn set_speed(&mut self, speed: f32) {
+        self.speed = if speed.is_finite() { speed } else { 0.0 };
+    }
+
+    /// The playback rate.
+    pub fn speed(&self) -> f32 {
+        self.speed
+    }
+
+    /// Blend weight (default 1); clamped to ≥ 0.
+    pub fn set_weight(&mut self, weight: f32) {
+        self.weight = if weight.is_finite() {
+            weight.max(0.0)
+        } else {
+            0.0
+        };
+    }
+
+    /// The blend weight, times the crossfade factor.
+    pub fn effective_weight(&self) -> f32 {
+        self.weight * self.fade_factor()
+    }
+
+    /// Sets the loop mode (the play head is re-wrapped).
+    pub fn set_loop_mode(&mut self, mode: LoopMode) {
+        let t = self.sample_time();
+        self.mode = mode;
+        self.time = self.wrap(t);
+        if let Some(root) = self.extras.as_mut().and_then(|x| x.root.as_mut()) {
+            root.prev = None;
+        }
+    }
+
+    /// The loop mode.
+    pub fn loop_mode(&self) -> LoopMode {
+        self.mode
+    }
+
+    /// Stops the play head (the pose stays).
+    pub fn pause(&mut self) {
+        self.paused = true;
+    }
+
+    /// Restarts the play head after [`Self::pause`].
+    pub fn resume(&mut self) {
+        self.paused = false;
+    }
+
+    /// Whether paused.
+    pub fn is_paused(&self) -> bool {
+        self.paused
+    }
+
+    /// A [`LoopMode::Once`] clip that has reached its end (its start when playing backwards).
+    pub fn is_finished(&self) -> bool {
+        self.mode == LoopMode::Once
+            && ((self.speed > 0.0 && self.time >= self.duration)
+                || (self.speed < 0.0 && self.time <= 0.0))
+    }
+
+    pub(super) fn wrap(&self, t: f32) -> f32 {
+        let d = self.duration;
+        if !t.is_finite() || d <= 0.0 {
+            return 0.0;
+        }
+        // `rem_euclid` is a slow software `fmod`; the play head moves by less than a period
+        // per frame, so one subtraction usually suffices.
+        let wrap = |t: f32, period: f32| {
+            let r = if (0.0..period).contains(&t) {
+                t
+            } else if (period..2.0 * period).contains(&t) {
+                t - period
+            } else if (-period..0.0).contains(&t) {
+                t + period
+            } else {
+                t - period * (t / period).floor()
+            };
+            // Rounding can land exactly on the period (e.g. tiny negative t + period).
+            if r >= period || r < 0.0 {
+                0.0
+            } else {
+                r
+            }
+        };
+        match self.mode {
+            LoopMode::Once => t.clamp(0.0, d),
+            LoopMode::Repeat => wrap(t, d),
+            LoopMode::PingPong => wrap(t, 2.0 * d),
+        }
+    }
+
+    pub(super) fn fade_factor(&self) -> f32 {
+        if self.fade_duration <= 0.0 {
+            return self.fade_to;
+        }
+        let a = (self.fade_elapsed / self.fade_duration).min(1.0);
+        self.fade_from + (self.fade_to - self.fade_from) * a
+    }
+
+    pub(super) fn start_fade(&mut self, to: f32, duration: f32) {
+        self.fade_from = self.fade_factor();
+        self.fade_to = to;
+        self.fade_elapsed = 0.0;
+        self.fade_duration = duration;
+    }
+
+    pub(super) fn fade_done_out(&self) -> bool {
+        self.fade_to == 0.0 && self.fade_elapsed >= self.fade_duration
+    }
+
+    pub(super) fn advance(&mut self, dt: f32) {
+        self.fade_elapsed += dt.abs();
+        if !self.paused {
+            self.time = self.wrap(self.time + dt * self.speed);
+        }
+    }
+
+    /// [`Self::advance`], appending to `events` what happened on the way.
+    pub(super) fn advance_recording(
+        &mut self,
+        dt: f32,
+        markers: &[Marker],
+        crossings: &mut Vec<Crossing>,
+        events: &mut Vec<AnimationEvent>,
+    ) {
+        let fading_in = self.fade_to == 1.0 && self.is_fading();
+        let from = self.time;
+        let to = if self.paused {
+            from
+        } else {
+            from + dt * self.speed
+        };
+        crossings.clear();
+        marker_crossings(
+            markers,
+            self.mode,
+            self.duration,
+            from,
+            to,
+            self.extras.as_ref().is_none_or(|x| x.fresh),
+            crossings,
+        );
+        if to != from {
+            self.extras_mut().fresh = false;
+        }
+        let clip = self.clip();
+        for &c in crossings.iter() {
+            events.push(match c {
+                Crossing::Marker(i) => AnimationEvent::Marker {
+                    clip,
+                    marker: i,
+                    name: markers[i].name.clone(),
+                    time: markers[i].time,
+                },
+                Crossing::Loop => {
+                    let x = self.extras_mut();
+                    x.loops = x.loops.saturating_add(1);
+                    AnimationEvent::Looped {
+                        clip,
+                        count: x.loops,
+                    }
+                }
+                Crossing::Finished => AnimationEvent::Finished { clip },
+            });
+        }
+        self.advance(dt);
+        if fading_in && !self.is_fading() {
+            events.push(AnimationEvent::CrossfadeCompleted { clip });
+        }
+    }
+}

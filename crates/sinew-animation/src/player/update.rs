@@ -1,0 +1,206 @@
+//! The per-frame update: clips advanced (with events and root motion when on), then the pose.
+
+use glam::Vec3;
+use sinew_scene::Transform;
+
+use super::blend::sample_over;
+use super::{AnimationPlayer, LayerRoot, LoopMode};
+use crate::SamplingCursor;
+
+impl AnimationPlayer {
+    /// The pose computed by the last [`Self::update`], indexed by glTF node.
+    pub fn pose(&self) -> &[Transform] {
+        &self.pose
+    }
+
+    /// Samples `clip` at `time` into `self.scratch` / `self.scratch_weights`, from rest.
+    pub(super) fn sample_into_scratch(
+        &mut self,
+        clip: usize,
+        time: f32,
+        cursor: &mut SamplingCursor,
+    ) {
+        let b = self.binding.as_ref().expect("bound");
+        let rc = &self.clips[clip];
+        self.scratch.copy_from_slice(&b.rest);
+        self.scratch_weights.copy_from_slice(&b.rest_weights);
+        sample_over(
+            rc,
+            &b.clip_weight_maps[clip],
+            time,
+            cursor,
+            &mut self.scratch,
+            &mut self.scratch_weights,
+            &mut self.clip_weights,
+        );
+    }
+
+    /// Advances every clip by `dt` seconds (scaled by each clip's speed; fades by real time)
+    /// and computes the pose ([`Self::pose`]). Does nothing before [`Self::bind`].
+    pub fn update(&mut self, dt: f32) {
+        if self.binding.is_none() {
+            return;
+        }
+        let dt = if self.paused || !dt.is_finite() {
+            0.0
+        } else {
+            dt
+        };
+        // Events and root motion off (the common case) cost one test here.
+        let plain = self
+            .extras
+            .as_ref()
+            .is_none_or(|x| x.events.is_none() && x.root_motion.is_none());
+        if plain {
+            for l in &mut self.layers {
+                l.advance(dt);
+            }
+            for a in &mut self.additive {
+                a.playing.advance(dt);
+            }
+        } else {
+            self.advance_with_events_and_root_motion(dt);
+        }
+        self.layers.retain(|l| !l.fade_done_out());
+
+        let single = self.layers.len() == 1
+            && self.layers[0].effective_weight() >= 1.0
+            && self.layers[0].mask_ref().is_none();
+        let reuse = single && self.pose_is_clip == Some(self.layers[0].clip());
+        if reuse {
+            // Fastest path: the pose is this clip's previous sample over the rest pose, so only
+            // the properties the clip animates change; no copy of the rest pose needed.
+            let layer = &mut self.layers[0];
+            let (clip, time) = (layer.clip(), layer.sample_time());
+            let b = self.binding.as_ref().expect("bound");
+            sample_over(
+                &self.clips[clip],
+                &b.clip_weight_maps[clip],
+                time,
+                &mut layer.cursor,
+                &mut self.pose,
+                &mut self.pose_weights,
+                &mut self.clip_weights,
+            );
+        } else if single {
+            // Fast path: one clip at full weight is sampled over the rest pose.
+            let layer = &mut self.layers[0];
+            let (clip, time) = (layer.clip(), layer.sample_time());
+            let mut cursor = std::mem::take(&mut layer.cursor);
+            self.sample_into_scratch(clip, time, &mut cursor);
+            self.layers[0].cursor = cursor;
+            std::mem::swap(&mut self.pose, &mut self.scratch);
+            std::mem::swap(&mut self.pose_weights, &mut self.scratch_weights);
+        } else if self.layers.len() == 1 && self.layers[0].mask_ref().is_some() {
+            self.blend_single_masked();
+        } else if self.layers.iter().any(|l| l.mask_ref().is_some()) {
+            self.blend_layers_masked();
+        } else {
+            self.blend_layers();
+        }
+        // Additive layers modify the pose in place: the next frame cannot reuse it. (Root
+        // motion only sets some of the root's properties to the rest pose's, which the next
+        // frame's sample either overwrites or, where the clip does not animate them, finds
+        // already so.)
+        self.pose_is_clip = (single && self.additive.is_empty()).then(|| self.layers[0].clip());
+        self.apply_additive();
+        if !plain {
+            self.extract_root_motion();
+        }
+    }
+
+    /// The clips' advance when recording events or extracting root motion (kept out of
+    /// [`Self::update`] so that the plain path stays as it was).
+    #[cold]
+    #[inline(never)]
+    pub(super) fn advance_with_events_and_root_motion(&mut self, dt: f32) {
+        let Some(extras) = self.extras.as_mut() else {
+            return;
+        };
+        if let Some(rm) = &extras.root_motion {
+            for l in &mut self.layers {
+                let (clip, time) = (l.clip(), l.sample_time());
+                let to = if l.paused {
+                    l.time
+                } else {
+                    l.time + dt * l.speed
+                };
+                let wraps = if l.mode == LoopMode::Repeat && l.duration > 0.0 {
+                    (to / l.duration).floor() - (l.time / l.duration).floor()
+                } else {
+                    0.0
+                };
+                let root = l.extras_mut().root.get_or_insert_with(|| LayerRoot {
+                    prev: None,
+                    cursor: rm.cursor(clip),
+                    wraps: 0.0,
+                });
+                if root.prev.is_none() {
+                    root.prev = Some(rm.sample(clip, &mut root.cursor, time));
+                }
+                root.wraps = wraps;
+            }
+        }
+        match &mut extras.events {
+            None => {
+                for l in &mut self.layers {
+                    l.advance(dt);
+                }
+                for a in &mut self.additive {
+                    a.playing.advance(dt);
+                }
+            }
+            Some(events) => {
+                let layers = self
+                    .layers
+                    .iter_mut()
+                    .chain(self.additive.iter_mut().map(|a| &mut a.playing));
+                for l in layers {
+                    let markers = &self.animations[l.clip()].markers;
+                    l.advance_recording(dt, markers, &mut extras.crossings, events);
+                }
+            }
+        }
+    }
+
+    /// Blends the clips' root movements since the last frame into the root motion delta and
+    /// takes the extracted parts out of the root's pose (see [`crate::root_motion`]).
+    pub(super) fn extract_root_motion(&mut self) {
+        let Some(rm) = self.extras.as_mut().and_then(|x| x.root_motion.as_mut()) else {
+            return;
+        };
+        let node = rm.settings.node;
+        // One clip at full weight, nothing added: the pose's root is that clip's sample.
+        let posed = (self.layers.len() == 1
+            && self.additive.is_empty()
+            && self.layers[0].mask_ref().is_none()
+            && self.layers[0].effective_weight() >= 1.0)
+            .then(|| self.pose.get(node).copied())
+            .flatten();
+        let (mut translation, mut turn, mut total) = (Vec3::ZERO, 0.0f32, 0.0f32);
+        for l in &mut self.layers {
+            let (clip, time) = (l.clip(), l.sample_time());
+            let w = l.effective_weight() * l.mask_ref().map_or(1.0, |m| m.weight(node));
+            let Some(root) = l.extras.as_mut().and_then(|x| x.root.as_mut()) else {
+                continue;
+            };
+            let now = match posed {
+                Some(pose) => pose,
+                None => rm.sample(clip, &mut root.cursor, time),
+            };
+            let prev = root.prev.replace(now).unwrap_or(now);
+            if w <= 0.0 {
+                continue;
+            }
+            let (t, y) = rm.clip_delta(clip, prev, now, root.wraps);
+            translation += t * w;
+            turn += y * w;
+            total += w;
+        }
+        let inv = 1.0 / total.max(1.0);
+        rm.set_delta(translation * inv, turn * inv);
+        if let Some(root) = self.pose.get_mut(node) {
+            rm.remove_from(root);
+        }
+    }
+}
