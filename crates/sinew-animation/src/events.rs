@@ -110,79 +110,16 @@ pub fn marker_crossings(
         return;
     }
     let forward = to > from;
-    // Whether a position passed is inside this frame's interval.
-    let inside = |x: f32, is_marker: bool| {
-        if forward {
-            (x > from || (include_from && is_marker && x == from)) && x <= to
-        } else {
-            (x < from || (include_from && is_marker && x == from)) && x >= to
-        }
-    };
-    let emit = |out: &mut Vec<Crossing>, x: f32, what: Crossing| {
-        if inside(x, matches!(what, Crossing::Marker(_))) {
-            out.push(what);
-        }
-    };
-    // Visits one period's items in the order the play head passes them (ascending offsets
-    // forwards, descending backwards), without allocating.
-    let visit = |out: &mut Vec<Crossing>, base: f32| {
-        let valid = |m: &&Marker| (0.0..=d).contains(&m.time);
-        let inner = |m: &&Marker| m.time > 0.0 && m.time < d;
-        let up = markers.iter().enumerate();
-        let marker = |i: usize| Crossing::Marker(i);
-        match (mode, forward) {
-            (LoopMode::Once, true) => {
-                for (i, m) in up.filter(|(_, m)| valid(m)) {
-                    emit(out, base + m.time, marker(i));
-                }
-                emit(out, base + d, Crossing::Finished);
-            }
-            (LoopMode::Once, false) => {
-                for (i, m) in up.rev().filter(|(_, m)| valid(m)) {
-                    emit(out, base + m.time, marker(i));
-                }
-                emit(out, base, Crossing::Finished);
-            }
-            (LoopMode::Repeat, true) => {
-                for (i, m) in up.filter(|(_, m)| valid(m)) {
-                    emit(out, base + m.time, marker(i));
-                }
-                emit(out, base + d, Crossing::Loop);
-            }
-            (LoopMode::Repeat, false) => {
-                emit(out, base + d, Crossing::Loop);
-                for (i, m) in up.rev().filter(|(_, m)| valid(m)) {
-                    emit(out, base + m.time, marker(i));
-                }
-            }
-            // PingPong: out through m, the turn at d, back through 2d − m for the markers
-            // strictly inside (the ends are passed once), the turn at 2d.
-            (LoopMode::PingPong, true) => {
-                for (i, m) in up.clone().filter(|(_, m)| valid(m)) {
-                    emit(out, base + m.time, marker(i));
-                }
-                emit(out, base + d, Crossing::Loop);
-                for (i, m) in up.rev().filter(|(_, m)| inner(m)) {
-                    emit(out, base + 2.0 * d - m.time, marker(i));
-                }
-                emit(out, base + 2.0 * d, Crossing::Loop);
-            }
-            (LoopMode::PingPong, false) => {
-                emit(out, base + 2.0 * d, Crossing::Loop);
-                for (i, m) in up.clone().filter(|(_, m)| inner(m)) {
-                    emit(out, base + 2.0 * d - m.time, marker(i));
-                }
-                emit(out, base + d, Crossing::Loop);
-                for (i, m) in up.rev().filter(|(_, m)| valid(m)) {
-                    emit(out, base + m.time, marker(i));
-                }
-            }
-        }
+    let passed = Passed {
+        from,
+        to,
+        include_from,
+        forward,
     };
     let period = match mode {
         LoopMode::Once => {
             // One pass over [0, d]; the play head is clamped there.
-            visit(out, 0.0);
+            visit_period(out, markers, mode, d, 0.0, passed);
             return;
         }
         LoopMode::Repeat => d,
@@ -222,7 +159,102 @@ pub fn marker_crossings(
         } else {
             last + (periods - 1 - step) as f32
         };
-        visit(out, k * period);
+        visit_period(out, markers, mode, d, k * period, passed);
+    }
+}
+
+/// The interval one frame's play head passes: `(from, to]` forwards, `[to, from)`
+/// backwards (`from` included for markers when `include_from`), as [`marker_crossings`]
+/// describes.
+#[derive(Clone, Copy)]
+struct Passed {
+    from: f32,
+    to: f32,
+    include_from: bool,
+    forward: bool,
+}
+
+impl Passed {
+    /// Whether a position passed is inside this frame's interval.
+    fn contains(self, x: f32, is_marker: bool) -> bool {
+        let (from, to, include_from) = (self.from, self.to, self.include_from);
+        if self.forward {
+            (x > from || (include_from && is_marker && x == from)) && x <= to
+        } else {
+            (x < from || (include_from && is_marker && x == from)) && x >= to
+        }
+    }
+
+    /// Appends `what`, at position `x`, when the play head passed it this frame.
+    fn emit(self, out: &mut Vec<Crossing>, x: f32, what: Crossing) {
+        if self.contains(x, matches!(what, Crossing::Marker(_))) {
+            out.push(what);
+        }
+    }
+}
+
+/// Appends the items of the period starting at `base` that the play head passed, in the
+/// order it passes them (ascending offsets forwards, descending backwards), without
+/// allocating. `d` is the clip's duration.
+fn visit_period(
+    out: &mut Vec<Crossing>,
+    markers: &[Marker],
+    mode: LoopMode,
+    d: f32,
+    base: f32,
+    passed: Passed,
+) {
+    let valid = |m: &&Marker| (0.0..=d).contains(&m.time);
+    let inner = |m: &&Marker| m.time > 0.0 && m.time < d;
+    let up = markers.iter().enumerate();
+    let marker = |i: usize| Crossing::Marker(i);
+    match (mode, passed.forward) {
+        (LoopMode::Once, true) => {
+            for (i, m) in up.filter(|(_, m)| valid(m)) {
+                passed.emit(out, base + m.time, marker(i));
+            }
+            passed.emit(out, base + d, Crossing::Finished);
+        }
+        (LoopMode::Once, false) => {
+            for (i, m) in up.rev().filter(|(_, m)| valid(m)) {
+                passed.emit(out, base + m.time, marker(i));
+            }
+            passed.emit(out, base, Crossing::Finished);
+        }
+        (LoopMode::Repeat, true) => {
+            for (i, m) in up.filter(|(_, m)| valid(m)) {
+                passed.emit(out, base + m.time, marker(i));
+            }
+            passed.emit(out, base + d, Crossing::Loop);
+        }
+        (LoopMode::Repeat, false) => {
+            passed.emit(out, base + d, Crossing::Loop);
+            for (i, m) in up.rev().filter(|(_, m)| valid(m)) {
+                passed.emit(out, base + m.time, marker(i));
+            }
+        }
+        // PingPong: out through m, the turn at d, back through 2d − m for the markers
+        // strictly inside (the ends are passed once), the turn at 2d.
+        (LoopMode::PingPong, true) => {
+            for (i, m) in up.clone().filter(|(_, m)| valid(m)) {
+                passed.emit(out, base + m.time, marker(i));
+            }
+            passed.emit(out, base + d, Crossing::Loop);
+            for (i, m) in up.rev().filter(|(_, m)| inner(m)) {
+                passed.emit(out, base + 2.0 * d - m.time, marker(i));
+            }
+            passed.emit(out, base + 2.0 * d, Crossing::Loop);
+        }
+        (LoopMode::PingPong, false) => {
+            passed.emit(out, base + 2.0 * d, Crossing::Loop);
+            for (i, m) in up.clone().filter(|(_, m)| inner(m)) {
+                passed.emit(out, base + 2.0 * d - m.time, marker(i));
+            }
+            passed.emit(out, base + d, Crossing::Loop);
+            for (i, m) in up.rev().filter(|(_, m)| valid(m)) {
+                passed.emit(out, base + m.time, marker(i));
+            }
+        }
     }
 }
 

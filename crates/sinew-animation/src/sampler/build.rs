@@ -2,7 +2,7 @@
 //! rotations gathered into SIMD quads.
 
 use glam::{Vec3A, Vec4};
-use sinew_scene::{AnimationClip, Interpolation, TargetPath};
+use sinew_scene::{AnimationClip, Channel, Interpolation, TargetPath};
 
 use super::slerp::slerp_plane;
 use super::{
@@ -21,29 +21,34 @@ impl RuntimeClip {
     /// normalized as the loader normalizes them, so a clip built in code samples like the same
     /// clip loaded from a file.
     pub fn new(clip: &AnimationClip) -> Result<Self, AnimationError> {
-        for (i, times) in clip.times.iter().enumerate() {
-            if times.is_empty() {
-                return Err(AnimationError::BadTimes {
-                    times: i,
-                    reason: "no keyframes",
-                });
+        check_times(clip)?;
+        let mut rc = RuntimeClip::empty(clip);
+        // Translations first, then scales, so each group's values are contiguous.
+        for pass in [
+            TargetPath::Translation,
+            TargetPath::Scale,
+            TargetPath::Rotation,
+            TargetPath::Weights,
+        ] {
+            for (ci, ch) in clip
+                .channels
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| c.path == pass)
+            {
+                let times = check_channel(clip, ci)?;
+                rc.push_channel(ch, times)?;
             }
-            if times.iter().any(|t| !t.is_finite()) {
-                return Err(AnimationError::BadTimes {
-                    times: i,
-                    reason: "not finite",
-                });
-            }
-            if times.windows(2).any(|w| w[0] >= w[1]) {
-                return Err(AnimationError::BadTimes {
-                    times: i,
-                    reason: "not strictly increasing",
-                });
-            }
-            to_u32(times.len())?;
         }
-        to_u32(clip.times.len())?;
-        let mut rc = RuntimeClip {
+        to_u32(rc.vec3_values.len())?;
+        to_u32(rc.quat_values.len())?;
+        rc.build_quads()?;
+        Ok(rc)
+    }
+
+    /// The clip's name and time arrays, no channels yet.
+    fn empty(clip: &AnimationClip) -> Self {
+        RuntimeClip {
             name: clip.name.clone(),
             duration: 0.0,
             times: clip
@@ -64,132 +69,70 @@ impl RuntimeClip {
             channel_count: 0,
             quads: Vec::new(),
             quad_keys: Vec::new(),
-        };
-        // Translations first, then scales, so each group's values are contiguous.
-        for pass in [
-            TargetPath::Translation,
-            TargetPath::Scale,
-            TargetPath::Rotation,
-            TargetPath::Weights,
-        ] {
-            for (ci, ch) in clip
-                .channels
-                .iter()
-                .enumerate()
-                .filter(|(_, c)| c.path == pass)
-            {
-                let Some(times) = clip.times.get(ch.times) else {
-                    return Err(AnimationError::BadTimesIndex {
-                        channel: ci,
-                        times: ch.times,
-                        count: clip.times.len(),
-                    });
+        }
+    }
+
+    /// Appends channel `ch` (already checked, keyframe times `times`) to its path's group.
+    fn push_channel(&mut self, ch: &Channel, times: &[f32]) -> Result<(), AnimationError> {
+        let node = to_u32(ch.target_node)?;
+        self.node_count = self.node_count.max(ch.target_node + 1);
+        self.duration = self.duration.max(*times.last().unwrap_or(&0.0));
+        self.channel_count += 1;
+        let times_idx = ch.times as u32;
+        match ch.path {
+            TargetPath::Translation | TargetPath::Scale => {
+                let track = Track {
+                    node,
+                    times: times_idx,
+                    start: to_u32(self.vec3_values.len())?,
+                    interpolation: ch.interpolation,
                 };
-                let want = match ch.path {
-                    TargetPath::Translation | TargetPath::Scale => Some(3),
-                    TargetPath::Rotation => Some(4),
-                    TargetPath::Weights => None,
-                };
-                if want.is_some_and(|w| w != ch.components) {
-                    return Err(AnimationError::BadComponents {
-                        channel: ci,
-                        path: ch.path,
-                        components: ch.components,
-                    });
-                }
-                let expected = times
-                    .len()
-                    .checked_mul(ch.elements_per_key())
-                    .and_then(|n| n.checked_mul(ch.components))
-                    .ok_or(AnimationError::TooLarge)?;
-                if ch.values.len() != expected {
-                    return Err(AnimationError::BadValueCount {
-                        channel: ci,
-                        expected,
-                        found: ch.values.len(),
-                    });
-                }
-                if let Some(k) = ch.values.iter().position(|v| !v.is_finite()) {
-                    return Err(AnimationError::NotFinite {
-                        channel: ci,
-                        value: k,
-                    });
-                }
-                if let Some(first) = clip.channels[..ci]
-                    .iter()
-                    .position(|c| c.target_node == ch.target_node && c.path == ch.path)
-                {
-                    return Err(AnimationError::DuplicateChannel {
-                        channel: ci,
-                        first,
-                        node: ch.target_node,
-                        path: ch.path,
-                    });
-                }
-                let node = to_u32(ch.target_node)?;
-                rc.node_count = rc.node_count.max(ch.target_node + 1);
-                rc.duration = rc.duration.max(*times.last().unwrap_or(&0.0));
-                rc.channel_count += 1;
-                let times_idx = ch.times as u32;
-                match ch.path {
-                    TargetPath::Translation | TargetPath::Scale => {
-                        let track = Track {
-                            node,
-                            times: times_idx,
-                            start: to_u32(rc.vec3_values.len())?,
-                            interpolation: ch.interpolation,
-                        };
-                        rc.vec3_values
-                            .extend(ch.values.chunks_exact(3).map(Vec3A::from_slice));
-                        if ch.path == TargetPath::Translation {
-                            rc.translations.push(track);
-                        } else {
-                            rc.scales.push(track);
-                        }
-                    }
-                    TargetPath::Rotation => {
-                        rc.rotations.push(Track {
-                            node,
-                            times: times_idx,
-                            start: to_u32(rc.quat_values.len())?,
-                            interpolation: ch.interpolation,
-                        });
-                        let per_key = ch.elements_per_key();
-                        rc.quat_values.extend(
-                            ch.values
-                                .chunks_exact(4)
-                                .enumerate()
-                                .map(|(e, q)| normalized_key(q, per_key == 1 || e % 3 == 1)),
-                        );
-                    }
-                    TargetPath::Weights => {
-                        if ch.components == 0 {
-                            continue;
-                        }
-                        let offset = rc.weights_len;
-                        rc.weights.push(WeightsTrack {
-                            times: times_idx,
-                            start: to_u32(rc.weight_values.len())?,
-                            components: to_u32(ch.components)?,
-                            offset: to_u32(offset)?,
-                            interpolation: ch.interpolation,
-                        });
-                        rc.weight_values.extend_from_slice(&ch.values);
-                        rc.weight_targets.push(WeightTarget {
-                            node: ch.target_node,
-                            offset,
-                            len: ch.components,
-                        });
-                        rc.weights_len += ch.components;
-                        to_u32(rc.weights_len)?;
-                    }
+                self.vec3_values
+                    .extend(ch.values.chunks_exact(3).map(Vec3A::from_slice));
+                if ch.path == TargetPath::Translation {
+                    self.translations.push(track);
+                } else {
+                    self.scales.push(track);
                 }
             }
+            TargetPath::Rotation => {
+                self.rotations.push(Track {
+                    node,
+                    times: times_idx,
+                    start: to_u32(self.quat_values.len())?,
+                    interpolation: ch.interpolation,
+                });
+                let per_key = ch.elements_per_key();
+                self.quat_values.extend(
+                    ch.values
+                        .chunks_exact(4)
+                        .enumerate()
+                        .map(|(e, q)| normalized_key(q, per_key == 1 || e % 3 == 1)),
+                );
+            }
+            TargetPath::Weights => {
+                if ch.components == 0 {
+                    return Ok(());
+                }
+                let offset = self.weights_len;
+                self.weights.push(WeightsTrack {
+                    times: times_idx,
+                    start: to_u32(self.weight_values.len())?,
+                    components: to_u32(ch.components)?,
+                    offset: to_u32(offset)?,
+                    interpolation: ch.interpolation,
+                });
+                self.weight_values.extend_from_slice(&ch.values);
+                self.weight_targets.push(WeightTarget {
+                    node: ch.target_node,
+                    offset,
+                    len: ch.components,
+                });
+                self.weights_len += ch.components;
+                to_u32(self.weights_len)?;
+            }
         }
-        to_u32(rc.vec3_values.len())?;
-        to_u32(rc.quat_values.len())?;
-        rc.build_quads()?;
-        Ok(rc)
+        Ok(())
     }
 
     /// Moves the LINEAR rotation channels into [`RotationQuad`]s.
@@ -241,4 +184,86 @@ impl RuntimeClip {
         }
         Ok(())
     }
+}
+
+/// Every time array non-empty, finite and strictly increasing, and their counts within `u32`.
+fn check_times(clip: &AnimationClip) -> Result<(), AnimationError> {
+    for (i, times) in clip.times.iter().enumerate() {
+        if times.is_empty() {
+            return Err(AnimationError::BadTimes {
+                times: i,
+                reason: "no keyframes",
+            });
+        }
+        if times.iter().any(|t| !t.is_finite()) {
+            return Err(AnimationError::BadTimes {
+                times: i,
+                reason: "not finite",
+            });
+        }
+        if times.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(AnimationError::BadTimes {
+                times: i,
+                reason: "not strictly increasing",
+            });
+        }
+        to_u32(times.len())?;
+    }
+    to_u32(clip.times.len())?;
+    Ok(())
+}
+
+/// Checks channel `ci` of `clip` against its time array, its path and the channels before
+/// it, and returns that time array.
+fn check_channel(clip: &AnimationClip, ci: usize) -> Result<&[f32], AnimationError> {
+    let ch = &clip.channels[ci];
+    let Some(times) = clip.times.get(ch.times) else {
+        return Err(AnimationError::BadTimesIndex {
+            channel: ci,
+            times: ch.times,
+            count: clip.times.len(),
+        });
+    };
+    let want = match ch.path {
+        TargetPath::Translation | TargetPath::Scale => Some(3),
+        TargetPath::Rotation => Some(4),
+        TargetPath::Weights => None,
+    };
+    if want.is_some_and(|w| w != ch.components) {
+        return Err(AnimationError::BadComponents {
+            channel: ci,
+            path: ch.path,
+            components: ch.components,
+        });
+    }
+    let expected = times
+        .len()
+        .checked_mul(ch.elements_per_key())
+        .and_then(|n| n.checked_mul(ch.components))
+        .ok_or(AnimationError::TooLarge)?;
+    if ch.values.len() != expected {
+        return Err(AnimationError::BadValueCount {
+            channel: ci,
+            expected,
+            found: ch.values.len(),
+        });
+    }
+    if let Some(k) = ch.values.iter().position(|v| !v.is_finite()) {
+        return Err(AnimationError::NotFinite {
+            channel: ci,
+            value: k,
+        });
+    }
+    if let Some(first) = clip.channels[..ci]
+        .iter()
+        .position(|c| c.target_node == ch.target_node && c.path == ch.path)
+    {
+        return Err(AnimationError::DuplicateChannel {
+            channel: ci,
+            first,
+            node: ch.target_node,
+            path: ch.path,
+        });
+    }
+    Ok(times)
 }
