@@ -1,0 +1,218 @@
+//! Animations: samplers and channels decoded into clips (glTF 2.0 §3.11).
+
+use std::collections::HashMap;
+
+use sinew_scene::{AnimationClip, Channel, Interpolation, Mesh, TargetPath};
+
+use crate::accessor::Decoder;
+use crate::error::{Error, Result};
+use crate::json;
+use crate::NodeDesc;
+
+use super::accessor_types::{float, signed_normalized_ok_any};
+use super::{each, Ctx};
+
+pub(super) fn parse_animations(
+    cx: &mut Ctx,
+    dec: &Decoder,
+    nodes: &mut [NodeDesc],
+    meshes: &[Mesh],
+) -> Result<Vec<AnimationClip>> {
+    let accessors = dec.accessors.len();
+    let mut clips = Vec::new();
+    let mut trs_animated = vec![false; nodes.len()];
+    for item in each(cx.root, "animations")? {
+        let (_, path, o) = item?;
+        let sampler_list = json::array(o, "samplers", &path)?;
+        let mut samplers = Vec::with_capacity(sampler_list.len());
+        for (si, sv) in sampler_list.iter().enumerate() {
+            let sp = format!("{path}.samplers[{si}]");
+            let so = json::as_obj(sv, &sp)?;
+            let input = json::req_index(so, "input", &sp, accessors, "accessors")?;
+            let output = json::req_index(so, "output", &sp, accessors, "accessors")?;
+            let interpolation = match json::opt_str(so, "interpolation", &sp)? {
+                None | Some("LINEAR") => Interpolation::Linear,
+                Some("STEP") => Interpolation::Step,
+                Some("CUBICSPLINE") => Interpolation::CubicSpline,
+                Some(other) => {
+                    return Err(Error::invalid(
+                        format!("{sp}.interpolation"),
+                        format!("\"{other}\" is not LINEAR, STEP or CUBICSPLINE"),
+                    ))
+                }
+            };
+            samplers.push((input, output, interpolation, sp));
+        }
+        let mut clip = AnimationClip {
+            name: json::name(o, &path)?,
+            markers: crate::markers::read(o, &path, &mut cx.warnings),
+            ..AnimationClip::default()
+        };
+        // Input accessor → index into clip.times (shared inputs decoded once).
+        let mut times_of: HashMap<usize, usize> = HashMap::new();
+        let mut seen = std::collections::HashSet::new();
+        for (ci, cv) in json::array(o, "channels", &path)?.iter().enumerate() {
+            let cp = format!("{path}.channels[{ci}]");
+            let co = json::as_obj(cv, &cp)?;
+            let s = json::req_index(co, "sampler", &cp, samplers.len(), "samplers")?;
+            let tp = format!("{cp}.target");
+            let target = json::opt_obj(co, "target", &cp)?
+                .ok_or_else(|| Error::invalid(&tp, "required property is missing"))?;
+            let path_str = json::opt_str(target, "path", &tp)?.ok_or_else(|| {
+                Error::invalid(format!("{tp}.path"), "required property is missing")
+            })?;
+            let target_path = match path_str {
+                "translation" => TargetPath::Translation,
+                "rotation" => TargetPath::Rotation,
+                "scale" => TargetPath::Scale,
+                "weights" => TargetPath::Weights,
+                "pointer" => {
+                    cx.warnings.push(format!("{tp}: path \"pointer\" (KHR_animation_pointer) is not supported; channel skipped"));
+                    continue;
+                }
+                other => {
+                    return Err(Error::invalid(
+                        format!("{tp}.path"),
+                        format!("\"{other}\" is not translation, rotation, scale or weights"),
+                    ))
+                }
+            };
+            // A channel without a target node is allowed (extensions may target other things).
+            let Some(node) = json::opt_index(target, "node", &tp, nodes.len(), "nodes")? else {
+                cx.warnings.push(format!("{tp}: no node; channel skipped"));
+                continue;
+            };
+            let (input, output, interpolation, sp) = &samplers[s];
+            let (input, output, interpolation) = (*input, *output, *interpolation);
+            dec.expect(input, || format!("{sp}.input"), &["SCALAR"], float, "FLOAT")?;
+            let keys = dec.get(input).count;
+            let components = match target_path {
+                TargetPath::Translation | TargetPath::Scale => {
+                    dec.expect(
+                        output,
+                        || format!("{sp}.output"),
+                        &["VEC3"],
+                        float,
+                        "FLOAT (for translation and scale)",
+                    )?;
+                    3
+                }
+                TargetPath::Rotation => {
+                    dec.expect(
+                        output,
+                        || format!("{sp}.output"),
+                        &["VEC4"],
+                        signed_normalized_ok_any,
+                        "FLOAT or normalized 8/16-bit integers (for rotation)",
+                    )?;
+                    4
+                }
+                TargetPath::Weights => {
+                    dec.expect(
+                        output,
+                        || format!("{sp}.output"),
+                        &["SCALAR"],
+                        signed_normalized_ok_any,
+                        "FLOAT or normalized 8/16-bit integers (for weights)",
+                    )?;
+                    match nodes[node].mesh.map(|m| meshes[m].morph_target_count()) {
+                        Some(n) if n > 0 => n,
+                        _ => {
+                            cx.warnings.push(format!("{tp}: weights target nodes[{node}] has no morph targets; channel skipped"));
+                            continue;
+                        }
+                    }
+                }
+            };
+            let per_key = if interpolation == Interpolation::CubicSpline {
+                3
+            } else {
+                1
+            };
+            let expected = keys.checked_mul(per_key * components);
+            let out_count = dec.get(output).count * dec.get(output).element.components;
+            if expected != Some(out_count) {
+                return Err(Error::invalid(
+                    format!("{sp}.output"),
+                    format!(
+                        "has {out_count} values, but {keys} keyframes of {} need {}",
+                        interpolation.as_gltf_str(),
+                        // In u128: a count near 2^61 (no bufferView) overflows usize here.
+                        keys as u128 * per_key as u128 * components as u128
+                    ),
+                ));
+            }
+            if !seen.insert((node, target_path)) {
+                cx.warnings.push(format!(
+                    "{cp}: a second channel for nodes[{node}].{path_str}; skipped"
+                ));
+                continue;
+            }
+            let times = match times_of.get(&input) {
+                Some(&t) => t,
+                None => {
+                    let t = dec.f32s(input)?;
+                    // §3.11: input times are strictly increasing; NaN/∞ would break sampling.
+                    if let Some(k) = t.iter().position(|x| !x.is_finite()) {
+                        return Err(Error::invalid(
+                            format!("{sp}.input"),
+                            format!("keyframe {k} is not finite"),
+                        ));
+                    }
+                    if let Some(k) = t.windows(2).position(|w| w[1] <= w[0]) {
+                        return Err(Error::invalid(
+                            format!("{sp}.input"),
+                            format!(
+                                "not strictly increasing: keyframe {} ({}) follows {}",
+                                k + 1,
+                                t[k + 1],
+                                t[k]
+                            ),
+                        ));
+                    }
+                    clip.duration = clip.duration.max(*t.last().unwrap_or(&0.0));
+                    clip.times.push(t);
+                    times_of.insert(input, clip.times.len() - 1);
+                    clip.times.len() - 1
+                }
+            };
+            let mut values = dec.f32s(output)?;
+            if let Some(k) = values.iter().position(|x| !x.is_finite()) {
+                return Err(Error::invalid(
+                    format!("{sp}.output"),
+                    format!("value {k} is not finite"),
+                ));
+            }
+            if target_path == TargetPath::Rotation {
+                // Normalize keyframe quaternions, not CUBICSPLINE tangents (elements 0 and 2).
+                for (e, q) in values.chunks_exact_mut(4).enumerate() {
+                    if per_key == 3 && e % 3 != 1 {
+                        continue;
+                    }
+                    let n = sinew_scene::normalize_rotation_key([q[0], q[1], q[2], q[3]]);
+                    q.copy_from_slice(&n);
+                }
+            }
+            if target_path != TargetPath::Weights {
+                trs_animated[node] = true;
+            }
+            clip.channels.push(Channel {
+                target_node: node,
+                path: target_path,
+                interpolation,
+                times,
+                values,
+                components,
+            });
+        }
+        clips.push(clip);
+    }
+    for (i, node) in nodes.iter_mut().enumerate() {
+        if trs_animated[i] && node.matrix.take().is_some() {
+            cx.warnings.push(format!(
+                "nodes[{i}]: has a matrix but is animated; decomposed into translation, rotation, scale"
+            ));
+        }
+    }
+    Ok(clips)
+}
