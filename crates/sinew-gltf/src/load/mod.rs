@@ -3,6 +3,7 @@
 
 mod accessor_types;
 mod animations;
+mod buffers;
 mod cameras;
 mod materials;
 mod meshes;
@@ -11,19 +12,19 @@ mod skins;
 #[cfg(test)]
 mod tests;
 
-use std::collections::HashMap;
 use std::sync::Arc;
 
 use serde_json::Value;
 use sinew_scene::{Mesh, Skin};
 
-use crate::accessor::{self, Buf, Decoder};
+use crate::accessor::{self, Decoder};
 use crate::error::{Error, Result};
 use crate::json::{self, Obj};
-use crate::source::{self, Fetcher, Uri};
+use crate::source::{self, Fetcher};
 use crate::spawn::Plan;
-use crate::{GltfAsset, LoadOptions};
+use crate::{GltfAsset, LoadOptions, NodeDesc};
 use animations::parse_animations;
+use buffers::read_buffers;
 use cameras::{parse_cameras, parse_lights};
 use materials::{parse_images, parse_materials, parse_samplers, parse_textures};
 use meshes::parse_meshes;
@@ -82,100 +83,11 @@ pub(crate) fn load_container(
         warnings: Vec::new(),
     };
 
-    // asset.version (§5.4): only 2.x.
-    let asset = json::opt_obj(root, "asset", "")?
-        .ok_or_else(|| Error::invalid("asset", "required property is missing"))?;
-    let version = json::opt_str(asset, "version", "asset")?
-        .ok_or_else(|| Error::invalid("asset.version", "required property is missing"))?;
-    if version.split('.').next() != Some("2") {
-        return Err(Error::invalid(
-            "asset.version",
-            format!("\"{version}\" is not glTF 2.x"),
-        ));
-    }
+    check_asset_version(root)?;
     check_extensions(&mut cx)?;
     crate::limits::check_document(root, options)?;
 
-    // Buffers.
-    let mut buffers: Vec<Buf<'_>> = Vec::new();
-    // Files already read, by resolved path: each is read (and counted) once.
-    let mut files: HashMap<String, Arc<[u8]>> = HashMap::new();
-    // Each file is read up to the largest byteLength of the buffers naming it.
-    let mut wanted: HashMap<String, u64> = HashMap::new();
-    for v in json::array(root, "buffers", "")? {
-        let Some(o) = v.as_object() else { continue };
-        let (Some(uri), Some(len)) = (
-            o.get("uri").and_then(Value::as_str),
-            o.get("byteLength").and_then(Value::as_u64),
-        ) else {
-            continue;
-        };
-        if let Ok(Uri::Path(p)) = source::parse_uri(uri, options.allow_outside_paths) {
-            let w = wanted.entry(p).or_insert(0);
-            *w = (*w).max(len.min(options.max_file_bytes));
-        }
-    }
-    let mut input_bytes = container.json.len() as u64;
-    for item in each(root, "buffers")? {
-        let (i, path, o) = item?;
-        let len = json::req_u64(o, "byteLength", &path)?;
-        let data: Buf<'_> = match json::opt_str(o, "uri", &path)? {
-            None => {
-                let bin = container.bin.filter(|_| i == 0).ok_or_else(|| {
-                    Error::invalid(&path, "has no uri and is not the GLB BIN chunk")
-                })?;
-                input_bytes = input_bytes.saturating_add(bin.len() as u64);
-                Buf::Borrowed(bin)
-            }
-            Some(uri) => {
-                let upath = format!("{path}.uri");
-                match source::parse_uri(uri, options.allow_outside_paths)
-                    .map_err(|m| Error::invalid(&upath, m))?
-                {
-                    Uri::Data { bytes, .. } => {
-                        input_bytes = input_bytes.saturating_add(bytes.len() as u64);
-                        let n = bytes.len();
-                        Buf::Shared(bytes.into(), n)
-                    }
-                    Uri::Path(p) => {
-                        if len > options.max_file_bytes {
-                            return Err(Error::invalid(
-                                &path,
-                                format!("byteLength {len} exceeds LoadOptions::max_file_bytes"),
-                            ));
-                        }
-                        let bytes = match files.get(&p) {
-                            Some(b) => b.clone(),
-                            None => {
-                                // Reads are capped; a file longer than needed is cut.
-                                let cap = wanted.get(&p).copied().unwrap_or(len);
-                                let b: Arc<[u8]> = fetcher
-                                    .fetch(&p, cap, true)
-                                    .map_err(|m| Error::invalid(&upath, m))?
-                                    .into();
-                                input_bytes = input_bytes.saturating_add(b.len() as u64);
-                                files.insert(p, b.clone());
-                                b
-                            }
-                        };
-                        let n = bytes.len();
-                        Buf::Shared(bytes, n)
-                    }
-                }
-            }
-        };
-        if (data.len() as u64) < len {
-            return Err(Error::invalid(
-                format!("{path}.byteLength"),
-                format!("is {len} but the data has only {} bytes", data.len()),
-            ));
-        }
-        let data = match data {
-            Buf::Borrowed(b) => Buf::Borrowed(&b[..len as usize]),
-            Buf::Shared(a, _) => Buf::Shared(a, len as usize),
-        };
-        buffers.push(data);
-    }
+    let (buffers, input_bytes) = read_buffers(root, &container, options, fetcher)?;
     let buffer_lens: Vec<usize> = buffers.iter().map(|b| b.len()).collect();
     let views = accessor::parse_views(root, &buffer_lens)?;
     let accessors = accessor::parse_accessors(root, &views)?;
@@ -206,23 +118,7 @@ pub(crate) fn load_container(
         }
     }
     check_joint_indices(&mut cx, &nodes, &mut meshes, &skins)?;
-    // Per-instance data spawn will allocate (joint entity lists, morph weights): a few
-    // bytes of JSON per node must not make each spawn allocate nodes × joints.
-    let mut per_instance: u64 = 0;
-    for node in &nodes {
-        if let Some(s) = node.skin {
-            per_instance = per_instance.saturating_add(skins[s].joints.len() as u64 * 8);
-        }
-        if let Some(m) = node.mesh {
-            per_instance = per_instance.saturating_add(meshes[m].morph_target_count() as u64 * 4);
-        }
-    }
-    if per_instance > budget {
-        return Err(Error::invalid(
-            "nodes",
-            format!("each instance would need {per_instance} bytes of joint lists and morph weights, more than the memory budget (LoadOptions::max_decoded_bytes)"),
-        ));
-    }
+    check_instance_size(&nodes, &meshes, &skins, budget)?;
     let animations = parse_animations(&mut cx, &dec, &mut nodes, &meshes)?;
     check_forest(&mut nodes)?;
     crate::limits::check_depth(&nodes, options)?;
@@ -281,6 +177,47 @@ pub(crate) fn load_container(
         plans,
         loose_plan,
     })
+}
+
+/// `asset.version` (glTF 2.0 §5.4 "asset"): required, and only 2.x is read.
+fn check_asset_version(root: &Obj) -> Result<()> {
+    let asset = json::opt_obj(root, "asset", "")?
+        .ok_or_else(|| Error::invalid("asset", "required property is missing"))?;
+    let version = json::opt_str(asset, "version", "asset")?
+        .ok_or_else(|| Error::invalid("asset.version", "required property is missing"))?;
+    if version.split('.').next() != Some("2") {
+        return Err(Error::invalid(
+            "asset.version",
+            format!("\"{version}\" is not glTF 2.x"),
+        ));
+    }
+    Ok(())
+}
+
+/// Per-instance data spawn will allocate (joint entity lists, morph weights): a few bytes of
+/// JSON per node must not make each spawn allocate nodes × joints.
+fn check_instance_size(
+    nodes: &[NodeDesc],
+    meshes: &[Mesh],
+    skins: &[Skin],
+    budget: u64,
+) -> Result<()> {
+    let mut per_instance: u64 = 0;
+    for node in nodes {
+        if let Some(s) = node.skin {
+            per_instance = per_instance.saturating_add(skins[s].joints.len() as u64 * 8);
+        }
+        if let Some(m) = node.mesh {
+            per_instance = per_instance.saturating_add(meshes[m].morph_target_count() as u64 * 4);
+        }
+    }
+    if per_instance > budget {
+        return Err(Error::invalid(
+            "nodes",
+            format!("each instance would need {per_instance} bytes of joint lists and morph weights, more than the memory budget (LoadOptions::max_decoded_bytes)"),
+        ));
+    }
+    Ok(())
 }
 
 fn check_extensions(cx: &mut Ctx) -> Result<()> {
