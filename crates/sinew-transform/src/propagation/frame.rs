@@ -196,8 +196,6 @@ impl Frame<'_, '_> {
         first: &[Range<u32>],
         buffer: &mut [Affine3x4],
     ) -> bool {
-        // Padding for the lanes of a last, partial group of four.
-        const PAD: Transform = Transform::IDENTITY;
         let nodes = self.blocks[b].clone();
         let entities = &self.entities[nodes.clone()];
         let expected = &self.parent_bits[nodes.clone()];
@@ -207,7 +205,16 @@ impl Frame<'_, '_> {
         };
         let range = &self.block_runs[b];
         let runs = &self.runs[range.start as usize..range.end as usize];
+        self.unchanged(runs, entities, expected)
+            && self.gather_locals(math, runs, outputs, first, buffer)
+            && compose_block(math, runs, parents, outputs, first, buffer)
+    }
 
+    /// The first step of [`Self::block`]: whether every row of `runs` still holds the cached
+    /// node (the entities of the block, `entities`) with the cached `Parent` (`expected`), and
+    /// the nodes of runs that hold a parent are alive.
+    #[inline(always)]
+    fn unchanged(&self, runs: &[Run], entities: &[Entity], expected: &[u64]) -> bool {
         let mut start = 0;
         for run in runs {
             let (rows, here) = run.ranges(start);
@@ -260,7 +267,23 @@ impl Frame<'_, '_> {
                 return false;
             }
         }
+        true
+    }
 
+    /// The second step of [`Self::block`]: the local matrices of `runs` into `buffer`, eight
+    /// `T·R·S` at a time (a glTF `matrix` as it is), the `GlobalTransform` rows to be written
+    /// prefetched meanwhile when asked to.
+    #[inline(always)]
+    fn gather_locals<M: Math>(
+        &self,
+        math: M,
+        runs: &[Run],
+        outputs: &[&mut [GlobalTransform]],
+        first: &[Range<u32>],
+        buffer: &mut [Affine3x4],
+    ) -> bool {
+        // Padding for the lanes of a last, partial group of four.
+        const PAD: Transform = Transform::IDENTITY;
         let mut start = 0;
         for run in runs {
             let (rows, here) = run.ranges(start);
@@ -325,37 +348,49 @@ impl Frame<'_, '_> {
                 (None, None) => return false,
             }
         }
-
-        let mut start = 0;
-        for run in runs {
-            let (rows, here) = run.ranges(start);
-            start = here.end;
-            let k = run.archetype as usize;
-            let (Some(out), Some(first)) = (outputs.get_mut(k), first.get(k)) else {
-                return false;
-            };
-            let first = first.start as usize;
-            let Some(out) =
-                out.get_mut(rows.start.wrapping_sub(first)..rows.end.wrapping_sub(first))
-            else {
-                return false;
-            };
-            let Some(parents) = parents.get(here.clone()) else {
-                return false;
-            };
-            let Some(buffer) = buffer.get_mut(..here.end) else {
-                return false;
-            };
-            // Runs without a root (the usual case: roots lack `Parent`, so they have
-            // archetypes of their own) need no test for one.
-            if run.roots {
-                compose_run::<M, true>(math, buffer, here.start, parents, out);
-            } else {
-                compose_run::<M, false>(math, buffer, here.start, parents, out);
-            }
-        }
         true
     }
+}
+
+/// The third step of [`Frame::block`]: composes `runs` parent before child in `buffer`, which
+/// stays in L1, writing each global to its `GlobalTransform` row as soon as it is known.
+#[inline(always)]
+fn compose_block<M: Math>(
+    math: M,
+    runs: &[Run],
+    parents: &[u32],
+    outputs: &mut [&mut [GlobalTransform]],
+    first: &[Range<u32>],
+    buffer: &mut [Affine3x4],
+) -> bool {
+    let mut start = 0;
+    for run in runs {
+        let (rows, here) = run.ranges(start);
+        start = here.end;
+        let k = run.archetype as usize;
+        let (Some(out), Some(first)) = (outputs.get_mut(k), first.get(k)) else {
+            return false;
+        };
+        let first = first.start as usize;
+        let Some(out) = out.get_mut(rows.start.wrapping_sub(first)..rows.end.wrapping_sub(first))
+        else {
+            return false;
+        };
+        let Some(parents) = parents.get(here.clone()) else {
+            return false;
+        };
+        let Some(buffer) = buffer.get_mut(..here.end) else {
+            return false;
+        };
+        // Runs without a root (the usual case: roots lack `Parent`, so they have
+        // archetypes of their own) need no test for one.
+        if run.roots {
+            compose_run::<M, true>(math, buffer, here.start, parents, out);
+        } else {
+            compose_run::<M, false>(math, buffer, here.start, parents, out);
+        }
+    }
+    true
 }
 
 /// Composes one run, parents before children: node `start + j` of `buffer` becomes
