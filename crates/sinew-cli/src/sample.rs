@@ -17,7 +17,7 @@ use sinew_gltf::GltfAsset;
 use sinew_scene::glam::Mat4;
 use sinew_scene::glam::{Mat3, Vec3};
 use sinew_scene::hecs::{Entity, World};
-use sinew_scene::{GlobalTransform, MeshBinding, SkinBinding};
+use sinew_scene::{GlobalTransform, MeshBinding, SceneInstance, SkinBinding};
 use sinew_skinning::{SkinnedMesh, SkinningSystem};
 use sinew_transform::{Prefetch, TransformPropagation};
 
@@ -108,7 +108,7 @@ fn scene_membership(asset: &GltfAsset) -> Vec<bool> {
 }
 
 #[cfg(any(feature = "wgpu", feature = "vulkan"))]
-use crate::gpu::GpuCrowd;
+use crate::gpu::{Deformed, GpuCrowd};
 
 /// One primitive's vertices: positions and normals, in the mesh node's space.
 #[cfg(not(any(feature = "wgpu", feature = "vulkan")))]
@@ -130,10 +130,7 @@ impl GpuCrowd {
         match *self {}
     }
 
-    fn read_back(
-        &mut self,
-    ) -> Result<std::collections::HashMap<(sinew_scene::hecs::Entity, usize), Deformed>, String>
-    {
+    fn read_back(&mut self) -> Result<GpuVertices, String> {
         match *self {}
     }
 }
@@ -191,57 +188,14 @@ pub fn sample_json(
     } else {
         None
     };
-    let member = scene_membership(asset);
-    let spawned: Vec<usize> = {
-        let mut v = asset
-            .scene_nodes(asset.default_scene)
-            .unwrap_or(&[])
-            .to_vec();
-        v.sort_unstable();
-        v
-    };
+    let scene = Scene::new(asset, &instance, vertices);
 
-    let mut out = String::new();
-    write!(
-        out,
-        "{{\"asset\":{},\"animations\":[",
-        json_str(Some(label))
-    )
-    .expect("write");
-    for (i, a) in asset.animations.iter().enumerate() {
-        if i > 0 {
-            out.push(',');
-        }
-        write!(
-            out,
-            "{{\"index\":{i},\"name\":{},\"duration\":",
-            json_str(a.name.as_deref())
-        )
-        .expect("write");
-        num(&mut out, a.duration);
-        out.push('}');
-    }
-    out.push_str("],\"samples\":[");
-
+    let mut out = header(label, asset);
     let anims: Vec<Option<usize>> = match selection {
         Selection::Rest => vec![None],
         Selection::All => (0..asset.animations.len()).map(Some).collect(),
         Selection::One(i) => vec![Some(i)],
     };
-    // What does not change from sample to sample: the nodes in and out of the scene, and
-    // each primitive's range of summed skin weights (from the asset, not the pose).
-    let in_out: [Vec<usize>; 2] = [true, false].map(|in_scene| {
-        spawned
-            .iter()
-            .copied()
-            .filter(|&n| member[n] == in_scene)
-            .collect()
-    });
-    let weight_sums: Vec<Vec<(f32, f32)>> = asset
-        .meshes
-        .iter()
-        .map(|mesh| mesh.primitives.iter().map(weight_sum_range).collect())
-        .collect();
     let mut first = true;
     let bar = crate::progress::bar(anims.len() as u64, "sample: animations");
     for anim in anims {
@@ -280,127 +234,240 @@ pub fn sample_json(
                 out.push(',');
             }
             first = false;
-            match anim {
-                Some(a) => write!(out, "{{\"anim\":{a},\"time\":"),
-                None => write!(out, "{{\"anim\":null,\"time\":"),
-            }
-            .expect("write");
-            num(&mut out, time);
-            let write_nodes = |out: &mut String, key: &str, in_scene: bool| {
-                let nodes = &in_out[usize::from(!in_scene)];
-                if !in_scene && nodes.is_empty() {
-                    return;
-                }
-                write!(out, ",\"{key}\":[").expect("write");
-                for (k, &n) in nodes.iter().enumerate() {
-                    if k > 0 {
-                        out.push(',');
-                    }
-                    write!(
-                        out,
-                        "{{\"index\":{n},\"name\":{},\"world\":[",
-                        json_str(asset.nodes[n].name.as_deref())
-                    )
-                    .expect("write");
-                    let m = worlds[n].unwrap_or(Mat4::IDENTITY).to_cols_array();
-                    for (j, v) in m.iter().enumerate() {
-                        if j > 0 {
-                            out.push(',');
-                        }
-                        num(out, *v);
-                    }
-                    out.push_str("]}");
-                }
-                out.push(']');
-            };
-            write_nodes(&mut out, "nodes", true);
-            write_nodes(&mut out, "extraNodes", false);
-            out.push_str(",\"primitives\":[");
-            let mut first_prim = true;
-            for &n in spawned.iter().filter(|&&n| vertices && member[n]) {
-                let Some(e) = instance.entity(n) else {
-                    continue;
-                };
-                let Ok(binding) = world.get::<&MeshBinding>(e) else {
-                    continue;
-                };
-                let has_skin = world.get::<&SkinBinding>(e).is_ok();
-                let deformed = world.get::<&SkinnedMesh>(e).ok();
-                let g = worlds[n].unwrap_or(Mat4::IDENTITY);
-                let g3 = Mat3::from_mat4(g);
-                for (pi, prim) in binding.mesh.primitives.iter().enumerate() {
-                    let skinned = has_skin && prim.is_skinnable();
-                    let (positions, normals) = match (gpu_out.get(&(e, pi)), &deformed) {
-                        (Some((p, ns)), _) => (p, ns.as_ref()),
-                        (None, Some(d)) => (
-                            &d.primitives[pi].positions,
-                            d.primitives[pi].normals.as_ref(),
-                        ),
-                        (None, None) => (&prim.positions, prim.normals.as_ref()),
-                    };
-                    if !first_prim {
-                        out.push(',');
-                    }
-                    first_prim = false;
-                    write!(
-                        out,
-                        "{{\"mesh\":{},\"primitive\":{pi},\"node\":{n},\"skinned\":{skinned},\"mode\":{},\"vertexCount\":{},\"positions\":[",
-                        binding.mesh_index,
-                        prim.mode.as_gltf_u32(),
-                        prim.vertex_count
-                    )
-                    .expect("write");
-                    let list = |out: &mut String, vs: &mut dyn Iterator<Item = Vec3>| {
-                        for (k, v) in vs.enumerate() {
-                            for (j, c) in v.to_array().into_iter().enumerate() {
-                                if k + j > 0 {
-                                    out.push(',');
-                                }
-                                num(out, c);
-                            }
-                        }
-                    };
-                    // Skinned output is in the mesh node's space: world = G · p.
-                    list(
-                        &mut out,
-                        &mut positions.iter().map(|p| g.transform_point3(Vec3::from(*p))),
-                    );
-                    out.push_str("],\"normals\":");
-                    match normals {
-                        // README "Normals": skinned, the blended joint 3×3 (already applied,
-                        // then G's 3×3); unskinned, the inverse-transpose of the world 3×3.
-                        Some(ns) => {
-                            let m = if skinned {
-                                g3
-                            } else {
-                                g3.inverse().transpose()
-                            };
-                            out.push('[');
-                            list(
-                                &mut out,
-                                &mut ns.iter().map(|v| (m * Vec3::from(*v)).normalize_or_zero()),
-                            );
-                            out.push(']');
-                        }
-                        None => out.push_str("null"),
-                    }
-                    if skinned {
-                        let (lo, hi) = weight_sums[binding.mesh_index][pi];
-                        out.push_str(",\"weightSum\":[");
-                        num(&mut out, lo);
-                        out.push(',');
-                        num(&mut out, hi);
-                        out.push(']');
-                    }
-                    out.push('}');
-                }
-            }
-            out.push_str("]}");
+            scene.write_sample(&mut out, &world, anim, time, &worlds, &gpu_out);
         }
     }
     bar.finish_and_clear();
     out.push_str("]}\n");
     Ok(out)
+}
+
+/// The start of the JSON: the asset's label and its animations, up to the samples' list.
+fn header(label: &str, asset: &GltfAsset) -> String {
+    let mut out = String::new();
+    write!(
+        out,
+        "{{\"asset\":{},\"animations\":[",
+        json_str(Some(label))
+    )
+    .expect("write");
+    for (i, a) in asset.animations.iter().enumerate() {
+        if i > 0 {
+            out.push(',');
+        }
+        write!(
+            out,
+            "{{\"index\":{i},\"name\":{},\"duration\":",
+            json_str(a.name.as_deref())
+        )
+        .expect("write");
+        num(&mut out, a.duration);
+        out.push('}');
+    }
+    out.push_str("],\"samples\":[");
+    out
+}
+
+/// The vertices the GPU back end read back, by mesh entity and primitive.
+type GpuVertices = std::collections::HashMap<(Entity, usize), Deformed>;
+
+/// What does not change from sample to sample.
+struct Scene<'a> {
+    asset: &'a GltfAsset,
+    instance: &'a SceneInstance,
+    /// The spawned nodes, by index, sorted.
+    spawned: Vec<usize>,
+    /// Per node: whether it is in the default scene.
+    member: Vec<bool>,
+    /// The spawned nodes in and out of the scene.
+    in_out: [Vec<usize>; 2],
+    /// Each primitive's range of summed skin weights (from the asset, not the pose).
+    weight_sums: Vec<Vec<(f32, f32)>>,
+    /// Whether to write the primitives' vertices.
+    vertices: bool,
+}
+
+impl<'a> Scene<'a> {
+    fn new(asset: &'a GltfAsset, instance: &'a SceneInstance, vertices: bool) -> Self {
+        let member = scene_membership(asset);
+        let spawned: Vec<usize> = {
+            let mut v = asset
+                .scene_nodes(asset.default_scene)
+                .unwrap_or(&[])
+                .to_vec();
+            v.sort_unstable();
+            v
+        };
+        let in_out: [Vec<usize>; 2] = [true, false].map(|in_scene| {
+            spawned
+                .iter()
+                .copied()
+                .filter(|&n| member[n] == in_scene)
+                .collect()
+        });
+        let weight_sums = asset
+            .meshes
+            .iter()
+            .map(|mesh| mesh.primitives.iter().map(weight_sum_range).collect())
+            .collect();
+        Scene {
+            asset,
+            instance,
+            spawned,
+            member,
+            in_out,
+            weight_sums,
+            vertices,
+        }
+    }
+
+    /// One sample's object: clip, time, the nodes' world matrices (`worlds`) and, with
+    /// vertices, every primitive of the scene's mesh nodes.
+    fn write_sample(
+        &self,
+        out: &mut String,
+        world: &World,
+        anim: Option<usize>,
+        time: f32,
+        worlds: &[Option<Mat4>],
+        gpu_out: &GpuVertices,
+    ) {
+        match anim {
+            Some(a) => write!(out, "{{\"anim\":{a},\"time\":"),
+            None => write!(out, "{{\"anim\":null,\"time\":"),
+        }
+        .expect("write");
+        num(out, time);
+        self.write_nodes(out, "nodes", true, worlds);
+        self.write_nodes(out, "extraNodes", false, worlds);
+        out.push_str(",\"primitives\":[");
+        let mut first_prim = true;
+        for &n in self
+            .spawned
+            .iter()
+            .filter(|&&n| self.vertices && self.member[n])
+        {
+            let Some(e) = self.instance.entity(n) else {
+                continue;
+            };
+            let Ok(binding) = world.get::<&MeshBinding>(e) else {
+                continue;
+            };
+            let has_skin = world.get::<&SkinBinding>(e).is_ok();
+            let deformed = world.get::<&SkinnedMesh>(e).ok();
+            let g = worlds[n].unwrap_or(Mat4::IDENTITY);
+            for (pi, prim) in binding.mesh.primitives.iter().enumerate() {
+                let skinned = has_skin && prim.is_skinnable();
+                let (positions, normals) = match (gpu_out.get(&(e, pi)), &deformed) {
+                    (Some((p, ns)), _) => (p, ns.as_ref()),
+                    (None, Some(d)) => (
+                        &d.primitives[pi].positions,
+                        d.primitives[pi].normals.as_ref(),
+                    ),
+                    (None, None) => (&prim.positions, prim.normals.as_ref()),
+                };
+                if !first_prim {
+                    out.push(',');
+                }
+                first_prim = false;
+                write!(
+                    out,
+                    "{{\"mesh\":{},\"primitive\":{pi},\"node\":{n},\"skinned\":{skinned},\"mode\":{},\"vertexCount\":{},\"positions\":[",
+                    binding.mesh_index,
+                    prim.mode.as_gltf_u32(),
+                    prim.vertex_count
+                )
+                .expect("write");
+                write_vertices(out, g, skinned, positions, normals);
+                if skinned {
+                    let (lo, hi) = self.weight_sums[binding.mesh_index][pi];
+                    out.push_str(",\"weightSum\":[");
+                    num(out, lo);
+                    out.push(',');
+                    num(out, hi);
+                    out.push(']');
+                }
+                out.push('}');
+            }
+        }
+        out.push_str("]}");
+    }
+
+    /// The nodes in the scene (`in_scene`) or spawned outside it, as `key`, with their world
+    /// matrices; nothing for an empty list of nodes outside the scene.
+    fn write_nodes(&self, out: &mut String, key: &str, in_scene: bool, worlds: &[Option<Mat4>]) {
+        let nodes = &self.in_out[usize::from(!in_scene)];
+        if !in_scene && nodes.is_empty() {
+            return;
+        }
+        write!(out, ",\"{key}\":[").expect("write");
+        for (k, &n) in nodes.iter().enumerate() {
+            if k > 0 {
+                out.push(',');
+            }
+            write!(
+                out,
+                "{{\"index\":{n},\"name\":{},\"world\":[",
+                json_str(self.asset.nodes[n].name.as_deref())
+            )
+            .expect("write");
+            let m = worlds[n].unwrap_or(Mat4::IDENTITY).to_cols_array();
+            for (j, v) in m.iter().enumerate() {
+                if j > 0 {
+                    out.push(',');
+                }
+                num(out, *v);
+            }
+            out.push_str("]}");
+        }
+        out.push(']');
+    }
+}
+
+/// A primitive's world-space positions (its list already opened) and normals (or `null`),
+/// from vertices in the space of the mesh node whose world matrix is `g`.
+fn write_vertices(
+    out: &mut String,
+    g: Mat4,
+    skinned: bool,
+    positions: &[[f32; 3]],
+    normals: Option<&Vec<[f32; 3]>>,
+) {
+    let list = |out: &mut String, vs: &mut dyn Iterator<Item = Vec3>| {
+        for (k, v) in vs.enumerate() {
+            for (j, c) in v.to_array().into_iter().enumerate() {
+                if k + j > 0 {
+                    out.push(',');
+                }
+                num(out, c);
+            }
+        }
+    };
+    // Skinned output is in the mesh node's space: world = G · p.
+    list(
+        out,
+        &mut positions.iter().map(|p| g.transform_point3(Vec3::from(*p))),
+    );
+    out.push_str("],\"normals\":");
+    match normals {
+        // README "Normals": skinned, the blended joint 3×3 (already applied, then G's 3×3);
+        // unskinned, the inverse-transpose of the world 3×3.
+        Some(ns) => {
+            let g3 = Mat3::from_mat4(g);
+            let m = if skinned {
+                g3
+            } else {
+                g3.inverse().transpose()
+            };
+            out.push('[');
+            list(
+                out,
+                &mut ns.iter().map(|v| (m * Vec3::from(*v)).normalize_or_zero()),
+            );
+            out.push(']');
+        }
+        None => out.push_str("null"),
+    }
 }
 
 /// Runs `sinew sample`: loads `file` (the built-in demo when `None`), samples, and writes
