@@ -162,6 +162,15 @@ struct Tally {
     normalized: usize,
 }
 
+/// One model's asset beside the reference reading of its file.
+struct Model<'a> {
+    name: &'a str,
+    asset: &'a GltfAsset,
+    raw: &'a Raw,
+    j: &'a Value,
+    tally: &'a mut Tally,
+}
+
 fn check_model(name: &str, path: &Path, tally: &mut Tally) {
     let asset = GltfAsset::from_path(path).unwrap_or_else(|e| panic!("{name}: {e}"));
     let raw = read_raw(path);
@@ -180,222 +189,245 @@ fn check_model(name: &str, path: &Path, tally: &mut Tally) {
         len(&j["materials"]),
         "{name}: materials"
     );
-
-    let check = |label: String, got: &[f32], accessor: &Value, tally: &mut Tally| {
-        let i = accessor.as_u64().unwrap() as usize;
-        let a = &j["accessors"][i];
-        tally.accessors += 1;
-        tally.sparse += a.get("sparse").is_some() as usize;
-        tally.normalized += a["normalized"].as_bool().unwrap_or(false) as usize;
-        assert_close(
-            &format!("{name}: {label}"),
-            got,
-            &reference_accessor(&raw, i),
-        );
+    let mut model = Model {
+        name,
+        asset: &asset,
+        raw: &raw,
+        j,
+        tally,
     };
+    model.check_meshes();
+    model.check_skins();
+    model.check_animations();
+    model.check_spawn();
+}
 
-    for (m, mesh) in asset.meshes.iter().enumerate() {
-        let jm = &j["meshes"][m];
-        assert_eq!(
-            mesh.primitives.len(),
-            len(&jm["primitives"]),
-            "{name}: meshes[{m}]"
+impl Model<'_> {
+    /// Decoded values `got` against the reference reading of `accessor` (an index), counted.
+    fn check(&mut self, label: String, got: &[f32], accessor: &Value) {
+        let i = accessor.as_u64().unwrap() as usize;
+        let a = &self.j["accessors"][i];
+        self.tally.accessors += 1;
+        self.tally.sparse += a.get("sparse").is_some() as usize;
+        self.tally.normalized += a["normalized"].as_bool().unwrap_or(false) as usize;
+        assert_close(
+            &format!("{}: {label}", self.name),
+            got,
+            &reference_accessor(self.raw, i),
         );
-        for (p, prim) in mesh.primitives.iter().enumerate() {
-            let jp = &jm["primitives"][p];
-            let at = &jp["attributes"];
-            let label = |s: &str| format!("meshes[{m}].primitives[{p}].{s}");
-            if !at["POSITION"].is_null() {
-                check(
-                    label("POSITION"),
-                    prim.positions.as_flattened(),
-                    &at["POSITION"],
-                    tally,
-                );
-            }
-            if let Some(n) = &prim.normals {
-                check(label("NORMAL"), n.as_flattened(), &at["NORMAL"], tally);
-            }
-            if let Some(t) = &prim.tangents {
-                check(label("TANGENT"), t.as_flattened(), &at["TANGENT"], tally);
-            }
-            for (s, uv) in prim.texcoords.iter().enumerate() {
-                check(
-                    label(&format!("TEXCOORD_{s}")),
-                    uv.as_flattened(),
-                    &at[format!("TEXCOORD_{s}")],
-                    tally,
-                );
-            }
-            for (s, w) in prim.weights.iter().enumerate() {
-                check(
-                    label(&format!("WEIGHTS_{s}")),
-                    w.as_flattened(),
-                    &at[format!("WEIGHTS_{s}")],
-                    tally,
-                );
-            }
-            for (s, js) in prim.joints.iter().enumerate() {
-                let as_f32: Vec<f32> = js.as_flattened().iter().map(|&x| x as f32).collect();
-                check(
-                    label(&format!("JOINTS_{s}")),
-                    &as_f32,
-                    &at[format!("JOINTS_{s}")],
-                    tally,
-                );
-            }
-            for (s, c) in prim.colors.iter().enumerate() {
-                let acc = &at[format!("COLOR_{s}")];
-                let vec3 = j["accessors"][acc.as_u64().unwrap() as usize]["type"] == "VEC3";
-                let flat: Vec<f32> = if vec3 {
-                    c.iter().flat_map(|v| [v[0], v[1], v[2]]).collect()
-                } else {
-                    c.as_flattened().to_vec()
-                };
-                check(label(&format!("COLOR_{s}")), &flat, acc, tally);
-            }
-            if let Some(idx) = &prim.indices {
-                let f: Vec<f32> = idx.iter().map(|&x| x as f32).collect();
-                check(label("indices"), &f, &jp["indices"], tally);
-            }
+    }
+
+    /// Every attribute, index and morph target of every primitive.
+    fn check_meshes(&mut self) {
+        let (name, asset, j) = (self.name, self.asset, self.j);
+        for (m, mesh) in asset.meshes.iter().enumerate() {
+            let jm = &j["meshes"][m];
             assert_eq!(
-                prim.targets.len(),
-                len(&jp["targets"]),
-                "{name}: {}",
-                label("targets")
+                mesh.primitives.len(),
+                len(&jm["primitives"]),
+                "{name}: meshes[{m}]"
             );
-            for (t, target) in prim.targets.iter().enumerate() {
-                if let Some(d) = &target.positions {
-                    check(
-                        label(&format!("targets[{t}].POSITION")),
-                        d.as_flattened(),
-                        &jp["targets"][t]["POSITION"],
-                        tally,
+            for (p, prim) in mesh.primitives.iter().enumerate() {
+                let jp = &jm["primitives"][p];
+                let at = &jp["attributes"];
+                let label = |s: &str| format!("meshes[{m}].primitives[{p}].{s}");
+                if !at["POSITION"].is_null() {
+                    self.check(
+                        label("POSITION"),
+                        prim.positions.as_flattened(),
+                        &at["POSITION"],
                     );
                 }
-                if let Some(d) = &target.normals {
-                    check(
-                        label(&format!("targets[{t}].NORMAL")),
-                        d.as_flattened(),
-                        &jp["targets"][t]["NORMAL"],
-                        tally,
+                if let Some(n) = &prim.normals {
+                    self.check(label("NORMAL"), n.as_flattened(), &at["NORMAL"]);
+                }
+                if let Some(t) = &prim.tangents {
+                    self.check(label("TANGENT"), t.as_flattened(), &at["TANGENT"]);
+                }
+                for (s, uv) in prim.texcoords.iter().enumerate() {
+                    self.check(
+                        label(&format!("TEXCOORD_{s}")),
+                        uv.as_flattened(),
+                        &at[format!("TEXCOORD_{s}")],
                     );
                 }
-            }
-        }
-    }
-    for (s, skin) in asset.skins.iter().enumerate() {
-        let js = &j["skins"][s];
-        assert_eq!(
-            skin.joints.len(),
-            len(&js["joints"]),
-            "{name}: skins[{s}].joints"
-        );
-        if !js["inverseBindMatrices"].is_null() {
-            let flat: Vec<f32> = skin
-                .inverse_bind_matrices
-                .iter()
-                .flat_map(|m| m.to_cols_array())
-                .collect();
-            check(
-                format!("skins[{s}].inverseBindMatrices"),
-                &flat,
-                &js["inverseBindMatrices"],
-                tally,
-            );
-        }
-    }
-    for (a, clip) in asset.animations.iter().enumerate() {
-        let ja = &j["animations"][a];
-        let with_node: Vec<&Value> = ja["channels"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .filter(|c| !c["target"]["node"].is_null())
-            .collect();
-        assert_eq!(
-            clip.channels.len(),
-            with_node.len(),
-            "{name}: animations[{a}] channels"
-        );
-        let mut duration = 0.0f32;
-        for (c, (ch, jc)) in clip.channels.iter().zip(&with_node).enumerate() {
-            assert_eq!(
-                ch.target_node as u64,
-                jc["target"]["node"].as_u64().unwrap()
-            );
-            assert_eq!(
-                ch.path.as_gltf_str(),
-                jc["target"]["path"].as_str().unwrap()
-            );
-            let sampler = &ja["samplers"][jc["sampler"].as_u64().unwrap() as usize];
-            assert_eq!(
-                ch.interpolation.as_gltf_str(),
-                sampler["interpolation"].as_str().unwrap_or("LINEAR"),
-                "{name}: animations[{a}].channels[{c}]"
-            );
-            let times = clip.channel_times(ch);
-            check(
-                format!("animations[{a}].channels[{c}] input"),
-                times,
-                &sampler["input"],
-                tally,
-            );
-            duration = duration.max(*times.last().unwrap());
-            if ch.path == TargetPath::Rotation {
-                // The loader normalizes keyframe quaternions; compare directions.
-                let want = reference_accessor(&raw, sampler["output"].as_u64().unwrap() as usize);
-                let per_key = ch.elements_per_key();
-                for (e, (g, w)) in ch.values.chunks(4).zip(want.chunks(4)).enumerate() {
-                    let wl = w.iter().map(|x| x * x).sum::<f32>().sqrt();
-                    let scale = if per_key == 1 || e % 3 == 1 {
-                        wl.max(f32::MIN_POSITIVE)
+                for (s, w) in prim.weights.iter().enumerate() {
+                    self.check(
+                        label(&format!("WEIGHTS_{s}")),
+                        w.as_flattened(),
+                        &at[format!("WEIGHTS_{s}")],
+                    );
+                }
+                for (s, js) in prim.joints.iter().enumerate() {
+                    let as_f32: Vec<f32> = js.as_flattened().iter().map(|&x| x as f32).collect();
+                    self.check(
+                        label(&format!("JOINTS_{s}")),
+                        &as_f32,
+                        &at[format!("JOINTS_{s}")],
+                    );
+                }
+                for (s, c) in prim.colors.iter().enumerate() {
+                    let acc = &at[format!("COLOR_{s}")];
+                    let vec3 = j["accessors"][acc.as_u64().unwrap() as usize]["type"] == "VEC3";
+                    let flat: Vec<f32> = if vec3 {
+                        c.iter().flat_map(|v| [v[0], v[1], v[2]]).collect()
                     } else {
-                        1.0
+                        c.as_flattened().to_vec()
                     };
-                    for k in 0..4 {
-                        assert!(
-                            (g[k] - w[k] / scale).abs() < 1e-5,
-                            "{name}: animations[{a}].channels[{c}] key {e}"
+                    self.check(label(&format!("COLOR_{s}")), &flat, acc);
+                }
+                if let Some(idx) = &prim.indices {
+                    let f: Vec<f32> = idx.iter().map(|&x| x as f32).collect();
+                    self.check(label("indices"), &f, &jp["indices"]);
+                }
+                assert_eq!(
+                    prim.targets.len(),
+                    len(&jp["targets"]),
+                    "{name}: {}",
+                    label("targets")
+                );
+                for (t, target) in prim.targets.iter().enumerate() {
+                    if let Some(d) = &target.positions {
+                        self.check(
+                            label(&format!("targets[{t}].POSITION")),
+                            d.as_flattened(),
+                            &jp["targets"][t]["POSITION"],
+                        );
+                    }
+                    if let Some(d) = &target.normals {
+                        self.check(
+                            label(&format!("targets[{t}].NORMAL")),
+                            d.as_flattened(),
+                            &jp["targets"][t]["NORMAL"],
                         );
                     }
                 }
-            } else {
-                check(
-                    format!("animations[{a}].channels[{c}] output"),
-                    &ch.values,
-                    &sampler["output"],
-                    tally,
-                );
             }
         }
-        assert_eq!(clip.duration, duration, "{name}: animations[{a}] duration");
     }
 
-    // Spawning creates one entity per scene node, wired as in the file.
-    let mut world = hecs::World::new();
-    let instance = asset.spawn(&mut world).unwrap();
-    let spawned = asset.scene_nodes(asset.default_scene).unwrap();
-    assert_eq!(
-        instance.entities().count(),
-        spawned.len(),
-        "{name}: spawned entities"
-    );
-    assert_eq!(world.len() as usize, spawned.len());
-    for &n in spawned {
-        let e = instance.entity(n).unwrap();
-        assert_eq!(world.get::<&GltfNode>(e).unwrap().0, n);
-        if let Ok(skin) = world.get::<&SkinBinding>(e) {
-            for (k, &joint) in skin.joints.iter().enumerate() {
-                assert_eq!(
-                    world.get::<&GltfNode>(joint).unwrap().0,
-                    skin.skin.joints[k]
+    /// Every skin's joints and inverse bind matrices.
+    fn check_skins(&mut self) {
+        let (name, asset, j) = (self.name, self.asset, self.j);
+        for (s, skin) in asset.skins.iter().enumerate() {
+            let js = &j["skins"][s];
+            assert_eq!(
+                skin.joints.len(),
+                len(&js["joints"]),
+                "{name}: skins[{s}].joints"
+            );
+            if !js["inverseBindMatrices"].is_null() {
+                let flat: Vec<f32> = skin
+                    .inverse_bind_matrices
+                    .iter()
+                    .flat_map(|m| m.to_cols_array())
+                    .collect();
+                self.check(
+                    format!("skins[{s}].inverseBindMatrices"),
+                    &flat,
+                    &js["inverseBindMatrices"],
                 );
             }
         }
     }
-    assert_eq!(instance.despawn(&mut world), spawned.len());
-    assert_eq!(world.len(), 0);
+
+    /// Every channel's target, interpolation, times and values, and every clip's duration.
+    fn check_animations(&mut self) {
+        let (name, asset, j, raw) = (self.name, self.asset, self.j, self.raw);
+        for (a, clip) in asset.animations.iter().enumerate() {
+            let ja = &j["animations"][a];
+            let with_node: Vec<&Value> = ja["channels"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|c| !c["target"]["node"].is_null())
+                .collect();
+            assert_eq!(
+                clip.channels.len(),
+                with_node.len(),
+                "{name}: animations[{a}] channels"
+            );
+            let mut duration = 0.0f32;
+            for (c, (ch, jc)) in clip.channels.iter().zip(&with_node).enumerate() {
+                assert_eq!(
+                    ch.target_node as u64,
+                    jc["target"]["node"].as_u64().unwrap()
+                );
+                assert_eq!(
+                    ch.path.as_gltf_str(),
+                    jc["target"]["path"].as_str().unwrap()
+                );
+                let sampler = &ja["samplers"][jc["sampler"].as_u64().unwrap() as usize];
+                assert_eq!(
+                    ch.interpolation.as_gltf_str(),
+                    sampler["interpolation"].as_str().unwrap_or("LINEAR"),
+                    "{name}: animations[{a}].channels[{c}]"
+                );
+                let times = clip.channel_times(ch);
+                self.check(
+                    format!("animations[{a}].channels[{c}] input"),
+                    times,
+                    &sampler["input"],
+                );
+                duration = duration.max(*times.last().unwrap());
+                if ch.path == TargetPath::Rotation {
+                    // The loader normalizes keyframe quaternions; compare directions.
+                    let want =
+                        reference_accessor(raw, sampler["output"].as_u64().unwrap() as usize);
+                    let per_key = ch.elements_per_key();
+                    for (e, (g, w)) in ch.values.chunks(4).zip(want.chunks(4)).enumerate() {
+                        let wl = w.iter().map(|x| x * x).sum::<f32>().sqrt();
+                        let scale = if per_key == 1 || e % 3 == 1 {
+                            wl.max(f32::MIN_POSITIVE)
+                        } else {
+                            1.0
+                        };
+                        for k in 0..4 {
+                            assert!(
+                                (g[k] - w[k] / scale).abs() < 1e-5,
+                                "{name}: animations[{a}].channels[{c}] key {e}"
+                            );
+                        }
+                    }
+                } else {
+                    self.check(
+                        format!("animations[{a}].channels[{c}] output"),
+                        &ch.values,
+                        &sampler["output"],
+                    );
+                }
+            }
+            assert_eq!(clip.duration, duration, "{name}: animations[{a}] duration");
+        }
+    }
+
+    /// Spawning creates one entity per scene node, wired as in the file.
+    fn check_spawn(&self) {
+        let (name, asset) = (self.name, self.asset);
+        let mut world = hecs::World::new();
+        let instance = asset.spawn(&mut world).unwrap();
+        let spawned = asset.scene_nodes(asset.default_scene).unwrap();
+        assert_eq!(
+            instance.entities().count(),
+            spawned.len(),
+            "{name}: spawned entities"
+        );
+        assert_eq!(world.len() as usize, spawned.len());
+        for &n in spawned {
+            let e = instance.entity(n).unwrap();
+            assert_eq!(world.get::<&GltfNode>(e).unwrap().0, n);
+            if let Ok(skin) = world.get::<&SkinBinding>(e) {
+                for (k, &joint) in skin.joints.iter().enumerate() {
+                    assert_eq!(
+                        world.get::<&GltfNode>(joint).unwrap().0,
+                        skin.skin.joints[k]
+                    );
+                }
+            }
+        }
+        assert_eq!(instance.despawn(&mut world), spawned.len());
+        assert_eq!(world.len(), 0);
+    }
 }
 
 #[test]
@@ -436,6 +468,25 @@ impl Lcg {
 /// and normalized UNSIGNED_BYTE morph weights keyframes, in an external `.bin`.
 #[test]
 fn synthetic_sparse_and_normalized_model_decodes_like_the_reference() {
+    let (bin, views) = synthetic_buffer();
+    let doc = synthetic_document(bin.len(), views);
+    let dir = std::env::temp_dir().join(format!("sinew-synthetic-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("synthetic data.bin"), &bin).unwrap();
+    let path = dir.join("synthetic.gltf");
+    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+    let mut tally = Tally::default();
+    check_model("synthetic", &path, &mut tally);
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(
+        (tally.sparse, tally.normalized),
+        (2, 5),
+        "accessors exercised"
+    );
+}
+
+/// The synthetic model's buffer (pseudo-random values) and its bufferViews.
+fn synthetic_buffer() -> (Vec<u8>, Vec<Value>) {
     let mut r = Lcg(7);
     let mut bin: Vec<u8> = Vec::new();
     let mark = |bin: &mut Vec<u8>| {
@@ -519,11 +570,17 @@ fn synthetic_sparse_and_normalized_model_decodes_like_the_reference() {
             v
         })
         .collect();
+    (bin, views)
+}
+
+/// The synthetic model's document over a buffer of `byte_length` bytes with `views`, in the
+/// external file `synthetic data.bin`.
+fn synthetic_document(byte_length: usize, views: Vec<Value>) -> Value {
     let sparse = serde_json::json!({"count": 2, "indices": {"bufferView": 6, "componentType": 5123},
         "values": {"bufferView": 7}});
-    let doc = serde_json::json!({
+    serde_json::json!({
         "asset": {"version": "2.0"},
-        "buffers": [{"byteLength": bin.len(), "uri": "synthetic%20data.bin"}],
+        "buffers": [{"byteLength": byte_length, "uri": "synthetic%20data.bin"}],
         "bufferViews": views,
         "accessors": [
             {"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3", "sparse": sparse},
@@ -547,20 +604,7 @@ fn synthetic_sparse_and_normalized_model_decodes_like_the_reference() {
             "channels": [{"sampler": 0, "target": {"node": 2, "path": "rotation"}},
                          {"sampler": 1, "target": {"node": 0, "path": "weights"}}]}],
         "scenes": [{"nodes": [0, 1]}]
-    });
-    let dir = std::env::temp_dir().join(format!("sinew-synthetic-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    std::fs::write(dir.join("synthetic data.bin"), &bin).unwrap();
-    let path = dir.join("synthetic.gltf");
-    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
-    let mut tally = Tally::default();
-    check_model("synthetic", &path, &mut tally);
-    std::fs::remove_dir_all(&dir).unwrap();
-    assert_eq!(
-        (tally.sparse, tally.normalized),
-        (2, 5),
-        "accessors exercised"
-    );
+    })
 }
 
 /// Spawned rest-pose world matrices match `../shared/oracle`: every node of an oracle sample
