@@ -187,141 +187,12 @@ impl PackedMesh {
     /// not `vertex_count`, a weight is not finite or negative, a joint with non-zero weight is
     /// `>= joint_count`, or a count does not fit the shader's 32-bit indices.
     pub fn from_primitive(primitive: &Primitive, joint_count: usize) -> Result<Self> {
-        let invalid = |msg: String| Err(GpuError::InvalidInput(msg));
-        let n = primitive.vertex_count;
-        if n == 0 || primitive.positions.len() != n {
-            return invalid(format!(
-                "primitive has {} positions for vertex_count {n} (need at least one)",
-                primitive.positions.len()
-            ));
-        }
-        let check_len = |what: &str, len: usize| {
-            if len == n {
-                Ok(())
-            } else {
-                Err(GpuError::InvalidInput(format!(
-                    "{what} has {len} elements, expected {n}"
-                )))
-            }
-        };
-        if let Some(normals) = &primitive.normals {
-            check_len("NORMAL", normals.len())?;
-        }
-        if let Some(tangents) = &primitive.tangents {
-            check_len("TANGENT", tangents.len())?;
-        }
-        let has_normals = primitive.normals.is_some();
-        let has_tangents = primitive.tangents.is_some();
-        let stride = 1 + has_normals as usize + has_tangents as usize;
-        let set_count = if joint_count == 0 {
-            0
-        } else {
-            primitive.joints.len().min(primitive.weights.len())
-        };
-        if joint_count > u16::MAX as usize + 1 {
-            return invalid(format!(
-                "{joint_count} joints; at most 65536 are addressable"
-            ));
-        }
-        for s in 0..set_count {
-            check_len(&format!("JOINTS_{s}"), primitive.joints[s].len())?;
-            check_len(&format!("WEIGHTS_{s}"), primitive.weights[s].len())?;
-        }
+        let set_count = check_streams(primitive, joint_count)?;
+        let (has_normals, has_tangents) =
+            (primitive.normals.is_some(), primitive.tangents.is_some());
         let targets = &primitive.targets;
-        for (k, t) in targets.iter().enumerate() {
-            for (what, len) in [
-                ("POSITION", t.positions.as_ref().map(Vec::len)),
-                ("NORMAL", t.normals.as_ref().map(Vec::len)),
-                ("TANGENT", t.tangents.as_ref().map(Vec::len)),
-            ] {
-                if let Some(len) = len {
-                    check_len(&format!("morph target {k} {what}"), len)?;
-                }
-            }
-        }
-        // Every index the shader computes must fit u32 (and the buffers a device's limits,
-        // checked by the back ends).
-        let words = n as u128 * stride as u128 * (targets.len() as u128 + 1) * 4;
-        if words > u32::MAX as u128 || n as u128 * set_count as u128 * 6 > u32::MAX as u128 {
-            return invalid(format!(
-                "primitive too large for the GPU back end ({n} vertices)"
-            ));
-        }
-
-        let mut base = Vec::with_capacity(n * stride);
-        for v in 0..n {
-            let p = primitive.positions[v];
-            base.push([p[0], p[1], p[2], 1.0]);
-            if let Some(normals) = &primitive.normals {
-                let q = normals[v];
-                base.push([q[0], q[1], q[2], 0.0]);
-            }
-            if let Some(tangents) = &primitive.tangents {
-                base.push(tangents[v]);
-            }
-        }
-
-        let mut influences = Vec::with_capacity(n * set_count * 6);
-        let (joint_sets, weight_sets) = (
-            &primitive.joints[..set_count],
-            &primitive.weights[..set_count],
-        );
-        let mut entries = Vec::with_capacity(4 * set_count);
-        for v in 0..n {
-            for (s, w) in weight_sets.iter().enumerate() {
-                for (c, &w) in w[v].iter().enumerate() {
-                    if !w.is_finite() || w < 0.0 {
-                        return invalid(format!("vertex {v}: WEIGHTS_{s}[{c}] = {w}"));
-                    }
-                }
-            }
-            if set_count == 0 {
-                continue;
-            }
-            // The CPU back end's rule, so both see the same weights.
-            crate::influences::vertex_influences(
-                joint_sets,
-                weight_sets,
-                v,
-                joint_count,
-                &mut entries,
-            )
-            .map_err(|e| GpuError::InvalidInput(e.to_string()))?;
-            // Set `s` slot `c` holds the `4s + c`-th non-zero influence; unused slots weight 0
-            // (joint 0).
-            for s in 0..set_count {
-                let mut j = [0u32; 4];
-                let mut w = [0.0f32; 4];
-                for c in 0..4 {
-                    if let Some(&(joint, weight)) = entries.get(4 * s + c) {
-                        (j[c], w[c]) = (u32::from(joint), weight);
-                    }
-                }
-                influences.push(j[0] | j[1] << 16);
-                influences.push(j[2] | j[3] << 16);
-                influences.extend(w.iter().map(|x| x.to_bits()));
-            }
-        }
-
-        let mut morph_deltas = Vec::with_capacity(n * stride * targets.len());
-        for t in targets {
-            for v in 0..n {
-                let d3 = |s: &Option<Vec<[f32; 3]>>| {
-                    s.as_ref()
-                        .map_or([0.0; 4], |d| [d[v][0], d[v][1], d[v][2], 0.0])
-                };
-                morph_deltas.push(d3(&t.positions));
-                if has_normals {
-                    morph_deltas.push(d3(&t.normals));
-                }
-                if has_tangents {
-                    morph_deltas.push(d3(&t.tangents));
-                }
-            }
-        }
-
         Ok(Self {
-            vertex_count: n as u32,
+            vertex_count: primitive.vertex_count as u32,
             joint_count: if set_count == 0 {
                 0
             } else {
@@ -331,9 +202,9 @@ impl PackedMesh {
             set_count: set_count as u32,
             has_normals,
             has_tangents,
-            base,
-            influences,
-            morph_deltas,
+            base: pack_base(primitive),
+            influences: pack_influences(primitive, set_count, joint_count)?,
+            morph_deltas: pack_morph_deltas(primitive),
         })
     }
 
@@ -551,6 +422,167 @@ pub(crate) fn dispatch_size(invocations: u64) -> (u32, u32) {
     let x = groups.min(MAX_WORKGROUPS_PER_DIM as u64);
     let y = groups.div_ceil(x);
     (x as u32, y as u32)
+}
+
+/// Checks the streams of `primitive` against its vertex count, the joint count and the
+/// shader's 32-bit indices (see [`PackedMesh::from_primitive`]); returns the number of
+/// JOINTS_n/WEIGHTS_n sets to pack (0 without joints).
+fn check_streams(primitive: &Primitive, joint_count: usize) -> Result<usize> {
+    let invalid = |msg: String| Err(GpuError::InvalidInput(msg));
+    let n = primitive.vertex_count;
+    if n == 0 || primitive.positions.len() != n {
+        return invalid(format!(
+            "primitive has {} positions for vertex_count {n} (need at least one)",
+            primitive.positions.len()
+        ));
+    }
+    let check_len = |what: &str, len: usize| {
+        if len == n {
+            Ok(())
+        } else {
+            Err(GpuError::InvalidInput(format!(
+                "{what} has {len} elements, expected {n}"
+            )))
+        }
+    };
+    if let Some(normals) = &primitive.normals {
+        check_len("NORMAL", normals.len())?;
+    }
+    if let Some(tangents) = &primitive.tangents {
+        check_len("TANGENT", tangents.len())?;
+    }
+    let has_normals = primitive.normals.is_some();
+    let has_tangents = primitive.tangents.is_some();
+    let stride = 1 + has_normals as usize + has_tangents as usize;
+    let set_count = if joint_count == 0 {
+        0
+    } else {
+        primitive.joints.len().min(primitive.weights.len())
+    };
+    if joint_count > u16::MAX as usize + 1 {
+        return invalid(format!(
+            "{joint_count} joints; at most 65536 are addressable"
+        ));
+    }
+    for s in 0..set_count {
+        check_len(&format!("JOINTS_{s}"), primitive.joints[s].len())?;
+        check_len(&format!("WEIGHTS_{s}"), primitive.weights[s].len())?;
+    }
+    let targets = &primitive.targets;
+    for (k, t) in targets.iter().enumerate() {
+        for (what, len) in [
+            ("POSITION", t.positions.as_ref().map(Vec::len)),
+            ("NORMAL", t.normals.as_ref().map(Vec::len)),
+            ("TANGENT", t.tangents.as_ref().map(Vec::len)),
+        ] {
+            if let Some(len) = len {
+                check_len(&format!("morph target {k} {what}"), len)?;
+            }
+        }
+    }
+    // Every index the shader computes must fit u32 (and the buffers a device's limits,
+    // checked by the back ends).
+    let words = n as u128 * stride as u128 * (targets.len() as u128 + 1) * 4;
+    if words > u32::MAX as u128 || n as u128 * set_count as u128 * 6 > u32::MAX as u128 {
+        return invalid(format!(
+            "primitive too large for the GPU back end ({n} vertices)"
+        ));
+    }
+    Ok(set_count)
+}
+
+/// Binding 1: per vertex, the position (w = 1), then the normal (w = 0) and the tangent when
+/// present.
+fn pack_base(primitive: &Primitive) -> Vec<[f32; 4]> {
+    let n = primitive.vertex_count;
+    let stride = 1 + primitive.normals.is_some() as usize + primitive.tangents.is_some() as usize;
+    let mut base = Vec::with_capacity(n * stride);
+    for v in 0..n {
+        let p = primitive.positions[v];
+        base.push([p[0], p[1], p[2], 1.0]);
+        if let Some(normals) = &primitive.normals {
+            let q = normals[v];
+            base.push([q[0], q[1], q[2], 0.0]);
+        }
+        if let Some(tangents) = &primitive.tangents {
+            base.push(tangents[v]);
+        }
+    }
+    base
+}
+
+/// Binding 2: per vertex and set, two words of four 16-bit joints and four weight bits, the
+/// weights renormalized by the CPU back end's rule; errors on a weight that is not finite or
+/// negative, or a joint with weight `>= joint_count`.
+fn pack_influences(
+    primitive: &Primitive,
+    set_count: usize,
+    joint_count: usize,
+) -> Result<Vec<u32>> {
+    let invalid = |msg: String| Err(GpuError::InvalidInput(msg));
+    let n = primitive.vertex_count;
+    let mut influences = Vec::with_capacity(n * set_count * 6);
+    let (joint_sets, weight_sets) = (
+        &primitive.joints[..set_count],
+        &primitive.weights[..set_count],
+    );
+    let mut entries = Vec::with_capacity(4 * set_count);
+    for v in 0..n {
+        for (s, w) in weight_sets.iter().enumerate() {
+            for (c, &w) in w[v].iter().enumerate() {
+                if !w.is_finite() || w < 0.0 {
+                    return invalid(format!("vertex {v}: WEIGHTS_{s}[{c}] = {w}"));
+                }
+            }
+        }
+        if set_count == 0 {
+            continue;
+        }
+        // The CPU back end's rule, so both see the same weights.
+        crate::influences::vertex_influences(joint_sets, weight_sets, v, joint_count, &mut entries)
+            .map_err(|e| GpuError::InvalidInput(e.to_string()))?;
+        // Set `s` slot `c` holds the `4s + c`-th non-zero influence; unused slots weight 0
+        // (joint 0).
+        for s in 0..set_count {
+            let mut j = [0u32; 4];
+            let mut w = [0.0f32; 4];
+            for c in 0..4 {
+                if let Some(&(joint, weight)) = entries.get(4 * s + c) {
+                    (j[c], w[c]) = (u32::from(joint), weight);
+                }
+            }
+            influences.push(j[0] | j[1] << 16);
+            influences.push(j[2] | j[3] << 16);
+            influences.extend(w.iter().map(|x| x.to_bits()));
+        }
+    }
+    Ok(influences)
+}
+
+/// Binding 3: per target and vertex, the position delta, then the normal and tangent deltas
+/// when the primitive has those streams (zeros where the target has none).
+fn pack_morph_deltas(primitive: &Primitive) -> Vec<[f32; 4]> {
+    let n = primitive.vertex_count;
+    let (has_normals, has_tangents) = (primitive.normals.is_some(), primitive.tangents.is_some());
+    let stride = 1 + has_normals as usize + has_tangents as usize;
+    let targets = &primitive.targets;
+    let mut morph_deltas = Vec::with_capacity(n * stride * targets.len());
+    for t in targets {
+        for v in 0..n {
+            let d3 = |s: &Option<Vec<[f32; 3]>>| {
+                s.as_ref()
+                    .map_or([0.0; 4], |d| [d[v][0], d[v][1], d[v][2], 0.0])
+            };
+            morph_deltas.push(d3(&t.positions));
+            if has_normals {
+                morph_deltas.push(d3(&t.normals));
+            }
+            if has_tangents {
+                morph_deltas.push(d3(&t.tangents));
+            }
+        }
+    }
+    morph_deltas
 }
 
 #[cfg(test)]

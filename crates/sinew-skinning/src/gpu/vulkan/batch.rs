@@ -222,10 +222,64 @@ impl VulkanSkinner {
         let size = output.map_or(layout.end().next_multiple_of(4), |e| e.size);
         packed.check_batch(&layout, size, self.max_binding)?;
         let instance_count = layout.instance_count;
-        let host = MemoryLocation::CpuToGpu;
         let params = packed.params(&layout);
+        let inputs = self.pose_inputs(packed, &params, instance_count as u64)?;
+        let output = match output {
+            Some(engine) => Output::Engine(engine),
+            None => Output::Own(GpuBuffer::new(
+                &self.shared,
+                "sinew skinned vertices",
+                size,
+                vk::BufferUsageFlags::VERTEX_BUFFER
+                    | vk::BufferUsageFlags::STORAGE_BUFFER
+                    | vk::BufferUsageFlags::TRANSFER_SRC,
+                MemoryLocation::GpuOnly,
+            )?),
+        };
+        let (pool, sets) = self.descriptor_sets()?;
+        let m = &mesh.inner;
+        let mut poses = Vec::with_capacity(FRAMES_IN_FLIGHT);
+        for (set, (params_buffer, joints, weights)) in sets.into_iter().zip(inputs) {
+            let buffers = [
+                params_buffer.buffer,
+                m.base.buffer,
+                m.influences.buffer,
+                m.morph_deltas.buffer,
+                joints.buffer,
+                weights.buffer,
+                output.buffer(),
+            ];
+            self.write_descriptor_set(set, &buffers);
+            poses.push(PoseSlot {
+                set,
+                params: params_buffer,
+                joints,
+                weights,
+                last_used: Default::default(),
+            });
+        }
+        Ok(VulkanBatch {
+            mesh: mesh.clone(),
+            layout,
+            active: instance_count,
+            _pool: pool,
+            poses,
+            current: 0,
+            params,
+            output,
+        })
+    }
+
+    /// Per frame in flight: the parameters (written now), joint matrices and morph weights
+    /// buffers of a batch of `n` instances, in host-visible memory.
+    fn pose_inputs(
+        &self,
+        packed: &PackedMesh,
+        params: &crate::gpu::Params,
+        n: u64,
+    ) -> Result<Vec<(GpuBuffer, GpuBuffer, GpuBuffer)>> {
+        let host = MemoryLocation::CpuToGpu;
         let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
-        let n = instance_count as u64;
         let mut inputs = Vec::with_capacity(FRAMES_IN_FLIGHT);
         for _ in 0..FRAMES_IN_FLIGHT {
             let mut params_buffer = GpuBuffer::new(
@@ -236,7 +290,7 @@ impl VulkanSkinner {
                 host,
             )?;
             params_buffer.mapped_mut()?[..std::mem::size_of::<crate::gpu::Params>()]
-                .copy_from_slice(bytemuck::bytes_of(&params));
+                .copy_from_slice(bytemuck::bytes_of(params));
             let joints = GpuBuffer::new(
                 &self.shared,
                 "sinew joint matrices",
@@ -253,16 +307,12 @@ impl VulkanSkinner {
             )?;
             inputs.push((params_buffer, joints, weights));
         }
-        let output = match output {
-            Some(engine) => Output::Engine(engine),
-            None => Output::Own(GpuBuffer::new(
-                &self.shared,
-                "sinew skinned vertices",
-                size,
-                vk::BufferUsageFlags::VERTEX_BUFFER | storage | vk::BufferUsageFlags::TRANSFER_SRC,
-                MemoryLocation::GpuOnly,
-            )?),
-        };
+        Ok(inputs)
+    }
+
+    /// A descriptor pool with one set of the pipeline's layout per frame in flight, and the
+    /// sets.
+    fn descriptor_sets(&self) -> Result<(DescriptorPool, Vec<vk::DescriptorSet>)> {
         let d = &self.shared.device;
         let sizes = [
             vk::DescriptorPoolSize {
@@ -291,63 +341,41 @@ impl VulkanSkinner {
         // SAFETY: the pool has room for exactly these sets.
         let sets = unsafe { d.allocate_descriptor_sets(&info) }
             .map_err(|e| vk_err("vkAllocateDescriptorSets", e))?;
-        let m = &mesh.inner;
-        let mut poses = Vec::with_capacity(FRAMES_IN_FLIGHT);
-        for (set, (params_buffer, joints, weights)) in sets.into_iter().zip(inputs) {
-            let buffers = [
-                params_buffer.buffer,
-                m.base.buffer,
-                m.influences.buffer,
-                m.morph_deltas.buffer,
-                joints.buffer,
-                weights.buffer,
-                output.buffer(),
-            ];
-            let infos: Vec<[vk::DescriptorBufferInfo; 1]> = buffers
-                .iter()
-                .map(|&buffer| {
-                    [vk::DescriptorBufferInfo {
-                        buffer,
-                        offset: 0,
-                        range: vk::WHOLE_SIZE,
-                    }]
-                })
-                .collect();
-            let writes: Vec<_> = infos
-                .iter()
-                .enumerate()
-                .map(|(b, info)| {
-                    vk::WriteDescriptorSet::default()
-                        .dst_set(set)
-                        .dst_binding(b as u32)
-                        .descriptor_type(if b == 0 {
-                            vk::DescriptorType::UNIFORM_BUFFER
-                        } else {
-                            vk::DescriptorType::STORAGE_BUFFER
-                        })
-                        .buffer_info(info)
-                })
-                .collect();
-            // SAFETY: the set and every buffer are alive; the set is not in use by the GPU.
-            unsafe { d.update_descriptor_sets(&writes, &[]) };
-            poses.push(PoseSlot {
-                set,
-                params: params_buffer,
-                joints,
-                weights,
-                last_used: Default::default(),
-            });
-        }
-        Ok(VulkanBatch {
-            mesh: mesh.clone(),
-            layout,
-            active: instance_count,
-            _pool: pool,
-            poses,
-            current: 0,
-            params,
-            output,
-        })
+        Ok((pool, sets))
+    }
+
+    /// Points the bindings 0–6 of a new batch's descriptor `set` at `buffers`, whole.
+    fn write_descriptor_set(&self, set: vk::DescriptorSet, buffers: &[vk::Buffer; 7]) {
+        let d = &self.shared.device;
+        let infos: Vec<[vk::DescriptorBufferInfo; 1]> = buffers
+            .iter()
+            .map(|&buffer| {
+                [vk::DescriptorBufferInfo {
+                    buffer,
+                    offset: 0,
+                    range: vk::WHOLE_SIZE,
+                }]
+            })
+            .collect();
+        let writes: Vec<_> = infos
+            .iter()
+            .enumerate()
+            .map(|(b, info)| {
+                vk::WriteDescriptorSet::default()
+                    .dst_set(set)
+                    .dst_binding(b as u32)
+                    .descriptor_type(if b == 0 {
+                        vk::DescriptorType::UNIFORM_BUFFER
+                    } else {
+                        vk::DescriptorType::STORAGE_BUFFER
+                    })
+                    .buffer_info(info)
+            })
+            .collect();
+        // SAFETY: the set and every buffer are alive, and the set is not in use by the GPU:
+        // the only caller, `create_batch_with`, passes a set it just allocated and the buffers
+        // of the batch it is making and of that batch's mesh.
+        unsafe { d.update_descriptor_sets(&writes, &[]) };
     }
 
     /// Writes this frame's input of the first instances of `batch` straight into its

@@ -184,7 +184,6 @@ impl VulkanSkinner {
             .device_name_as_c_str()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let d = &shared.device;
         let code = spirv()?;
 
         // Objects are created one by one; on an error the ones made so far are destroyed.
@@ -204,6 +203,17 @@ impl VulkanSkinner {
             physical_device,
             lost: None,
         };
+        skinner.create_pipeline(code)?;
+        skinner.create_commands(queue_family_index)?;
+        Ok(skinner)
+    }
+
+    /// The descriptor set layout (bindings 0–6 of [`PackedMesh`](crate::gpu::PackedMesh)),
+    /// the pipeline layout and the compute pipeline of the SPIR-V `code`. On an error, what
+    /// was made is destroyed with the skinner.
+    fn create_pipeline(&mut self, code: &[u32]) -> Result<()> {
+        let shared = self.shared.clone();
+        let d = &shared.device;
         let bindings: Vec<_> = (0..7)
             .map(|b| {
                 vk::DescriptorSetLayoutBinding::default()
@@ -219,12 +229,12 @@ impl VulkanSkinner {
             .collect();
         let info = vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings);
         // SAFETY: valid create info on a valid device (for all object creations below too).
-        skinner.set_layout = unsafe { d.create_descriptor_set_layout(&info, None) }
+        self.set_layout = unsafe { d.create_descriptor_set_layout(&info, None) }
             .map_err(|e| vk_err("vkCreateDescriptorSetLayout", e))?;
-        let set_layouts = [skinner.set_layout];
+        let set_layouts = [self.set_layout];
         let info = vk::PipelineLayoutCreateInfo::default().set_layouts(&set_layouts);
         // SAFETY: as above.
-        skinner.pipeline_layout = unsafe { d.create_pipeline_layout(&info, None) }
+        self.pipeline_layout = unsafe { d.create_pipeline_layout(&info, None) }
             .map_err(|e| vk_err("vkCreatePipelineLayout", e))?;
         let info = vk::ShaderModuleCreateInfo::default().code(code);
         // SAFETY: `code` is SPIR-V produced and validated by naga.
@@ -236,42 +246,50 @@ impl VulkanSkinner {
             .name(c"main");
         let info = [vk::ComputePipelineCreateInfo::default()
             .stage(stage)
-            .layout(skinner.pipeline_layout)];
+            .layout(self.pipeline_layout)];
         // SAFETY: the module and layout are valid; the module is destroyed once, after use.
         let pipelines = unsafe {
             let r = d.create_compute_pipelines(vk::PipelineCache::null(), &info, None);
             d.destroy_shader_module(module, None);
             r
         };
-        skinner.pipeline = pipelines.map_err(|(_, e)| vk_err("vkCreateComputePipelines", e))?[0];
+        self.pipeline = pipelines.map_err(|(_, e)| vk_err("vkCreateComputePipelines", e))?[0];
+        Ok(())
+    }
+
+    /// The command pool, the one-shot command buffer and fence, and one command buffer and
+    /// fence per frame in flight. On an error, what was made is destroyed with the skinner.
+    fn create_commands(&mut self, queue_family_index: u32) -> Result<()> {
+        let shared = self.shared.clone();
+        let d = &shared.device;
         let info = vk::CommandPoolCreateInfo::default()
             .queue_family_index(queue_family_index)
             .flags(vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER);
         // SAFETY: as above.
-        skinner.command_pool = unsafe { d.create_command_pool(&info, None) }
+        self.command_pool = unsafe { d.create_command_pool(&info, None) }
             .map_err(|e| vk_err("vkCreateCommandPool", e))?;
         let info = vk::CommandBufferAllocateInfo::default()
-            .command_pool(skinner.command_pool)
+            .command_pool(self.command_pool)
             .level(vk::CommandBufferLevel::PRIMARY)
             .command_buffer_count(1 + FRAMES_IN_FLIGHT as u32);
         // SAFETY: as above.
         let buffers = unsafe { d.allocate_command_buffers(&info) }
             .map_err(|e| vk_err("vkAllocateCommandBuffers", e))?;
-        skinner.command_buffer = buffers[0];
+        self.command_buffer = buffers[0];
         let info = vk::FenceCreateInfo::default().flags(vk::FenceCreateFlags::SIGNALED);
         // SAFETY: as above.
-        skinner.fence =
+        self.fence =
             unsafe { d.create_fence(&info, None) }.map_err(|e| vk_err("vkCreateFence", e))?;
         for &cmd in &buffers[1..] {
             // SAFETY: as above.
             let fence =
                 unsafe { d.create_fence(&info, None) }.map_err(|e| vk_err("vkCreateFence", e))?;
-            skinner.frames.push(FrameSlot {
+            self.frames.push(FrameSlot {
                 cmd,
                 fence,
                 serial: 0,
             });
         }
-        Ok(skinner)
+        Ok(())
     }
 }
