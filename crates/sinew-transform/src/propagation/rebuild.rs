@@ -223,7 +223,8 @@ impl TransformPropagation {
                     new_slot[p as usize] - base as u32
                 });
                 // `last` is `None` at the start of each block, so runs never span blocks.
-                let watched = !children.of(q).is_empty();
+                let kids = children.of(q);
+                let watched = !kids.is_empty();
                 let root = p == NO_PARENT;
                 match st.runs.last_mut() {
                     Some(run) if last == Some((k, row.wrapping_sub(1))) => {
@@ -240,7 +241,7 @@ impl TransformPropagation {
                     }),
                 }
                 last = Some((k, row));
-                for &c in children.of(q) {
+                for &c in kids {
                     ready.insert(location[c as usize], c);
                 }
             }
