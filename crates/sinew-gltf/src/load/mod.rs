@@ -1,5 +1,17 @@
 //! Decoding a glTF document into a [`GltfAsset`]: every element validated, with its path in
 //! the error, before anything is spawned.
+//!
+//! | file | what |
+//! |---|---|
+//! | `mod.rs` | the document: version, extensions, limits, the order of the steps, the asset |
+//! | `buffers.rs` | buffers: the GLB BIN chunk, data URIs, files |
+//! | `accessor_types.rs` | the component types each attribute semantic and animation path accepts |
+//! | `materials.rs` | samplers, images, textures, materials |
+//! | `cameras.rs` | cameras and `KHR_lights_punctual` lights |
+//! | `meshes.rs` | primitives: attributes, indices, morph targets |
+//! | `nodes.rs` | nodes, the forest check, scenes |
+//! | `skins.rs` | skins and the joint indices of the meshes they skin |
+//! | `animations.rs` | animation samplers and channels |
 
 mod accessor_types;
 mod animations;
