@@ -141,6 +141,13 @@ impl AnimationPlayer {
             a.reference_pose = None;
         }
         self.pose_is_clip = None;
+        // Mask plans name pose-weight ranges of the old binding.
+        let layers = self.layers.iter_mut();
+        for l in layers.chain(self.additive.iter_mut().map(|a| &mut a.playing)) {
+            if let Some(x) = l.extras.as_mut() {
+                x.mask_plan = None;
+            }
+        }
         self.binding = Some(Binding {
             transform_targets,
             weight_targets,

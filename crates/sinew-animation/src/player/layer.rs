@@ -4,6 +4,7 @@ use std::sync::Arc;
 
 use sinew_scene::{Marker, Transform};
 
+use super::mask_plan::MaskPlan;
 use super::LoopMode;
 use crate::events::{marker_crossings, Crossing};
 use crate::{AnimationEvent, Mask, RuntimeClip, SamplingCursor};
@@ -35,6 +36,9 @@ pub struct PlayingClip {
 #[derive(Clone, Debug)]
 pub(super) struct LayerExtras {
     pub(super) mask: Option<Arc<Mask>>,
+    /// How `mask` applies to this clip under the player's binding; worked out on the first
+    /// update that needs it, dropped when the mask or the binding changes.
+    pub(super) mask_plan: Option<MaskPlan>,
     /// Not moved yet since it started (events: a marker at the start time is reported).
     pub(super) fresh: bool,
     /// Loop boundaries passed since it started (counted only while recording events).
@@ -46,6 +50,7 @@ impl Default for LayerExtras {
     fn default() -> Self {
         Self {
             mask: None,
+            mask_plan: None,
             fresh: true,
             loops: 0,
             root: None,
@@ -133,13 +138,16 @@ impl PlayingClip {
     /// Restricts the clip to part of the skeleton: on each node its weight is multiplied by
     /// the mask's (see [`Mask`] for the blending rule).
     pub fn set_mask(&mut self, mask: impl Into<Arc<Mask>>) {
-        self.extras_mut().mask = Some(mask.into());
+        let extras = self.extras_mut();
+        extras.mask = Some(mask.into());
+        extras.mask_plan = None;
     }
 
     /// Removes the mask: the clip counts on every node again.
     pub fn clear_mask(&mut self) {
         if let Some(x) = self.extras.as_mut() {
             x.mask = None;
+            x.mask_plan = None;
         }
     }
 

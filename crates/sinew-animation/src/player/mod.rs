@@ -14,6 +14,7 @@
 mod binding;
 mod blend;
 mod layer;
+mod mask_plan;
 #[cfg(test)]
 pub(crate) mod tests;
 mod update;

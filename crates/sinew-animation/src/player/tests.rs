@@ -498,6 +498,47 @@ fn masks_weigh_each_node_and_the_rest_pose_fills_the_remainder() {
     assert!(near(p.pose()[0].translation, Vec3::new(2.0, 0.0, 0.0)));
 }
 
+#[test]
+fn a_mask_of_zeros_and_ones_keeps_the_rest_pose_where_it_is_zero() {
+    // The binary-mask path (sampled like an unmasked clip, then the masked-out nodes put
+    // back to rest) against the rule: clip where the mask is 1, rest pose where it is 0.
+    let (mut world, inst, [a, ..]) = setup();
+    let mut p = player_at(&inst, &mut world, a);
+    let rest_weights = [0.5, 0.25];
+    let m = p.play(0).unwrap();
+    m.seek(1.0); // node 0 x = 2, node 1 weights [0.5, 0]
+    m.set_mask(Mask::from_weights([1.0, 0.0]));
+    p.update(0.0);
+    assert!(near(p.pose()[0].translation, Vec3::new(2.0, 0.0, 0.0)));
+    assert_eq!(p.pose_weights, rest_weights);
+    // The next frame reuses the pose: still rest where masked out.
+    p.update(0.5); // x = 3, weights [0.75, 0]
+    assert!(near(p.pose()[0].translation, Vec3::new(3.0, 0.0, 0.0)));
+    assert_eq!(p.pose_weights, rest_weights);
+    // The other way round: node 0 back at rest, node 1 morphed.
+    p.playing_mut(0)
+        .unwrap()
+        .set_mask(Mask::from_weights([0.0, 1.0]));
+    p.update(0.0);
+    assert!(near(p.pose()[0].translation, Vec3::new(0.0, 1.0, 0.0)));
+    assert_eq!(p.pose_weights, [0.75, 0.0]);
+    p.update(0.25); // x = 3.5, weights [0.875, 0]
+    assert!(near(p.pose()[0].translation, Vec3::new(0.0, 1.0, 0.0)));
+    assert_eq!(p.pose_weights, [0.875, 0.0]);
+    // Without the mask the clip counts everywhere again.
+    p.playing_mut(0).unwrap().clear_mask();
+    p.update(0.0);
+    assert!(near(p.pose()[0].translation, Vec3::new(3.5, 0.0, 0.0)));
+    // A fractional weight takes the blending path; at weight 0.5 on node 0: half of
+    // (3.5, 0, 0) and half of the rest (0, 1, 0).
+    p.playing_mut(0)
+        .unwrap()
+        .set_mask(Mask::from_weights([0.5, 0.0]));
+    p.update(0.0);
+    assert!(near(p.pose()[0].translation, Vec3::new(1.75, 0.5, 0.0)));
+    assert_eq!(p.pose_weights, rest_weights);
+}
+
 fn with_markers(inst: &SceneInstance, clip: usize, times: &[f32]) -> SceneInstance {
     let mut clips: Vec<Arc<AnimationClip>> = inst.animations.to_vec();
     let c = Arc::make_mut(&mut clips[clip]);

@@ -4,6 +4,7 @@ use glam::Vec3;
 use sinew_scene::Transform;
 
 use super::blend::sample_over;
+use super::mask_plan::MaskPlan;
 use super::{AnimationPlayer, LayerRoot, LoopMode};
 use crate::SamplingCursor;
 
@@ -63,9 +64,11 @@ impl AnimationPlayer {
         }
         self.layers.retain(|l| !l.fade_done_out());
 
+        // One clip at full weight, unmasked or with a mask of only 0s and 1s on what it
+        // animates (put back to rest below): sampled like an unmasked clip.
         let single = self.layers.len() == 1
             && self.layers[0].effective_weight() >= 1.0
-            && self.layers[0].mask_ref().is_none();
+            && (self.layers[0].mask_ref().is_none() || self.single_mask_is_binary());
         let reuse = single && self.pose_is_clip == Some(self.layers[0].clip());
         if reuse {
             // Fastest path: the pose is this clip's previous sample over the rest pose, so only
@@ -98,6 +101,9 @@ impl AnimationPlayer {
         } else {
             self.blend_layers();
         }
+        if single && self.layers[0].extras.is_some() {
+            self.restore_masked_out();
+        }
         // Additive layers modify the pose in place: the next frame cannot reuse it. (Root
         // motion only sets some of the root's properties to the rest pose's, which the next
         // frame's sample either overwrites or, where the clip does not animate them, finds
@@ -106,6 +112,40 @@ impl AnimationPlayer {
         self.apply_additive();
         if !plain {
             self.extract_root_motion();
+        }
+    }
+
+    /// Whether the only layer's mask weighs 0 or 1 on every node its clip animates (its
+    /// [`MaskPlan`] worked out on first use).
+    fn single_mask_is_binary(&mut self) -> bool {
+        let b = self.binding.as_ref().expect("bound");
+        let layer = &mut self.layers[0];
+        let clip = layer.clip();
+        let Some(x) = layer.extras.as_mut() else {
+            return false;
+        };
+        let Some(mask) = x.mask.as_deref() else {
+            return false;
+        };
+        let plan = x.mask_plan.get_or_insert_with(|| {
+            MaskPlan::new(mask, &self.clips[clip], &b.clip_weight_maps[clip])
+        });
+        matches!(plan, MaskPlan::Binary(_))
+    }
+
+    /// Puts the rest pose back on the nodes the only layer's binary mask leaves out.
+    fn restore_masked_out(&mut self) {
+        let plan = self.layers[0]
+            .extras
+            .as_ref()
+            .and_then(|x| x.mask_plan.as_ref());
+        if let (Some(MaskPlan::Binary(excluded)), Some(b)) = (plan, self.binding.as_ref()) {
+            excluded.restore(
+                &mut self.pose,
+                &mut self.pose_weights,
+                &b.rest,
+                &b.rest_weights,
+            );
         }
     }
 
