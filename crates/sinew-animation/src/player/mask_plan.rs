@@ -1,7 +1,7 @@
 //! The cheap case of a mask: every node the clip animates weighs 0 or 1.
 //!
-//! Most masks are subtrees and their unions, differences and inverses, whose weights are 0 or
-//! 1. For one such clip at full weight, the masked pose is the clip's pose where the mask is 1
+//! Most masks are subtrees and their unions, differences and inverses, whose weights are
+//! all 0 or 1. For one such clip at full weight, the masked pose is the clip's pose where the mask is 1
 //! and the rest pose where it is 0 (the rule of [`crate::Mask`] with `w ∈ {0, 1}`), so the
 //! player samples the clip as if it had no mask — over the previous frame's pose, only the
 //! properties it animates — and then puts the rest pose back on the nodes the mask leaves out.
