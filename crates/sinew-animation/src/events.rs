@@ -125,6 +125,12 @@ pub fn marker_crossings(
         LoopMode::Repeat => d,
         LoopMode::PingPong => 2.0 * d,
     };
+    if forward && from >= 0.0 && to < period {
+        // Within the first period, forwards (most frames): the general case below with
+        // `first = last = 0`, without its two `floor`s (libm calls on x86-64).
+        visit_period(out, markers, mode, d, 0.0, passed);
+        return;
+    }
     // Periods touched: k·period + offset, k from `first` to `last` (forwards) or down from
     // `first` to `last` (backwards, where the period below also holds the boundary at its
     // top, `floor(to / period) · period`).
@@ -278,6 +284,32 @@ mod tests {
         let mut out = Vec::new();
         marker_crossings(m, mode, 1.0, from, to, start, &mut out);
         out
+    }
+
+    #[test]
+    fn one_frame_reports_what_its_pieces_report() {
+        // A frame split into seven steps crosses the same markers and boundaries, in the same
+        // order: checks the within-one-period shortcut against the general case too.
+        let m = markers(&[0.13, 0.61, 0.9]);
+        let mut seed = 7u32;
+        let mut next = || {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (seed >> 8) as f32 / (1u32 << 24) as f32
+        };
+        for mode in [LoopMode::Repeat, LoopMode::PingPong] {
+            for _ in 0..200 {
+                let from = next() * 2.0;
+                let to = from + (next() - 0.4) * 3.0;
+                let whole = run(&m, mode, from, to, false);
+                let mut pieces = Vec::new();
+                for k in 0..7 {
+                    let a = from + (to - from) * k as f32 / 7.0;
+                    let b = from + (to - from) * (k + 1) as f32 / 7.0;
+                    pieces.extend(run(&m, mode, a, b, false));
+                }
+                assert_eq!(whole, pieces, "{mode:?} from {from} to {to}");
+            }
+        }
     }
 
     #[test]

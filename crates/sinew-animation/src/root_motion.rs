@@ -19,7 +19,7 @@
 use std::f32::consts::{PI, TAU};
 use std::sync::{Arc, Mutex, Weak};
 
-use glam::{Mat4, Quat, Vec3};
+use glam::{Mat3, Mat4, Quat, Vec3};
 use sinew_gltf::GltfAsset;
 use sinew_scene::{AnimationClip, TargetPath, Transform};
 
@@ -228,24 +228,142 @@ fn root_clips(
 }
 
 /// What a player keeps for root motion.
+/// One clip's root movement over a frame (see [`RootMotionState::clip_delta`]).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct ClipDelta {
+    /// Instance-space translation.
+    pub(crate) translation: Vec3,
+    /// The turn about Y between the two samples, without the loop wraps.
+    turn: Quat,
+    /// The turn of the loop wraps in between, radians.
+    loop_turns: f32,
+}
+
+impl ClipDelta {
+    /// The whole turn as an angle about Y, radians (for weighting).
+    pub(crate) fn yaw(&self) -> f32 {
+        yaw_of(self.turn) + self.loop_turns
+    }
+}
+
+/// A player's root-motion state: what it shares with every player of the same asset,
+/// settings and rest pose, and its own delta. Shared, the part every frame reads stays in
+/// cache across a crowd; a copy per player was a few more cache misses per player and frame.
 #[derive(Clone, Debug)]
 pub(crate) struct RootMotionState {
+    shared: Arc<RootMotionShared>,
+    pub(crate) delta: RootMotion,
+}
+
+impl std::ops::Deref for RootMotionState {
+    type Target = RootMotionShared;
+
+    fn deref(&self) -> &RootMotionShared {
+        &self.shared
+    }
+}
+
+/// What [`RootMotionState`] derives from the asset, the settings and the rest pose.
+#[derive(Debug)]
+pub(crate) struct RootMotionShared {
     pub(crate) settings: RootMotionSettings,
-    parent_inverse: Mat4,
+    /// `L⁻¹ · P · L`, with `L` the parent matrix's linear part and `P` the projection on the
+    /// extracted axes (`diag(h, v, h)`): what [`Self::remove_from`] takes out of a local
+    /// offset from the rest position.
+    extracted: Mat3,
     parent_rotation: Quat,
+    /// `parent_rotation⁻¹ · rest_twist`, the fixed factor of [`Self::remove_from`]'s rotation.
+    rest_twist_local: Quat,
+    rest: Transform,
     /// Per clip of the asset.
     clips: RootClips,
     tracks: Vec<RootTrack>,
-    rest: Transform,
-    /// The rest pose's position in the instance's space, and its twist about Y there.
-    rest_position: Vec3,
-    rest_twist: Quat,
-    pub(crate) delta: RootMotion,
 }
+
+type SharedKey = (Weak<[Arc<AnimationClip>]>, RootMotionSettings, Transform);
+type SharedCache = Vec<(SharedKey, Weak<RootMotionShared>)>;
+static SHARED_CACHE: Mutex<SharedCache> = Mutex::new(Vec::new());
 
 impl RootMotionState {
     /// `durations`: each clip's duration (its runtime form's).
     pub(crate) fn new(
+        settings: RootMotionSettings,
+        animations: &Arc<[Arc<AnimationClip>]>,
+        durations: impl Iterator<Item = f32>,
+        rest: Transform,
+    ) -> Result<Self, AnimationError> {
+        let mut cache = SHARED_CACHE.lock().unwrap_or_else(|e| e.into_inner());
+        cache.retain(|((a, ..), r)| a.strong_count() > 0 && r.strong_count() > 0);
+        let found = cache.iter().find_map(|((a, s, t), r)| {
+            let a = a.upgrade()?;
+            (Arc::ptr_eq(&a, animations) && *s == settings && *t == rest)
+                .then(|| r.upgrade())
+                .flatten()
+        });
+        let shared = match found {
+            Some(shared) => shared,
+            None => {
+                let key = (Arc::downgrade(animations), settings.clone(), rest);
+                let shared = Arc::new(RootMotionShared::new(
+                    settings, animations, durations, rest,
+                )?);
+                cache.push((key, Arc::downgrade(&shared)));
+                shared
+            }
+        };
+        Ok(Self {
+            shared,
+            delta: RootMotion::default(),
+        })
+    }
+
+    /// Sets the delta from one clip's movement at full weight: its turn as is, without going
+    /// through an angle (no trigonometry in the common case).
+    pub(crate) fn set_delta_of(&mut self, delta: ClipDelta) {
+        let turn = if delta.loop_turns == 0.0 {
+            delta.turn
+        } else {
+            Quat::from_rotation_y(delta.yaw())
+        };
+        self.set_delta_rotation(delta.translation, turn);
+    }
+
+    /// Sets the delta from the weighted mean of several clips' movements (yaw angle in
+    /// radians).
+    pub(crate) fn set_delta(&mut self, translation: Vec3, turn: f32) {
+        let rotation = if self.settings.yaw {
+            Quat::from_rotation_y(turn)
+        } else {
+            Quat::IDENTITY
+        };
+        self.set_delta_rotation(translation, rotation);
+    }
+
+    fn set_delta_rotation(&mut self, translation: Vec3, rotation: Quat) {
+        let (horizontal, vertical, yaw) = (
+            self.settings.horizontal,
+            self.settings.vertical,
+            self.settings.yaw,
+        );
+        let on = |b: bool| if b { 1.0 } else { 0.0 };
+        let keep = Vec3::new(on(horizontal), on(vertical), on(horizontal));
+        // One sign for the same rotation, so that deltas compare equal whichever way they
+        // were computed.
+        let rotation = if rotation.w < 0.0 {
+            -rotation
+        } else {
+            rotation
+        };
+        self.delta = RootMotion {
+            translation: translation * keep,
+            rotation: if yaw { rotation } else { Quat::IDENTITY },
+        };
+    }
+}
+
+impl RootMotionShared {
+    /// `durations`: each clip's duration (its runtime form's).
+    fn new(
         settings: RootMotionSettings,
         animations: &Arc<[Arc<AnimationClip>]>,
         durations: impl Iterator<Item = f32>,
@@ -269,16 +387,22 @@ impl RootMotionState {
                 }
             })
             .collect();
+        let linear = Mat3::from_mat4(settings.parent_matrix);
+        let on = |b: bool| if b { 1.0 } else { 0.0 };
+        let projection = Mat3::from_diagonal(Vec3::new(
+            on(settings.horizontal),
+            on(settings.vertical),
+            on(settings.horizontal),
+        ));
+        let rest_twist = twist_y(parent_rotation * rest.rotation);
         Ok(Self {
-            parent_inverse: settings.parent_matrix.inverse(),
+            extracted: linear.inverse() * projection * linear,
             parent_rotation,
-            rest_position: settings.parent_matrix.transform_point3(rest.translation),
-            rest_twist: twist_y(parent_rotation * rest.rotation),
+            rest_twist_local: parent_rotation.conjugate() * rest_twist,
             settings,
             clips,
             tracks,
             rest,
-            delta: RootMotion::default(),
         })
     }
 
@@ -291,66 +415,61 @@ impl RootMotionState {
         sample_root(&self.clips[clip], cursor, self.rest, time)
     }
 
-    /// The root's extracted movement from `prev` to `now` in clip `clip`, with `wraps` loop
-    /// wraps in between (negative backwards): instance-space translation and yaw angle.
+    /// A local root transform with its twist about the instance's Y axis (identity without yaw
+    /// extraction), the form [`Self::clip_delta`] takes: each sample's twist is worked out
+    /// once, when it is `now`, and kept for when it is `prev`.
+    pub(crate) fn with_twist(&self, local: Transform) -> (Transform, Quat) {
+        let twist = if self.settings.yaw {
+            twist_y(self.parent_rotation * local.rotation)
+        } else {
+            Quat::IDENTITY
+        };
+        (local, twist)
+    }
+
+    /// The root's extracted movement from `prev` to `now` (each with its twist, see
+    /// [`Self::with_twist`]) in clip `clip`, with `wraps` loop wraps in between (negative
+    /// backwards): instance-space translation and the turn about the instance's Y axis
+    /// (identity without yaw extraction).
     pub(crate) fn clip_delta(
         &self,
         clip: usize,
-        prev: Transform,
-        now: Transform,
+        prev: (Transform, Quat),
+        now: (Transform, Quat),
         wraps: f32,
-    ) -> (Vec3, f32) {
-        let track = &self.tracks[clip];
-        let local = now.translation - prev.translation
-            + wraps * (track.end.translation - track.start.translation);
-        let translation = self.settings.parent_matrix.transform_vector3(local);
-        if !self.settings.yaw {
-            return (translation, 0.0);
+    ) -> ClipDelta {
+        let mut local = now.0.translation - prev.0.translation;
+        let mut loop_turns = 0.0;
+        if wraps != 0.0 {
+            // Read only in the frames that wrap: the tracks are another cache line per player.
+            let track = &self.tracks[clip];
+            local += wraps * (track.end.translation - track.start.translation);
+            loop_turns = wraps * track.loop_yaw;
         }
-        // The turn between the two twists about Y: one angle from their quotient.
-        let twist = |q: Quat| twist_y(self.parent_rotation * q);
-        let turn = twist(now.rotation) * twist(prev.rotation).conjugate();
-        let turn = yaw_of(turn) + wraps * track.loop_yaw;
-        (translation, turn)
+        ClipDelta {
+            translation: self.settings.parent_matrix.transform_vector3(local),
+            // The turn between the two twists about Y (a rotation about Y itself).
+            turn: now.1 * prev.1.conjugate(),
+            loop_turns: if self.settings.yaw { loop_turns } else { 0.0 },
+        }
     }
 
-    /// Keeps the extracted parts of a blended (translation, yaw) delta and stores it.
-    pub(crate) fn set_delta(&mut self, translation: Vec3, turn: f32) {
-        let s = &self.settings;
-        let keep = Vec3::new(
-            if s.horizontal { 1.0 } else { 0.0 },
-            if s.vertical { 1.0 } else { 0.0 },
-            if s.horizontal { 1.0 } else { 0.0 },
-        );
-        self.delta = RootMotion {
-            translation: translation * keep,
-            rotation: if s.yaw {
-                Quat::from_rotation_y(turn)
-            } else {
-                Quat::IDENTITY
-            },
-        };
-    }
-
-    /// Takes the extracted parts out of the root's pose: they are set to the rest pose's.
-    pub(crate) fn remove_from(&self, pose: &mut Transform) {
-        let s = &self.settings;
-        let m = s.parent_matrix;
-        let mut at = m.transform_point3(pose.translation);
-        let rest = self.rest_position;
-        if s.horizontal {
-            at.x = rest.x;
-            at.z = rest.z;
-        }
-        if s.vertical {
-            at.y = rest.y;
-        }
-        pose.translation = self.parent_inverse.transform_point3(at);
-        if s.yaw {
-            // Replace the twist about Y by the rest pose's: rest_twist · twist⁻¹ · q.
+    /// Takes the extracted parts of the root's movement out of its local `pose`: the chosen
+    /// axes of its position and its twist about Y become the rest pose's. `twist` is the
+    /// pose's twist (see [`Self::with_twist`]) where the caller has it.
+    pub(crate) fn remove_from(&self, pose: &mut Transform, twist: Option<Quat>) {
+        // In the instance's space the root moves to `M·p` with its extracted axes set to the
+        // rest position's, `M·p − P·(M·p − M·r) = M·p − P·L·(p − r)`; back in the parent's
+        // space that is `p − L⁻¹·P·L·(p − r)`, one matrix product.
+        pose.translation -= self.extracted * (pose.translation - self.rest.translation);
+        if self.settings.yaw {
+            // Replace the twist about Y by the rest pose's, in the instance's space:
+            // parent⁻¹ · rest_twist · twist⁻¹ · (parent · q). A product of unit quaternions:
+            // no normalization needed (the pose is sampled afresh every frame, so rounding
+            // does not accumulate).
             let world = self.parent_rotation * pose.rotation;
-            let fix = self.rest_twist * twist_y(world).conjugate();
-            pose.rotation = (self.parent_rotation.conjugate() * fix * world).normalize();
+            let twist = twist.unwrap_or_else(|| twist_y(world));
+            pose.rotation = self.rest_twist_local * twist.conjugate() * world;
         }
     }
 }

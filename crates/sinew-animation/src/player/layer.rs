@@ -2,6 +2,8 @@
 
 use std::sync::Arc;
 
+use glam::Quat;
+
 use sinew_scene::{Marker, Transform};
 
 use super::mask_plan::MaskPlan;
@@ -61,8 +63,8 @@ impl Default for LayerExtras {
 /// What a playing clip keeps for root motion.
 #[derive(Clone, Debug)]
 pub(super) struct LayerRoot {
-    /// The root's local transform at the last sample (`None`: start afresh).
-    pub(super) prev: Option<Transform>,
+    /// The root's local transform at the last sample and its twist (`None`: start afresh).
+    pub(super) prev: Option<(Transform, Quat)>,
     pub(super) cursor: SamplingCursor,
     /// Loop wraps in the current frame (negative backwards).
     pub(super) wraps: f32,

@@ -116,6 +116,9 @@ pub struct AnimationPlayer {
     layers: Vec<PlayingClip>,
     additive: Vec<AdditiveClip>,
     paused: bool,
+    /// Whether events are recorded (the queue is in `extras`): a flag here, so that a frame
+    /// need not look into `extras` to know.
+    recording_events: bool,
     pub(crate) binding: Option<Binding>,
     pub(crate) pose: Vec<Transform>,
     pub(crate) pose_weights: Vec<f32>,
@@ -127,6 +130,10 @@ pub struct AnimationPlayer {
     /// `Some(clip)` when `pose` is exactly `clip` sampled over the rest pose (nothing else
     /// applied), so the next single-clip frame need only resample the clip's properties.
     pose_is_clip: Option<usize>,
+    /// Root motion, when on: built from the settings at bind time. Here rather than in
+    /// `extras`, so that a frame with root motion reads no other allocation of its own (the
+    /// state is shared, see `RootMotionState`).
+    root_motion: Option<RootMotionState>,
     /// What masks, events and root motion need; `None` until one of them is used, so that a
     /// player without them stays as small (and its frame touches as few cache lines) as
     /// before they existed.
@@ -136,15 +143,13 @@ pub struct AnimationPlayer {
 /// The parts of an [`AnimationPlayer`] only its optional features use.
 #[derive(Default)]
 struct Extras {
+    /// Events not yet drained; `None` while not recording.
+    events: Option<Vec<AnimationEvent>>,
     /// Per node and per pose weight: the summed clip weights (masked blending only).
     totals: Vec<f32>,
     totals_weights: Vec<f32>,
-    /// Events not yet drained; `None` while not recording.
-    events: Option<Vec<AnimationEvent>>,
     crossings: Vec<Crossing>,
     root_motion_settings: Option<RootMotionSettings>,
-    /// Built from the settings at bind time.
-    root_motion: Option<RootMotionState>,
 }
 
 type ClipCache = Vec<(Weak<[Arc<AnimationClip>]>, Weak<[Arc<RuntimeClip>]>)>;
@@ -185,6 +190,7 @@ impl AnimationPlayer {
             layers: Vec::new(),
             additive: Vec::new(),
             paused: false,
+            recording_events: false,
             binding: None,
             pose: Vec::new(),
             pose_weights: Vec::new(),
@@ -194,6 +200,7 @@ impl AnimationPlayer {
             acc: Vec::new(),
             acc_weights: Vec::new(),
             pose_is_clip: None,
+            root_motion: None,
             extras: None,
         })
     }
@@ -218,8 +225,8 @@ impl AnimationPlayer {
         &mut self,
         settings: Option<RootMotionSettings>,
     ) -> Result<(), AnimationError> {
+        self.root_motion = None;
         let extras = self.extras.get_or_insert_with(Box::default);
-        extras.root_motion = None;
         extras.root_motion_settings = settings;
         self.build_root_motion()?;
         for l in self.layers.iter_mut() {
@@ -243,7 +250,7 @@ impl AnimationPlayer {
             .get(settings.node)
             .copied()
             .unwrap_or(Transform::IDENTITY);
-        extras.root_motion = Some(RootMotionState::new(
+        self.root_motion = Some(RootMotionState::new(
             settings.clone(),
             &self.animations,
             self.clips.iter().map(|c| c.duration()),
@@ -254,9 +261,8 @@ impl AnimationPlayer {
 
     /// The root motion extracted by the last update (zero when off or before the first).
     pub fn root_motion(&self) -> RootMotion {
-        self.extras
+        self.root_motion
             .as_ref()
-            .and_then(|x| x.root_motion.as_ref())
             .map_or_else(RootMotion::default, |r| r.delta)
     }
 
@@ -292,11 +298,13 @@ impl AnimationPlayer {
                     l.extras_mut().fresh = fresh && time == 0.0 && !paused;
                 }
                 self.extras.get_or_insert_with(Box::default).events = Some(Vec::new());
+                self.recording_events = true;
             }
             (false, true) => {
                 if let Some(x) = self.extras.as_mut() {
                     x.events = None;
                 }
+                self.recording_events = false;
             }
             _ => {}
         }
@@ -304,7 +312,7 @@ impl AnimationPlayer {
 
     /// Whether [`Self::record_events`] is on.
     pub fn is_recording_events(&self) -> bool {
-        self.extras.as_ref().is_some_and(|x| x.events.is_some())
+        self.recording_events
     }
 
     /// The events recorded since the last drain, oldest first (they stay queued until taken,

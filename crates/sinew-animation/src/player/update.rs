@@ -6,6 +6,7 @@ use sinew_scene::Transform;
 use super::blend::sample_over;
 use super::mask_plan::MaskPlan;
 use super::{AnimationPlayer, LayerRoot, LoopMode};
+use crate::root_motion::ClipDelta;
 use crate::SamplingCursor;
 
 impl AnimationPlayer {
@@ -48,10 +49,7 @@ impl AnimationPlayer {
             dt
         };
         // Events and root motion off (the common case) cost one test here.
-        let plain = self
-            .extras
-            .as_ref()
-            .is_none_or(|x| x.events.is_none() && x.root_motion.is_none());
+        let plain = !self.recording_events && self.root_motion.is_none();
         if plain {
             for l in &mut self.layers {
                 l.advance(dt);
@@ -154,10 +152,7 @@ impl AnimationPlayer {
     #[cold]
     #[inline(never)]
     pub(super) fn advance_with_events_and_root_motion(&mut self, dt: f32) {
-        let Some(extras) = self.extras.as_mut() else {
-            return;
-        };
-        if let Some(rm) = &extras.root_motion {
+        if let Some(rm) = &self.root_motion {
             for l in &mut self.layers {
                 let (clip, time) = (l.clip(), l.sample_time());
                 let to = if l.paused {
@@ -165,10 +160,14 @@ impl AnimationPlayer {
                 } else {
                     l.time + dt * l.speed
                 };
-                let wraps = if l.mode == LoopMode::Repeat && l.duration > 0.0 {
-                    (to / l.duration).floor() - (l.time / l.duration).floor()
-                } else {
+                let d = l.duration;
+                // Within one loop (most frames): no division, no `floor` (a libm call on
+                // x86-64).
+                let within = (0.0..d).contains(&to) && (0.0..d).contains(&l.time);
+                let wraps = if l.mode != LoopMode::Repeat || d <= 0.0 || within {
                     0.0
+                } else {
+                    (to / d).floor() - (l.time / d).floor()
                 };
                 let root = l.extras_mut().root.get_or_insert_with(|| LayerRoot {
                     prev: None,
@@ -176,12 +175,17 @@ impl AnimationPlayer {
                     wraps: 0.0,
                 });
                 if root.prev.is_none() {
-                    root.prev = Some(rm.sample(clip, &mut root.cursor, time));
+                    root.prev = Some(rm.with_twist(rm.sample(clip, &mut root.cursor, time)));
                 }
                 root.wraps = wraps;
             }
         }
-        match &mut extras.events {
+        let recording = if self.recording_events {
+            self.extras.as_deref_mut()
+        } else {
+            None
+        };
+        match recording.and_then(|x| x.events.as_mut().map(|e| (e, &mut x.crossings))) {
             None => {
                 for l in &mut self.layers {
                     l.advance(dt);
@@ -190,14 +194,14 @@ impl AnimationPlayer {
                     a.playing.advance(dt);
                 }
             }
-            Some(events) => {
+            Some((events, crossings)) => {
                 let layers = self
                     .layers
                     .iter_mut()
                     .chain(self.additive.iter_mut().map(|a| &mut a.playing));
                 for l in layers {
                     let markers = &self.animations[l.clip()].markers;
-                    l.advance_recording(dt, markers, &mut extras.crossings, events);
+                    l.advance_recording(dt, markers, crossings, events);
                 }
             }
         }
@@ -206,7 +210,7 @@ impl AnimationPlayer {
     /// Blends the clips' root movements since the last frame into the root motion delta and
     /// takes the extracted parts out of the root's pose (see [`crate::root_motion`]).
     pub(super) fn extract_root_motion(&mut self) {
-        let Some(rm) = self.extras.as_mut().and_then(|x| x.root_motion.as_mut()) else {
+        let Some(rm) = self.root_motion.as_mut() else {
             return;
         };
         let node = rm.settings.node;
@@ -217,6 +221,10 @@ impl AnimationPlayer {
             && self.layers[0].effective_weight() >= 1.0)
             .then(|| self.pose.get(node).copied())
             .flatten();
+        // The first clip's delta kept as is: alone at full weight it is the delta, and its
+        // turn needs no angle.
+        let mut first: Option<(ClipDelta, f32)> = None;
+        let mut posed_twist = None;
         let (mut translation, mut turn, mut total) = (Vec3::ZERO, 0.0f32, 0.0f32);
         for l in &mut self.layers {
             let (clip, time) = (l.clip(), l.sample_time());
@@ -224,23 +232,38 @@ impl AnimationPlayer {
             let Some(root) = l.extras.as_mut().and_then(|x| x.root.as_mut()) else {
                 continue;
             };
-            let now = match posed {
+            let now = rm.with_twist(match posed {
                 Some(pose) => pose,
                 None => rm.sample(clip, &mut root.cursor, time),
-            };
+            });
+            if posed.is_some() {
+                posed_twist = Some(now.1);
+            }
             let prev = root.prev.replace(now).unwrap_or(now);
             if w <= 0.0 {
                 continue;
             }
-            let (t, y) = rm.clip_delta(clip, prev, now, root.wraps);
-            translation += t * w;
-            turn += y * w;
+            let delta = rm.clip_delta(clip, prev, now, root.wraps);
+            if first.is_none() {
+                first = Some((delta, w));
+            } else {
+                translation += delta.translation * w;
+                turn += delta.yaw() * w;
+            }
             total += w;
         }
-        let inv = 1.0 / total.max(1.0);
-        rm.set_delta(translation * inv, turn * inv);
+        match first {
+            Some((delta, w)) if w == total && w >= 1.0 => rm.set_delta_of(delta),
+            Some((delta, w)) => {
+                let inv = 1.0 / total.max(1.0);
+                translation += delta.translation * w;
+                turn += delta.yaw() * w;
+                rm.set_delta(translation * inv, turn * inv);
+            }
+            None => rm.set_delta(Vec3::ZERO, 0.0),
+        }
         if let Some(root) = self.pose.get_mut(node) {
-            rm.remove_from(root);
+            rm.remove_from(root, posed_twist);
         }
     }
 }
