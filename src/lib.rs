@@ -57,6 +57,7 @@ pub mod prelude {
     pub use sinew_transform::{HierarchyError, TransformError};
 
     pub use sinew_animation::{
-        animate, AdditiveReference, AnimationPlayer, LoopMode, PlayingClip, RuntimeClip,
+        animate, AdditiveReference, AnimationEvent, AnimationPlayer, LoopMode, PlayerEvent,
+        PlayingClip, RuntimeClip,
     };
 }

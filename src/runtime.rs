@@ -1,6 +1,7 @@
 //! [`Runtime`]: the three per-frame systems in the order they must run.
 
 use sinew_animation::ik::IkError;
+use sinew_animation::PlayerEvent;
 use sinew_scene::hecs::{Entity, World};
 use sinew_skinning::{SkinningReport, SkinningSystem};
 use sinew_transform::{Prefetch, TransformError, TransformPropagation};
@@ -30,7 +31,8 @@ pub enum RuntimeError {
 /// Runs sinew's per-frame systems on a world, in data-flow order:
 ///
 /// 1. [`sinew_animation::animate`]: advances every `AnimationPlayer`, writes `Transform` and
-///    `MorphWeights`;
+///    `MorphWeights` (and, when [collecting events](Runtime::collect_events), moves the
+///    players' events into the runtime's list);
 /// 2. [`TransformPropagation::run`]: writes `GlobalTransform` from `Transform` / `LocalMatrix`
 ///    and `Parent`, then [`sinew_animation::ik::solve_ik`]: corrects the `GlobalTransform`s of
 ///    the chains of any IK constraint components (nothing to do without them);
@@ -75,12 +77,16 @@ pub struct Runtime {
     /// The GPU skinning system, when skinning runs on the GPU.
     #[cfg(any(feature = "wgpu", feature = "vulkan"))]
     gpu: Option<Box<dyn sinew_skinning::gpu::GpuSkinningStep>>,
+    /// Every player's events since the engine last drained them, when collecting.
+    events: Vec<PlayerEvent>,
+    collect_events: bool,
 }
 
 impl std::fmt::Debug for Runtime {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let mut d = f.debug_struct("Runtime");
         d.field("propagation", &self.propagation)
+            .field("events", &self.events.len())
             .field("skinning", &self.skinning);
         #[cfg(any(feature = "wgpu", feature = "vulkan"))]
         d.field("gpu", &self.gpu.is_some());
@@ -95,6 +101,8 @@ impl Default for Runtime {
             skinning: SkinningSystem::new(),
             #[cfg(any(feature = "wgpu", feature = "vulkan"))]
             gpu: None,
+            events: Vec::new(),
+            collect_events: false,
         }
     }
 }
@@ -153,6 +161,55 @@ impl Runtime {
         self.gpu.as_mut()?.as_any_mut().downcast_mut()
     }
 
+    /// Collects the events of every player that records them
+    /// ([`AnimationPlayer::record_events`](sinew_animation::AnimationPlayer::record_events))
+    /// into one list after each update's animation step, to read with
+    /// [`events`](Self::events) / [`drain_events`](Self::drain_events) (off by default: the
+    /// players keep their own queues). The list keeps what the engine has not drained, however
+    /// many frames later it reads; turning collection off keeps it too.
+    ///
+    /// ```
+    /// use sinew::prelude::*;
+    /// use sinew::hecs::World;
+    ///
+    /// let mut asset = GltfAsset::demo();
+    /// asset.add_marker("Walk", 0.25, "footstep")?;
+    /// let mut world = World::new();
+    /// let instance = asset.spawn(&mut world)?;
+    /// let mut player = AnimationPlayer::new(&instance)?;
+    /// player.record_events(true);
+    /// player.play_named("Walk")?.set_loop_mode(LoopMode::Repeat);
+    /// let character = world.spawn((player,));
+    ///
+    /// let mut runtime = Runtime::new();
+    /// runtime.collect_events(true);
+    /// for _frame in 0..30 {
+    ///     runtime.update(&mut world, 1.0 / 60.0)?;
+    /// }
+    /// let footsteps = runtime
+    ///     .drain_events()
+    ///     .filter(|e| e.entity == character)
+    ///     .filter(|e| matches!(&e.event, AnimationEvent::Marker { name, .. } if name == "footstep"))
+    ///     .count();
+    /// assert_eq!(footsteps, 1);
+    /// assert!(runtime.events().is_empty());
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn collect_events(&mut self, on: bool) {
+        self.collect_events = on;
+    }
+
+    /// The events collected since the last [`drain_events`](Self::drain_events): each
+    /// player's oldest first, with the player's entity.
+    pub fn events(&self) -> &[PlayerEvent] {
+        &self.events
+    }
+
+    /// Takes the collected events (see [`events`](Self::events)).
+    pub fn drain_events(&mut self) -> std::vec::Drain<'_, PlayerEvent> {
+        self.events.drain(..)
+    }
+
     /// Advances animation by `dt` seconds, propagates transforms, solves IK constraints and
     /// skins every mesh node.
     ///
@@ -167,6 +224,9 @@ impl Runtime {
     /// report instead, and those nodes are skipped.
     pub fn update(&mut self, world: &mut World, dt: f32) -> Result<FrameReport, RuntimeError> {
         sinew_animation::animate(world, dt);
+        if self.collect_events {
+            sinew_animation::collect_events(world, &mut self.events);
+        }
         self.propagation.run(world)?;
         let ik_refused = sinew_animation::ik::solve_ik(world);
         #[cfg(any(feature = "wgpu", feature = "vulkan"))]

@@ -4,11 +4,13 @@
 //! frame it lists, in the order they were passed, the markers crossed and the loop
 //! boundaries passed. [`crate::AnimationPlayer`] runs it for each clip when recording events
 //! ([`crate::AnimationPlayer::record_events`]) and queues [`AnimationEvent`]s until
-//! [`crate::AnimationPlayer::drain_events`] takes them.
+//! [`crate::AnimationPlayer::drain_events`] takes them, or [`collect_events`] moves every
+//! player's into one list for the frame.
 
+use hecs::{Entity, World};
 use sinew_scene::Marker;
 
-use crate::LoopMode;
+use crate::{AnimationPlayer, LoopMode};
 
 /// Something that happened to one clip of a player. `clip` is the clip's index in the
 /// instance's `animations`.
@@ -49,6 +51,61 @@ pub enum AnimationEvent {
         /// The marker's time in the clip, seconds.
         time: f32,
     },
+}
+
+/// An [`AnimationEvent`] with the entity of the player it happened to, as
+/// [`collect_events`] lists them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlayerEvent {
+    /// The entity whose [`AnimationPlayer`] reported it.
+    pub entity: Entity,
+    /// What happened.
+    pub event: AnimationEvent,
+}
+
+/// Moves the events every [`AnimationPlayer`] in `world` has recorded to the end of `out`:
+/// one list for the whole world, to read once per frame instead of player by player.
+///
+/// * **Reads**: `AnimationPlayer` (the event queues of those recording events, see
+///   [`AnimationPlayer::record_events`]).
+/// * **Writes**: those queues, left empty (their capacity kept), and `out`: each player's
+///   events oldest first, players in the world's query order. Nothing is dropped: `out`
+///   keeps what the engine has not taken yet, however many frames later it reads.
+///
+/// Run it after [`crate::animate`]; players whose events are read this way return nothing
+/// from [`AnimationPlayer::drain_events`].
+///
+/// ```
+/// use sinew_animation::events::{collect_events, PlayerEvent};
+/// use sinew_animation::{animate, AnimationEvent, AnimationPlayer, LoopMode};
+/// use sinew_gltf::GltfAsset;
+///
+/// let mut asset = GltfAsset::demo();
+/// asset.add_marker("Walk", 0.25, "step")?;
+/// let mut world = hecs::World::new();
+/// let instance = asset.spawn(&mut world)?;
+/// let mut player = AnimationPlayer::new(&instance)?;
+/// player.record_events(true);
+/// player.play_named("Walk")?.set_loop_mode(LoopMode::Repeat);
+/// let character = world.spawn((player,));
+///
+/// let mut events: Vec<PlayerEvent> = Vec::new();
+/// for _frame in 0..30 {
+///     animate(&mut world, 1.0 / 60.0);
+///     collect_events(&mut world, &mut events);
+/// }
+/// // Read late, after 30 frames: nothing lost.
+/// assert!(events.iter().all(|e| e.entity == character));
+/// assert!(matches!(events[0].event, AnimationEvent::Started { .. }));
+/// assert!(events.iter().any(|e| matches!(&e.event, AnimationEvent::Marker { name, .. } if name == "step")));
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub fn collect_events(world: &mut World, out: &mut Vec<PlayerEvent>) {
+    for (entity, player) in world.query_mut::<(Entity, &mut AnimationPlayer)>() {
+        if player.is_recording_events() {
+            player.drain_events_into(entity, out);
+        }
+    }
 }
 
 /// What [`marker_crossings`] reports, in the order the play head passed them.
@@ -284,6 +341,55 @@ mod tests {
         let mut out = Vec::new();
         marker_crossings(m, mode, 1.0, from, to, start, &mut out);
         out
+    }
+
+    #[test]
+    fn collected_events_are_each_players_own_in_order() {
+        // Two worlds played alike: one collected every few frames, one drained player by
+        // player at the end. Same events per entity, same order, none lost.
+        let mut asset = sinew_gltf::GltfAsset::demo();
+        asset.add_marker("Walk", 0.25, "step").unwrap();
+        asset.add_marker("Walk", 0.5, "other").unwrap();
+        let world_with = |asset: &sinew_gltf::GltfAsset| {
+            let mut world = World::new();
+            let mut entities = Vec::new();
+            for speed in [1.0, 2.5] {
+                let instance = asset.spawn(&mut world).unwrap();
+                let mut player = AnimationPlayer::new(&instance).unwrap();
+                player.record_events(true);
+                let clip = player.play_named("Walk").unwrap();
+                clip.set_loop_mode(LoopMode::Repeat);
+                clip.set_speed(speed);
+                entities.push(world.spawn((player,)));
+            }
+            (world, entities)
+        };
+        let (mut collected, entities) = world_with(&asset);
+        let (mut drained, _) = world_with(&asset);
+        let mut list = Vec::new();
+        for frame in 0..120 {
+            crate::animate(&mut collected, 1.0 / 30.0);
+            crate::animate(&mut drained, 1.0 / 30.0);
+            if frame % 7 == 0 {
+                collect_events(&mut collected, &mut list);
+            }
+        }
+        collect_events(&mut collected, &mut list);
+        for &e in &entities {
+            let mine: Vec<AnimationEvent> = list
+                .iter()
+                .filter(|p| p.entity == e)
+                .map(|p| p.event.clone())
+                .collect();
+            let theirs = drained
+                .get::<&mut AnimationPlayer>(e)
+                .unwrap()
+                .drain_events();
+            assert!(mine.len() > 3, "{mine:?}");
+            assert_eq!(mine, theirs);
+            let left = collected.get::<&AnimationPlayer>(e).unwrap().events().len();
+            assert_eq!(left, 0, "the queues are left empty");
+        }
     }
 
     #[test]

@@ -33,7 +33,7 @@ pub mod sampler;
 pub mod system;
 
 pub use error::AnimationError;
-pub use events::AnimationEvent;
+pub use events::{collect_events, AnimationEvent, PlayerEvent};
 pub use mask::Mask;
 pub use player::{
     apply_delta, runtime_clips, AdditiveReference, AnimationPlayer, LoopMode, PlayingClip,

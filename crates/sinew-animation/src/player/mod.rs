@@ -25,7 +25,7 @@ use glam::{Vec3, Vec4};
 use hecs::Entity;
 use sinew_scene::{AnimationClip, SceneInstance, Transform};
 
-use crate::events::Crossing;
+use crate::events::{Crossing, PlayerEvent};
 use crate::root_motion::{RootMotion, RootMotionSettings, RootMotionState};
 use crate::{AnimationError, AnimationEvent, RuntimeClip};
 
@@ -329,6 +329,15 @@ impl AnimationPlayer {
         match self.extras.as_mut().and_then(|x| x.events.as_mut()) {
             Some(events) => std::mem::take(events),
             None => Vec::new(),
+        }
+    }
+
+    /// Moves the recorded events, oldest first, to the end of `out`, each with `entity`
+    /// (the queue keeps its capacity: no allocation per frame). What
+    /// [`crate::events::collect_events`] runs on every player.
+    pub fn drain_events_into(&mut self, entity: Entity, out: &mut Vec<PlayerEvent>) {
+        if let Some(events) = self.extras.as_mut().and_then(|x| x.events.as_mut()) {
+            out.extend(events.drain(..).map(|event| PlayerEvent { entity, event }));
         }
     }
 
