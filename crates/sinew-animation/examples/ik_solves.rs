@@ -1,8 +1,9 @@
 //! A plain loop over the IK solves, for measuring CPU time or instructions on a busy machine:
 //! `valgrind --tool=callgrind target/release/examples/ik_solves` (divide by SOLVES).
 //!
-//! Runs SOLVES (default 1,000,000) two-bone solves and as many aim solves on a 3-joint chain,
-//! with targets that change every solve, and prints the wall-clock ns per solve.
+//! Runs SOLVES (default 1,000,000) two-bone solves and as many aim solves on a 3-joint chain
+//! and on one joint, with targets that change every solve, and prints the wall-clock ns per
+//! solve.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -51,9 +52,12 @@ fn main() {
         up: Vec3::Y,
         pole: Vec3::Y,
     };
+    // AIM_JOINTS=1 or 3 runs only that aim loop (for callgrind, which counts both alike).
+    let only = std::env::var("AIM_JOINTS").ok();
+    let runs = |joints: &str| only.as_deref().is_none_or(|o| o == joints);
     let mut corrections = [Quat::IDENTITY; 3];
     let start = Instant::now();
-    for i in 0..solves {
+    for i in 0..solves * runs("3") as usize {
         aim.target = target(i) + Vec3::new(1.0, 1.5, 2.0);
         let mut joints = chain;
         black_box(&aim)
@@ -62,7 +66,20 @@ fn main() {
         black_box(&corrections);
     }
     let aim_ns = start.elapsed().as_secs_f64() * 1e9 / solves as f64;
+    // One joint, as ozz-animation's `IKAimJob` solves (it runs once per joint of a chain).
+    let mut correction = [Quat::IDENTITY; 1];
+    let start = Instant::now();
+    for i in 0..solves * runs("1") as usize {
+        aim.target = target(i) + Vec3::new(1.0, 1.5, 2.0);
+        let mut joint = [chain[2]];
+        black_box(&aim)
+            .run(&mut joint, &mut correction)
+            .expect("valid");
+        black_box(&correction);
+    }
+    let one_ns = start.elapsed().as_secs_f64() * 1e9 / solves as f64;
     println!(
-        "{solves} solves each: two-bone {two_bone:.1} ns ({reached} reached), aim (3 joints) {aim_ns:.1} ns"
+        "{solves} solves each: two-bone {two_bone:.1} ns ({reached} reached), aim (3 joints) \
+         {aim_ns:.1} ns, aim (1 joint) {one_ns:.1} ns"
     );
 }

@@ -111,6 +111,20 @@ fn weighted(q: Quat, weight: f32) -> Quat {
     Quat::IDENTITY.lerp(q, weight.max(0.0))
 }
 
+/// The rotation about the unit `axis` that turns the unit `from` onto the unit `to`, both
+/// perpendicular to it: the shortest arc between them (whose axis is `±axis`), or a half
+/// turn about `axis` itself where they are opposite (where the shortest arc's axis is any
+/// perpendicular). No trigonometry: the half-angle form `q = (from × to, 1 + from·to)`,
+/// normalized.
+fn twist_between(axis: Vec3, from: Vec3, to: Vec3) -> Quat {
+    let w = 1.0 + from.dot(to);
+    if w <= 1e-6 {
+        return Quat::from_xyzw(axis.x, axis.y, axis.z, 0.0);
+    }
+    let v = from.cross(to);
+    Quat::from_xyzw(v.x, v.y, v.z, w).normalize()
+}
+
 /// A unit vector perpendicular to `v` (non-zero).
 fn perpendicular(v: Vec3) -> Vec3 {
     v.any_orthonormal_vector()
@@ -263,10 +277,16 @@ impl AimIk {
         for k in 0..chain.len() {
             let end = chain[last];
             let fwd = end.rotation * forward;
-            let reach = end.position.distance(self.target).max(MIN_BONE);
-            let ahead = end.position + fwd * reach - chain[k].position;
             let to_target = self.target - chain[k].position;
-            let mut turn = match (ahead.try_normalize(), to_target.try_normalize()) {
+            // The last joint turns its own forward axis (a unit vector: the rotation is) onto
+            // the target; a joint above it turns the point `reach` ahead of the last joint.
+            let ahead = if k == last {
+                Some(fwd)
+            } else {
+                let reach = end.position.distance(self.target).max(MIN_BONE);
+                (end.position + fwd * reach - chain[k].position).try_normalize()
+            };
+            let mut turn = match (ahead, to_target.try_normalize()) {
                 (Some(f), Some(t)) => Quat::from_rotation_arc(f, t),
                 _ => Quat::IDENTITY,
             };
@@ -274,17 +294,17 @@ impl AimIk {
                 // Twist about the new forward so that up leans toward the pole.
                 let new_fwd = turn * fwd;
                 let flat = |v: Vec3| (v - new_fwd * v.dot(new_fwd)).try_normalize();
-                let up_now = turn * (end.rotation * self.up);
+                let up_now = (turn * end.rotation) * self.up;
                 if let (Some(from), Some(to)) = (flat(up_now), flat(self.pole)) {
-                    // About the forward axis itself, also for a half turn.
-                    let angle = new_fwd.dot(from.cross(to)).atan2(from.dot(to));
-                    turn = Quat::from_axis_angle(new_fwd, angle) * turn;
+                    turn = twist_between(new_fwd, from, to) * turn;
                 }
             }
             let turn = weighted(turn, chain[k].weight.clamp(0.0, 1.0));
             corrections[k] = turn;
+            // The joint turns about itself; the joints below it about it.
             let pivot = chain[k].position;
-            for j in &mut chain[k..] {
+            chain[k].rotation = (turn * chain[k].rotation).normalize();
+            for j in &mut chain[k + 1..] {
                 j.position = pivot + turn * (j.position - pivot);
                 j.rotation = (turn * j.rotation).normalize();
             }
@@ -494,6 +514,23 @@ mod tests {
             pole: Vec3::Z,
             weight: 1.0,
             soften: 1.0,
+        }
+    }
+
+    #[test]
+    fn the_twist_between_two_perpendiculars_is_the_turn_about_the_axis() {
+        // Against the angle form: atan2 of the turn, then an axis-angle rotation; half turns
+        // (opposite vectors) included.
+        let axis = Vec3::new(0.3, -0.5, 0.8).normalize();
+        let from = axis.any_orthonormal_vector();
+        for step in 0..=16 {
+            let angle = -std::f32::consts::PI + step as f32 * std::f32::consts::TAU / 16.0;
+            let to = Quat::from_axis_angle(axis, angle) * from;
+            let q = twist_between(axis, from, to);
+            assert!((q * from).distance(to) < 1e-5, "{angle}: {q:?}");
+            assert!((q * axis).distance(axis) < 1e-5, "{angle}: about the axis");
+            let want = Quat::from_axis_angle(axis, angle);
+            assert!(q.dot(want).abs() > 1.0 - 1e-5, "{angle}: {q:?} {want:?}");
         }
     }
 
