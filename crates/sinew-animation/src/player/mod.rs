@@ -130,10 +130,11 @@ pub struct AnimationPlayer {
     /// `Some(clip)` when `pose` is exactly `clip` sampled over the rest pose (nothing else
     /// applied), so the next single-clip frame need only resample the clip's properties.
     pose_is_clip: Option<usize>,
-    /// Root motion, when on: built from the settings at bind time. Here rather than in
-    /// `extras`, so that a frame with root motion reads no other allocation of its own (the
-    /// state is shared, see `RootMotionState`).
-    root_motion: Option<RootMotionState>,
+    /// Root motion, when on: built from the settings at bind time. Boxed on its own rather
+    /// than in `extras`: a frame with root motion reads one small block of its own (the rest of
+    /// the state is shared, see `RootMotionState`), and the player without it grows by a
+    /// pointer only.
+    root_motion: Option<Box<RootMotionState>>,
     /// What masks, events and root motion need; `None` until one of them is used, so that a
     /// player without them stays as small (and its frame touches as few cache lines) as
     /// before they existed.
@@ -250,12 +251,12 @@ impl AnimationPlayer {
             .get(settings.node)
             .copied()
             .unwrap_or(Transform::IDENTITY);
-        self.root_motion = Some(RootMotionState::new(
+        self.root_motion = Some(Box::new(RootMotionState::new(
             settings.clone(),
             &self.animations,
             self.clips.iter().map(|c| c.duration()),
             rest,
-        )?);
+        )?));
         Ok(())
     }
 
