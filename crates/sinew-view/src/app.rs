@@ -71,6 +71,9 @@ struct App {
     /// Whether the warm-up (the first frames: pipelines compiled, buffers made) has been
     /// left out of the statistics.
     warmed_up: bool,
+    /// Frame the camera on the scene after this frame's update (the first frame, a new
+    /// file, a new crowd): only then are its nodes placed and its bounds skinned.
+    reframe: bool,
     last_frame: Option<Instant>,
     /// Why the loop stopped early, if it did.
     failure: Option<String>,
@@ -106,6 +109,7 @@ impl App {
             dragging: false,
             started: Instant::now(),
             warmed_up: false,
+            reframe: true,
             last_frame: None,
             failure: None,
         })
@@ -225,7 +229,6 @@ impl App {
             egui: egui_renderer,
             egui_state,
         });
-        self.frame_camera();
         Ok(())
     }
 
@@ -289,9 +292,7 @@ impl App {
         }
         self.scene = scene;
         self.stats.clear();
-        // A frame of the new scene first, so that framing sees its skinned bounds.
-        let _ = self.scene.update(0.0);
-        self.frame_camera();
+        self.reframe = true;
     }
 
     /// Prints the asset's warnings and shows the first in the panel.
@@ -358,6 +359,7 @@ impl App {
                 }
             }
             Action::Instances(count) => {
+                self.reframe = true;
                 let result = scene.set_instances(count);
                 self.panel.instances = self.scene.instances();
                 self.stats.clear();
@@ -459,6 +461,9 @@ impl App {
         };
         if let Some(problem) = problem {
             self.panel.error.get_or_insert(problem);
+        }
+        if std::mem::take(&mut self.reframe) {
+            self.frame_camera();
         }
         let draw_start = Instant::now();
         let viewport = self.viewport_size();
