@@ -3,10 +3,15 @@
 //!
 //! * `mesh100k/*`: a 100,000-vertex mesh, 4 influences per vertex, 64 joints; positions +
 //!   normals (`pn`) and + tangents (`pnt`); one thread (a rayon pool of 1) and all threads.
+//!   `simd-*` uses the default influences (`u16` joints, `f32` weights), `compact-*` those of
+//!   `InfluenceEncoding::Compact` (`u8` joints, 16-bit weights).
 //! * `fox1000/*`: 1,000 instances of the Fox mesh (`khronos/Fox/glTF-Binary/Fox.glb` from
 //!   `SINEW_ASSETS` or `../shared/assets`: 1,728 vertices, 24 joints, 4 influences, positions
 //!   only since the Fox has no normals), each with its own pose, instances in parallel. Without
 //!   the assets folder, a synthetic mesh of the same size with positions + normals.
+//!   `simd-*`: the default influences (each block of 64 vertices sorted by influence count);
+//!   `unsorted-*`: each block run with its busiest vertex's count; `compact-*`: sorted, with
+//!   `InfluenceEncoding::Compact`.
 //!
 //! `cargo bench -p sinew-skinning --bench skinning -- --warm-up-time 1 --measurement-time 3`
 
@@ -14,7 +19,8 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use glam::{Mat4, Quat, Vec3};
 use rayon::prelude::*;
 use sinew_skinning::reference::{self, ReferenceInput, ReferenceOutput};
-use sinew_skinning::{Influences, SkinningJob};
+use sinew_skinning::{InfluenceEncoding, InfluenceOptions, Influences, SkinningJob};
+use std::time::{Duration, Instant};
 
 struct Rng(u64);
 impl Rng {
@@ -120,7 +126,19 @@ fn skin_with(
     tangents: bool,
     chunk: Option<usize>,
 ) {
-    let mut job = SkinningJob::new(&m.positions, &mut out.p).skin(mats, &m.influences);
+    skin_influences(m, &m.influences, mats, out, normals, tangents, chunk)
+}
+
+fn skin_influences(
+    m: &Mesh,
+    influences: &Influences,
+    mats: &[Mat4],
+    out: &mut Buffers,
+    normals: bool,
+    tangents: bool,
+    chunk: Option<usize>,
+) {
+    let mut job = SkinningJob::new(&m.positions, &mut out.p).skin(mats, influences);
     if normals {
         job = job.normals(&m.normals, &mut out.n);
     }
@@ -150,6 +168,44 @@ fn scalar_with(m: &Mesh, mats: &[Mat4], out: &mut ReferenceOutput, normals: bool
     reference::deform_into(&input, mats, out);
 }
 
+/// The mesh's influences prepared with `encoding`, sorted by count or not.
+fn options(m: &Mesh, encoding: InfluenceEncoding, sort_by_count: bool) -> Influences {
+    let options = InfluenceOptions {
+        encoding,
+        sort_by_count,
+    };
+    Influences::with_options(&m.joints, &m.weights, m.influences.joint_count(), options).unwrap()
+}
+
+/// Runs `f` `iters` times on `pool` and times it: by the CPU time of the thread that ran it
+/// when the pool has one thread (on a shared machine wall-clock time would also count other
+/// processes' turns on the core; ozz-animation's figures are thread CPU time too), else by the
+/// wall clock.
+fn timed(pool: &rayon::ThreadPool, iters: u64, mut f: impl FnMut() + Send) -> Duration {
+    pool.install(|| {
+        let single = pool.current_num_threads() == 1;
+        let (cpu, wall) = (thread_cpu_time(), Instant::now());
+        for _ in 0..iters {
+            f();
+        }
+        match (single, cpu, thread_cpu_time()) {
+            (true, Some(a), Some(b)) => b - a,
+            _ => wall.elapsed(),
+        }
+    })
+}
+
+/// This thread's CPU time, where the OS tells it.
+fn thread_cpu_time() -> Option<Duration> {
+    #[cfg(target_os = "linux")]
+    {
+        let t = rustix::time::clock_gettime(rustix::time::ClockId::ThreadCPUTime);
+        Some(Duration::new(t.tv_sec as u64, t.tv_nsec as u32))
+    }
+    #[cfg(not(target_os = "linux"))]
+    None
+}
+
 /// A one-thread rayon pool and one with every thread, to time both.
 fn pools() -> (rayon::ThreadPool, rayon::ThreadPool) {
     let one = rayon::ThreadPoolBuilder::new()
@@ -174,11 +230,39 @@ fn mesh100k(c: &mut Criterion) {
     for (name, tangents) in [("pn", false), ("pnt", true)] {
         let mut out = Buffers::new(N);
         g.bench_function(BenchmarkId::new(name, "simd-1thread"), |b| {
-            b.iter(|| one.install(|| skin(&m, &mats, &mut out, tangents, Some(4096))))
+            b.iter_custom(|iters| {
+                timed(&one, iters, || {
+                    skin(&m, &mats, &mut out, tangents, Some(4096))
+                })
+            })
         });
         g.bench_function(
             BenchmarkId::new(name, format!("simd-{threads}threads")),
-            |b| b.iter(|| all.install(|| skin(&m, &mats, &mut out, tangents, Some(4096)))),
+            |b| {
+                b.iter_custom(|iters| {
+                    timed(&all, iters, || {
+                        skin(&m, &mats, &mut out, tangents, Some(4096))
+                    })
+                })
+            },
+        );
+        let compact = options(&m, InfluenceEncoding::Compact, true);
+        g.bench_function(BenchmarkId::new(name, "compact-1thread"), |b| {
+            b.iter_custom(|iters| {
+                timed(&one, iters, || {
+                    skin_influences(&m, &compact, &mats, &mut out, true, tangents, Some(4096))
+                })
+            })
+        });
+        g.bench_function(
+            BenchmarkId::new(name, format!("compact-{threads}threads")),
+            |b| {
+                b.iter_custom(|iters| {
+                    timed(&all, iters, || {
+                        skin_influences(&m, &compact, &mats, &mut out, true, tangents, Some(4096))
+                    })
+                })
+            },
         );
         let mut r = ReferenceOutput::default();
         g.bench_function(BenchmarkId::new(name, "scalar-1thread"), |b| {
@@ -234,19 +318,31 @@ fn fox1000(c: &mut Criterion) {
     let mut outs: Vec<Buffers> = (0..I).map(|_| Buffers::new(v)).collect();
     let mut g = c.benchmark_group("fox1000");
     g.throughput(Throughput::Elements((v * I) as u64));
-    for (pool_label, pool) in [
-        ("simd-1thread".to_string(), &one),
-        (format!("simd-{threads}threads"), &all),
+    eprintln!(
+        "fox1000: vertices with 1, 2, 3, 4, more influences: {:?}",
+        m.influences.influence_counts()
+    );
+    let unsorted = options(&m, InfluenceEncoding::Wide, false);
+    let compact = options(&m, InfluenceEncoding::Compact, true);
+    for (layout, influences) in [
+        ("simd", &m.influences),
+        ("unsorted", &unsorted),
+        ("compact", &compact),
     ] {
-        g.bench_function(BenchmarkId::new(label, pool_label), |b| {
-            b.iter(|| {
-                pool.install(|| {
-                    outs.par_iter_mut()
-                        .zip(&poses)
-                        .for_each(|(o, p)| skin_with(&m, p, o, normals, false, None))
+        for (pool_label, pool) in [
+            (format!("{layout}-1thread"), &one),
+            (format!("{layout}-{threads}threads"), &all),
+        ] {
+            g.bench_function(BenchmarkId::new(label, pool_label), |b| {
+                b.iter_custom(|iters| {
+                    timed(pool, iters, || {
+                        outs.par_iter_mut().zip(&poses).for_each(|(o, p)| {
+                            skin_influences(&m, influences, p, o, normals, false, None)
+                        })
+                    })
                 })
-            })
-        });
+            });
+        }
     }
     let mut refs: Vec<ReferenceOutput> = (0..I).map(|_| ReferenceOutput::default()).collect();
     g.bench_function(BenchmarkId::new(label, "scalar-1thread"), |b| {

@@ -16,6 +16,7 @@ use glam::Mat4;
 use pulp::x86::V3;
 
 use crate::block::{morph_block, Dst, Src, BLOCK};
+use crate::influences::{BlockPlan, Compact4, Packed, UNORM16};
 use crate::Influence4;
 
 /// Runs the AVX2+FMA loop if this CPU has it; `false` (nothing done) otherwise.
@@ -89,29 +90,142 @@ fn range<const N: bool, const T: bool>(s: V3, src: &Src<'_>, start: usize, dst: 
         } else {
             &mut []
         };
-        let g = src.groups;
-        if src.mats.is_empty() {
-            unskinned::<N, T>(s, p, n, t, po, no, to);
-        } else if g == 1 {
-            let inf = &src.influences[v0..v0 + l];
-            skin_block::<true, N, T>(s, src.mats, inf, 1, p, n, t, po, no, to);
-        } else {
-            let inf = &src.influences[v0 * g..(v0 + l) * g];
-            skin_block::<false, N, T>(s, src.mats, inf, g, p, n, t, po, no, to);
+        let io = (p, n, t, po, no, to);
+        match src.influences {
+            None => unskinned::<N, T>(s, io),
+            Some(influences) => {
+                let g = influences.groups();
+                let block = Block {
+                    mats: src.mats,
+                    groups: g,
+                    plan: influences.plan(v0 / BLOCK),
+                    order: &influences.order()[v0..v0 + l],
+                };
+                let entries = v0 * g..(v0 + l) * g;
+                match influences.packed() {
+                    Packed::Wide(d) => skin_block::<_, N, T>(s, &block, &d[entries], io),
+                    Packed::Compact(d) => skin_block::<_, N, T>(s, &block, &d[entries], io),
+                }
+            }
         }
         off += l;
     }
 }
 
-/// Σ w_i · M_i over four influences added to `acc`, as two halves: columns (x, y), (z, w).
+/// One block's inputs and outputs: positions, normals, tangents in (morphed, or the rest
+/// streams), then out (absent streams empty).
+type Io<'a> = (
+    &'a [[f32; 3]],
+    &'a [[f32; 3]],
+    &'a [[f32; 4]],
+    &'a mut [[f32; 3]],
+    &'a mut [[f32; 3]],
+    &'a mut [[f32; 4]],
+);
+
+/// What the loop over one block needs besides its streams and stored influences.
+struct Block<'a> {
+    mats: &'a [Mat4],
+    groups: usize,
+    plan: &'a BlockPlan,
+    /// For each stored entry of the block, its vertex within the block.
+    order: &'a [u8],
+}
+
+/// A run's weights decoded to `f32`.
+struct Weights([[f32; 4]; BLOCK]);
+
+impl Default for Weights {
+    fn default() -> Self {
+        Self([[0.0; 4]; BLOCK])
+    }
+}
+
+/// One stored group of four influences, for each encoding.
+trait Blend: Copy {
+    /// Decodes the weights of `heads` into `out`, all before the vertex loop: converted there
+    /// per vertex, the widening and scaling would lengthen every vertex's chain of dependent
+    /// instructions, and the loop is bound by that chain more than by memory (nothing to do
+    /// where weights are stored as `f32`).
+    fn decode<'a>(s: V3, heads: impl Iterator<Item = &'a Self>, out: &mut Self::Decoded)
+    where
+        Self: 'a;
+    /// Where [`decode`](Self::decode) puts a run's weights (nothing for `f32` weights).
+    type Decoded: Default;
+    /// Weight `k` of this group, the run's entry `i` (`decoded` from [`decode`](Self::decode)).
+    fn weight(&self, decoded: &Self::Decoded, i: usize, k: usize) -> f32;
+    /// The four weights of this group, decoded on the spot (groups after a vertex's first).
+    fn weights(&self, s: V3) -> [f32; 4];
+    /// Joint index of slot `k`.
+    fn joint(&self, k: usize) -> usize;
+}
+
+impl Blend for Influence4 {
+    type Decoded = ();
+
+    #[inline(always)]
+    fn decode<'a>(_: V3, _: impl Iterator<Item = &'a Self>, _: &mut ()) {}
+
+    #[inline(always)]
+    fn weight(&self, _: &(), _: usize, k: usize) -> f32 {
+        self.weights[k]
+    }
+
+    #[inline(always)]
+    fn weights(&self, _: V3) -> [f32; 4] {
+        self.weights
+    }
+
+    #[inline(always)]
+    fn joint(&self, k: usize) -> usize {
+        usize::from(self.joints[k])
+    }
+}
+
+impl Blend for Compact4 {
+    type Decoded = Weights;
+
+    #[inline(always)]
+    fn decode<'a>(s: V3, heads: impl Iterator<Item = &'a Self>, out: &mut Weights) {
+        for (o, a) in out.0.iter_mut().zip(heads) {
+            *o = a.weights(s);
+        }
+    }
+
+    #[inline(always)]
+    fn weight(&self, decoded: &Weights, i: usize, k: usize) -> f32 {
+        decoded.0[i][k]
+    }
+
+    #[inline(always)]
+    fn weights(&self, s: V3) -> [f32; 4] {
+        let q: u64 = bytemuck::cast(self.weights);
+        let q = s
+            .sse4_1
+            ._mm_cvtepu16_epi32(s.sse2._mm_set_epi64x(0, q as i64));
+        let w = s
+            .sse
+            ._mm_mul_ps(s.sse2._mm_cvtepi32_ps(q), s.sse._mm_set1_ps(UNORM16));
+        bytemuck::cast(w)
+    }
+
+    #[inline(always)]
+    fn joint(&self, k: usize) -> usize {
+        usize::from(self.joints[k])
+    }
+}
+
+/// Σ_{k<K} w_k · M_{j_k} (glTF 2.0 §3.7.3, `1 <= K <= 4`), as two halves: columns (x, y),
+/// (z, w).
 #[inline(always)]
-fn blend4(s: V3, mats: &[Mat4], a: &Influence4, acc: [__m256; 2]) -> [__m256; 2] {
-    let [mut lo, mut hi] = acc;
-    for k in 0..4 {
-        let m: [__m256; 2] = bytemuck::cast(mats[usize::from(a.joints[k])]);
-        let w = s.avx._mm256_set1_ps(a.weights[k]);
-        lo = s.fma._mm256_fmadd_ps(m[0], w, lo);
-        hi = s.fma._mm256_fmadd_ps(m[1], w, hi);
+fn blend<const K: usize>(s: V3, mats: &[Mat4], joints: [usize; 4], w: &[f32; 4]) -> [__m256; 2] {
+    let zero = s.avx._mm256_setzero_ps();
+    let [mut lo, mut hi] = [zero, zero];
+    for k in 0..K {
+        let m: [__m256; 2] = bytemuck::cast(mats[joints[k]]);
+        let wk = s.avx._mm256_set1_ps(w[k]);
+        lo = s.fma._mm256_fmadd_ps(m[0], wk, lo);
+        hi = s.fma._mm256_fmadd_ps(m[1], wk, hi);
     }
     [lo, hi]
 }
@@ -209,20 +323,11 @@ fn load3(s: V3, x: [f32; 3]) -> __m128 {
     s.sse._mm_setr_ps(x[0], x[1], x[2], 0.0)
 }
 
+/// Skins one block: each run of its plan (vertices with 1, 2, 3, 4 influences, then those
+/// with more) in a loop made for that count.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn skin_block<const G1: bool, const N: bool, const T: bool>(
-    s: V3,
-    mats: &[Mat4],
-    inf: &[Influence4],
-    groups: usize,
-    p: &[[f32; 3]],
-    n: &[[f32; 3]],
-    t: &[[f32; 4]],
-    po: &mut [[f32; 3]],
-    no: &mut [[f32; 3]],
-    to: &mut [[f32; 4]],
-) {
+fn skin_block<E: Blend, const N: bool, const T: bool>(s: V3, b: &Block<'_>, inf: &[E], io: Io<'_>) {
+    let (p, n, t, po, no, to) = io;
     let l = po.len();
     let p = &p[..l];
     let n = if N { &n[..l] } else { n };
@@ -230,45 +335,203 @@ fn skin_block<const G1: bool, const N: bool, const T: bool>(
     let po: &mut [f32] = bytemuck::cast_slice_mut(po);
     let no: &mut [f32] = bytemuck::cast_slice_mut(if N { &mut no[..l] } else { no });
     let to = if T { &mut to[..l] } else { to };
-    let inf = &inf[..l * groups];
-    let zero = [s.avx._mm256_setzero_ps(); 2];
-    for v in 0..l {
-        let m = if G1 {
-            blend4(s, mats, &inf[v], zero)
-        } else {
-            let mut m = zero;
-            for a in &inf[v * groups..(v + 1) * groups] {
-                m = blend4(s, mats, a, m);
-            }
-            m
+    let g = b.groups;
+    let mut first = 0;
+    for (class, &count) in b.plan.runs.iter().enumerate() {
+        let count = usize::from(count);
+        if count == 0 {
+            continue;
+        }
+        let run = RunOf {
+            mats: b.mats,
+            groups: g,
+            inf: &inf[first * g..(first + count) * g],
+            order: &b.order[first..first + count],
+            first,
         };
-        let c = columns(s, m);
-        store3(po, v, point(s, &c, p[v]));
-        if N && T {
-            let tv = t[v];
-            let (nn, tt) = normalize2(s, vector(s, &c, n[v]), vector(s, &c, [tv[0], tv[1], tv[2]]));
-            store3(no, v, nn);
-            to[v] = with_w(s, tt, tv[3]);
-        } else if N {
-            store3(no, v, normalize(s, vector(s, &c, n[v])));
-        } else if T {
-            let tv = t[v];
-            to[v] = with_w(s, normalize(s, vector(s, &c, [tv[0], tv[1], tv[2]])), tv[3]);
+        let io = (p, n, t, &mut *po, &mut *no, &mut *to);
+        macro_rules! go {
+            ($k:literal) => {
+                match (b.plan.sorted, g == 1) {
+                    (false, true) => run.go::<$k, false, true, N, T>(s, io),
+                    (false, false) => run.go::<$k, false, false, N, T>(s, io),
+                    (true, true) => run.go::<$k, true, true, N, T>(s, io),
+                    (true, false) => run.go::<$k, true, false, N, T>(s, io),
+                }
+            };
+        }
+        match class {
+            0 => go!(1),
+            1 => go!(2),
+            2 => go!(3),
+            3 => go!(4),
+            _ => go!(0),
+        }
+        first += count;
+    }
+}
+
+/// One run of a block's plan: `inf` holds its entries' groups, `order` their vertices.
+struct RunOf<'a, E> {
+    mats: &'a [Mat4],
+    groups: usize,
+    inf: &'a [E],
+    order: &'a [u8],
+    /// The run's first stored entry within the block.
+    first: usize,
+}
+
+/// A block's streams with the positions and normals out as flat `f32` (packed by 3).
+type FlatIo<'a> = (
+    &'a [[f32; 3]],
+    &'a [[f32; 3]],
+    &'a [[f32; 4]],
+    &'a mut [f32],
+    &'a mut [f32],
+    &'a mut [[f32; 4]],
+);
+
+impl<E: Blend> RunOf<'_, E> {
+    /// `K` influences per vertex (0: all groups, four each); `SORTED`: entries are not in
+    /// vertex order, so each output is stored alone (the 16-byte store of `store3` could
+    /// spill into a neighbour already written); `G1`: one group per vertex.
+    #[inline(always)]
+    fn go<const K: usize, const SORTED: bool, const G1: bool, const N: bool, const T: bool>(
+        &self,
+        s: V3,
+        io: FlatIo<'_>,
+    ) {
+        let (p, n, t, po, no, to) = io;
+        let count = self.order.len();
+        let mut decoded = E::Decoded::default();
+        if K > 1 {
+            E::decode(s, self.inf.iter().step_by(self.groups), &mut decoded);
+        }
+        if SORTED {
+            for (i, &local) in self.order.iter().enumerate() {
+                let m = self.matrix::<K, G1>(s, &decoded, i);
+                vertex::<true, N, T>(s, m, usize::from(local), (p, n, t, po, no, to));
+            }
+        } else {
+            // In vertex order: the run's streams sliced, so that nothing is bounds-checked.
+            let r = self.first..self.first + count;
+            let p = &p[r.clone()];
+            let n = if N { &n[r.clone()] } else { n };
+            let t = if T { &t[r.clone()] } else { t };
+            let po = &mut po[3 * r.start..3 * r.end];
+            let no = if N {
+                &mut no[3 * r.start..3 * r.end]
+            } else {
+                no
+            };
+            let to = if T { &mut to[r] } else { to };
+            for i in 0..count {
+                let m = self.matrix::<K, G1>(s, &decoded, i);
+                vertex::<false, N, T>(s, m, i, (p, n, t, &mut *po, &mut *no, &mut *to));
+            }
+        }
+    }
+
+    /// The blended matrix of the run's entry `i`.
+    #[inline(always)]
+    fn matrix<const K: usize, const G1: bool>(
+        &self,
+        s: V3,
+        decoded: &E::Decoded,
+        i: usize,
+    ) -> [__m256; 2] {
+        let zero = [s.avx._mm256_setzero_ps(); 2];
+        let head = if G1 {
+            &self.inf[i]
+        } else {
+            &self.inf[i * self.groups]
+        };
+        // Written out: `array::map` is not always inlined, and a call per vertex costs more
+        // than the blend.
+        match K {
+            0 => {
+                let g = self.groups;
+                let mut m = zero;
+                for a in &self.inf[i * g..(i + 1) * g] {
+                    let b = blend::<4>(
+                        s,
+                        self.mats,
+                        [a.joint(0), a.joint(1), a.joint(2), a.joint(3)],
+                        &a.weights(s),
+                    );
+                    m = [
+                        s.avx._mm256_add_ps(m[0], b[0]),
+                        s.avx._mm256_add_ps(m[1], b[1]),
+                    ];
+                }
+                m
+            }
+            1 => bytemuck::cast(self.mats[head.joint(0)]),
+            _ => {
+                let w = [0, 1, 2, 3];
+                let w = [
+                    head.weight(decoded, i, w[0]),
+                    head.weight(decoded, i, w[1]),
+                    head.weight(decoded, i, w[2]),
+                    head.weight(decoded, i, w[3]),
+                ];
+                blend::<K>(
+                    s,
+                    self.mats,
+                    [head.joint(0), head.joint(1), head.joint(2), head.joint(3)],
+                    &w,
+                )
+            }
         }
     }
 }
 
+/// Transforms vertex `v` of the streams by the blended matrix `m` and stores it.
+#[inline(always)]
+fn vertex<const SORTED: bool, const N: bool, const T: bool>(
+    s: V3,
+    m: [__m256; 2],
+    v: usize,
+    io: FlatIo<'_>,
+) {
+    let (p, n, t, po, no, to) = io;
+    let c = columns(s, m);
+    store::<SORTED>(po, v, point(s, &c, p[v]));
+    if N && T {
+        let tv = t[v];
+        let tx = vector(s, &c, [tv[0], tv[1], tv[2]]);
+        let (nn, tt) = normalize2(s, vector(s, &c, n[v]), tx);
+        store::<SORTED>(no, v, nn);
+        to[v] = with_w(s, tt, tv[3]);
+    } else if N {
+        store::<SORTED>(no, v, normalize(s, vector(s, &c, n[v])));
+    } else if T {
+        let tv = t[v];
+        to[v] = with_w(s, normalize(s, vector(s, &c, [tv[0], tv[1], tv[2]])), tv[3]);
+    }
+}
+
+/// `store3_exact` where entries are out of vertex order, else `store3`.
+#[inline(always)]
+fn store<const SORTED: bool>(out: &mut [f32], v: usize, o: __m128) {
+    if SORTED {
+        store3_exact(out, v, o)
+    } else {
+        store3(out, v, o)
+    }
+}
+
+/// Stores xyz as element `v` of a packed `[f32; 3]` stream, touching nothing else.
+#[inline(always)]
+fn store3_exact(out: &mut [f32], v: usize, o: __m128) {
+    let o: [f32; 4] = bytemuck::cast(o);
+    out[3 * v..3 * v + 3].copy_from_slice(&o[..3]);
+}
+
 /// Morph-only meshes: copy positions, normalize normals and tangents.
 #[inline(always)]
-fn unskinned<const N: bool, const T: bool>(
-    s: V3,
-    p: &[[f32; 3]],
-    n: &[[f32; 3]],
-    t: &[[f32; 4]],
-    po: &mut [[f32; 3]],
-    no: &mut [[f32; 3]],
-    to: &mut [[f32; 4]],
-) {
+fn unskinned<const N: bool, const T: bool>(s: V3, io: Io<'_>) {
+    let (p, n, t, po, no, to) = io;
     po.copy_from_slice(p);
     if N {
         let no: &mut [f32] = bytemuck::cast_slice_mut(no);

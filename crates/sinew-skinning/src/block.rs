@@ -4,18 +4,20 @@
 
 use sinew_scene::MorphTarget;
 
-use crate::Influence4;
+use crate::Influences;
 use glam::Mat4;
 
-/// Vertices per block: morphed inputs and squared lengths of a block live on the stack.
+/// Vertices per block: morphed inputs and squared lengths of a block live on the stack, and
+/// [`Influences`] orders each block by influence count. Ranges given to the loops start on a
+/// block boundary.
 pub(crate) const BLOCK: usize = 64;
 
 /// Inputs of one job, validated; absent streams are empty slices.
 pub(crate) struct Src<'a> {
     /// Joint matrices; empty when the mesh is not skinned (morph targets only).
     pub mats: &'a [Mat4],
-    pub influences: &'a [Influence4],
-    pub groups: usize,
+    /// `Some` exactly when `mats` is not empty.
+    pub influences: Option<&'a Influences>,
     /// Morph targets and weights, `None` when no target has a non-zero weight.
     pub morph: Option<(&'a [MorphTarget], &'a [f32])>,
     pub positions: &'a [[f32; 3]],

@@ -251,9 +251,9 @@ pub(crate) fn source<'a>(
     normals: Option<&'a [[f32; 3]]>,
     tangents: Option<&'a [[f32; 4]]>,
 ) -> Src<'a> {
-    let (mats, influences, groups): (&[Mat4], _, _) = match skin {
-        Some((m, inf)) => (m, inf.data(), inf.groups()),
-        None => (&[], &[][..], 1),
+    let (mats, influences): (&[Mat4], _) = match skin {
+        Some((m, inf)) => (m, Some(inf)),
+        None => (&[], None),
     };
     let morph = morph
         .filter(|m| m.targets.iter().zip(m.weights).any(|(_, &w)| w != 0.0))
@@ -261,7 +261,6 @@ pub(crate) fn source<'a>(
     Src {
         mats,
         influences,
-        groups,
         morph,
         positions,
         normals: normals.unwrap_or(&[]),

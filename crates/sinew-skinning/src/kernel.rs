@@ -11,7 +11,7 @@
 use glam::Mat4;
 
 use crate::block::{madd, morph_block, Dst, Src, BLOCK};
-use crate::Influence4;
+use crate::influences::{BlockPlan, Group, Packed};
 
 /// The name of the code version the skinning loop runs on this CPU: `"x86-64-v3 (AVX2+FMA)"`
 /// or `"portable"` (SSE2 on x86-64 via the compiler's vectorizer, the compile-time target
@@ -104,13 +104,19 @@ fn range<const FMA: bool, const S: bool, const N: bool, const T: bool>(
         } else {
             &mut []
         };
-        if S {
-            let g = src.groups;
-            let inf = &src.influences[v0 * g..(v0 + l) * g];
-            if g == 1 {
-                skin_block::<FMA, true, N, T>(src.mats, inf, 1, p, n, t, po, no, to);
-            } else {
-                skin_block::<FMA, false, N, T>(src.mats, inf, g, p, n, t, po, no, to);
+        if let Some(influences) = src.influences.filter(|_| S) {
+            let g = influences.groups();
+            let plan = influences.plan(v0 / BLOCK);
+            let order = &influences.order()[v0..v0 + l];
+            let entries = v0 * g..(v0 + l) * g;
+            let io = (p, n, t, &mut *po, &mut *no, &mut *to);
+            match influences.packed() {
+                Packed::Wide(d) => {
+                    skin_block::<FMA, _, N, T>(src.mats, g, plan, order, &d[entries], io)
+                }
+                Packed::Compact(d) => {
+                    skin_block::<FMA, _, N, T>(src.mats, g, plan, order, &d[entries], io)
+                }
             }
         } else {
             po.copy_from_slice(p);
@@ -137,13 +143,13 @@ fn range<const FMA: bool, const S: bool, const N: bool, const T: bool>(
 /// the baseline build).
 type Halves = [[f32; 8]; 2];
 
-/// Σ_i w_i · M_i over four influences (glTF 2.0 §3.7.3, linear blend skinning), added to
+/// Σ_{k<count} w_k · M_k of one group (glTF 2.0 §3.7.3, linear blend skinning), added to
 /// `acc`.
 #[inline(always)]
-fn blend4<const FMA: bool>(mats: &[Mat4], a: &Influence4, acc: &mut Halves) {
-    for k in 0..4 {
-        let m: &[[f32; 8]; 2] = bytemuck::cast_ref(&mats[usize::from(a.joints[k])]);
-        let w = a.weights[k];
+fn blend<const FMA: bool, E: Group>(mats: &[Mat4], a: &E, count: usize, acc: &mut Halves) {
+    for k in 0..count {
+        let m: &[[f32; 8]; 2] = bytemuck::cast_ref(&mats[a.joint(k)]);
+        let w = a.weight(k);
         for h in 0..2 {
             for i in 0..8 {
                 acc[h][i] = madd::<FMA>(m[h][i], w, acc[h][i]);
@@ -167,56 +173,57 @@ fn transform<const FMA: bool>(m: &Halves, v: [f32; 3], s: f32) -> [f32; 4] {
     [t[0] + t[4], t[1] + t[5], t[2] + t[6], t[3] + t[7]]
 }
 
-/// Stores xyz of `o` as element `v` of a packed `[f32; 3]` stream. All but the last element
-/// are written with one 16-byte store whose fourth lane spills into element `v + 1`, which
-/// is written next: this keeps the whole computation in full vectors.
-#[inline(always)]
-fn store3(out: &mut [f32], v: usize, o: [f32; 4]) {
-    match out.get_mut(3 * v..3 * v + 4) {
-        Some(dst) => dst.copy_from_slice(&o),
-        None => out[3 * v..3 * v + 3].copy_from_slice(&o[..3]),
-    }
-}
+/// One block's inputs and outputs: positions, normals, tangents in, then out.
+type Io<'a> = (
+    &'a [[f32; 3]],
+    &'a [[f32; 3]],
+    &'a [[f32; 4]],
+    &'a mut [[f32; 3]],
+    &'a mut [[f32; 3]],
+    &'a mut [[f32; 4]],
+);
 
+/// Skins one block run by run of its plan (`Influences` orders a block by influence count):
+/// vertices with one influence take their joint matrix, those with 2 to 4 blend that many,
+/// the rest all groups. `order` gives each stored entry's vertex within the block.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn skin_block<const FMA: bool, const G1: bool, const N: bool, const T: bool>(
+fn skin_block<const FMA: bool, E: Group, const N: bool, const T: bool>(
     mats: &[Mat4],
-    inf: &[Influence4],
     groups: usize,
-    p: &[[f32; 3]],
-    n: &[[f32; 3]],
-    t: &[[f32; 4]],
-    po: &mut [[f32; 3]],
-    no: &mut [[f32; 3]],
-    to: &mut [[f32; 4]],
+    plan: &BlockPlan,
+    order: &[u8],
+    inf: &[E],
+    io: Io<'_>,
 ) {
-    let l = po.len();
-    // Re-slicing to the block length lets the compiler drop the bounds checks below.
-    let p = &p[..l];
-    let n = if N { &n[..l] } else { n };
-    let t = if T { &t[..l] } else { t };
-    let po: &mut [f32] = bytemuck::cast_slice_mut(po);
-    let no: &mut [f32] = bytemuck::cast_slice_mut(if N { &mut no[..l] } else { no });
-    let to = if T { &mut to[..l] } else { to };
-    let inf = &inf[..l * groups];
-    for v in 0..l {
-        let mut m = [[0f32; 8]; 2];
-        if G1 {
-            blend4::<FMA>(mats, &inf[v], &mut m);
-        } else {
-            for a in &inf[v * groups..(v + 1) * groups] {
-                blend4::<FMA>(mats, a, &mut m);
+    let (p, n, t, po, no, to) = io;
+    let mut first = 0;
+    for (class, &count) in plan.runs.iter().enumerate() {
+        let count = usize::from(count);
+        for i in first..first + count {
+            let v = usize::from(order[i]);
+            let entry = &inf[i * groups..(i + 1) * groups];
+            let mut m = [[0f32; 8]; 2];
+            match class {
+                0 => m = bytemuck::cast(mats[entry[0].joint(0)]),
+                1..=3 => blend::<FMA, E>(mats, &entry[0], class + 1, &mut m),
+                _ => {
+                    for a in entry {
+                        blend::<FMA, E>(mats, a, 4, &mut m);
+                    }
+                }
+            }
+            let o = transform::<FMA>(&m, p[v], 1.0);
+            po[v] = [o[0], o[1], o[2]];
+            if N {
+                let o = transform::<FMA>(&m, n[v], 0.0);
+                no[v] = [o[0], o[1], o[2]];
+            }
+            if T {
+                let o = transform::<FMA>(&m, [t[v][0], t[v][1], t[v][2]], 0.0);
+                to[v] = [o[0], o[1], o[2], t[v][3]];
             }
         }
-        store3(po, v, transform::<FMA>(&m, p[v], 1.0));
-        if N {
-            store3(no, v, transform::<FMA>(&m, n[v], 0.0));
-        }
-        if T {
-            let o = transform::<FMA>(&m, [t[v][0], t[v][1], t[v][2]], 0.0);
-            to[v] = [o[0], o[1], o[2], t[v][3]];
-        }
+        first += count;
     }
 }
 

@@ -71,7 +71,7 @@ mod tests;
 
 pub use bounds::{JointBounds, SkinnedBounds};
 pub use error::SkinningError;
-pub use influences::{Influence4, Influences};
+pub use influences::{Influence4, InfluenceEncoding, InfluenceOptions, Influences};
 pub use job::{MorphInput, SkinningJob, DEFAULT_CHUNK_VERTICES};
 pub use joints::compute_joint_matrices;
 pub use kernel::selected_target;

@@ -97,13 +97,25 @@ struct Out {
 }
 
 fn run_job(prim: &Primitive, mats: &[Mat4], weights: &[f32], parallel: Option<usize>) -> Out {
+    run_job_with(prim, mats, weights, parallel, InfluenceOptions::default())
+}
+
+fn run_job_with(
+    prim: &Primitive,
+    mats: &[Mat4],
+    weights: &[f32],
+    parallel: Option<usize>,
+    options: InfluenceOptions,
+) -> Out {
     let n = prim.vertex_count;
     let mut o = Out {
         p: vec![[0.0; 3]; n],
         n: vec![[0.0; 3]; n],
         t: vec![[0.0; 4]; n],
     };
-    let inf = Influences::from_primitive(prim, mats.len()).unwrap();
+    let inf = prim.is_skinnable().then(|| {
+        Influences::with_options(&prim.joints, &prim.weights, mats.len(), options).unwrap()
+    });
     let mut job = SkinningJob::new(&prim.positions, &mut o.p)
         .normals(prim.normals.as_ref().unwrap(), &mut o.n)
         .tangents(prim.tangents.as_ref().unwrap(), &mut o.t)
@@ -237,7 +249,12 @@ fn eight_influences_equal_the_mesh_split_by_hand() {
             prim.weights[s][v] = prim.weights[s][v].map(|w| w + 0.05);
         }
     }
-    let both = run_job(&prim, &mats, &[], None);
+    // Wide: the identity holds to float rounding only with the weights as renormalized.
+    let wide = InfluenceOptions {
+        encoding: InfluenceEncoding::Wide,
+        sort_by_count: true,
+    };
+    let both = run_job_with(&prim, &mats, &[], None, wide);
     assert_eq!(
         Influences::from_primitive(&prim, 12)
             .unwrap()
@@ -249,7 +266,7 @@ fn eight_influences_equal_the_mesh_split_by_hand() {
         let mut p = prim.clone();
         p.joints = vec![prim.joints[s].clone()];
         p.weights = vec![prim.weights[s].clone()];
-        run_job(&p, &mats, &[], None)
+        run_job_with(&p, &mats, &[], None, wide)
     };
     let (a, b) = (split(0), split(1));
     for v in 0..200 {
@@ -307,13 +324,77 @@ fn compare_with_reference() {
         let mats: Vec<Mat4> = (0..20).map(|_| rng.mat()).collect();
         let prim = random_primitive(&mut rng, vertices, 20, sets, targets);
         let weights: Vec<f32> = (0..targets).map(|_| rng.s()).collect();
-        let o = run_job(&prim, &mats, &weights, None);
         let r = reference_of(&prim, &mats, &weights);
-        assert_close(&o.p, &r.positions, 1e-5, "positions");
-        assert_close(&o.n, &r.normals, 1e-5, "normals");
-        assert_close(&o.t, &r.tangents, 1e-5, "tangents");
+        for sort_by_count in [false, true] {
+            let wide = InfluenceOptions {
+                encoding: InfluenceEncoding::Wide,
+                sort_by_count,
+            };
+            let o = run_job_with(&prim, &mats, &weights, None, wide);
+            assert_close(&o.p, &r.positions, 1e-5, "positions");
+            assert_close(&o.n, &r.normals, 1e-5, "normals");
+            assert_close(&o.t, &r.tangents, 1e-5, "tangents");
+
+            let compact = InfluenceOptions {
+                encoding: InfluenceEncoding::Compact,
+                sort_by_count,
+            };
+            let o = run_job_with(&prim, &mats, &weights, None, compact);
+            assert_within_compact_bound(&prim, &mats, &weights, &o.p, &r.positions);
+            // Normals and tangents within the oracle's 1e-3 per component.
+            assert_close(&o.n, &r.normals, 1e-3, "compact normals");
+            assert_close(&o.t, &r.tangents, 1e-3, "compact tangents");
+        }
     }
     eprintln!("kernel: {}", selected_target());
+}
+
+/// Positions skinned with compact influences against the reference: within the documented
+/// bound of [`InfluenceEncoding::Compact`], `(n − 1) / 65535 · max_{i,j} |M_i·p − M_j·p|` for
+/// a vertex with `n` influences (plus float rounding, 1e-5 relative).
+fn assert_within_compact_bound(
+    prim: &Primitive,
+    mats: &[Mat4],
+    weights: &[f32],
+    got: &[[f32; 3]],
+    expected: &[[f32; 3]],
+) {
+    let mut entries = Vec::new();
+    let mut worst = 0.0f32;
+    for v in 0..prim.vertex_count {
+        crate::influences::vertex_influences(
+            &prim.joints,
+            &prim.weights,
+            v,
+            mats.len(),
+            &mut entries,
+        )
+        .unwrap();
+        // The morphed rest position, as the kernel skins it.
+        let mut p = Vec3::from(prim.positions[v]);
+        for (t, &w) in prim.targets.iter().zip(weights) {
+            if let Some(d) = &t.positions {
+                p += w * Vec3::from(d[v]);
+            }
+        }
+        let moved: Vec<Vec3> = entries
+            .iter()
+            .map(|&(j, _)| mats[usize::from(j)].transform_point3(p))
+            .collect();
+        let spread = moved
+            .iter()
+            .flat_map(|a| moved.iter().map(move |b| a.distance(*b)))
+            .fold(0.0f32, f32::max);
+        let bound = (entries.len() - 1) as f32 / 65535.0 * spread;
+        let error = Vec3::from(got[v]).distance(Vec3::from(expected[v]));
+        let rounding = 1e-5 * Vec3::from(expected[v]).length().max(1.0);
+        assert!(
+            error <= bound + rounding,
+            "vertex {v}: error {error}, bound {bound}"
+        );
+        worst = worst.max(error / spread.max(1e-6));
+    }
+    eprintln!("compact positions: worst error / spread = {worst:e}");
 }
 
 #[test]
@@ -566,7 +647,9 @@ fn demo_asset_non_identity_mesh_node() {
     let out = world.get::<&SkinnedMesh>(body).unwrap();
     let (got, got_n) = to_world(&out.primitives[0], g);
     assert_close(&got, &r.positions, 1e-4, "posed");
-    assert_close(&got_n.unwrap(), &r.normals, 1e-4, "posed normals");
+    // The oracle's normal tolerance: the compact weights (1/65535 each) move normals of this
+    // strongly bent pose by up to about 1.5e-4.
+    assert_close(&got_n.unwrap(), &r.normals, 1e-3, "posed normals");
 }
 
 /// The one-pass view path gives the same bits as the scratch path and as
