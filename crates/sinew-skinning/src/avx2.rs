@@ -15,8 +15,9 @@ use core::arch::x86_64::{__m128, __m256};
 use glam::Mat4;
 use pulp::x86::V3;
 
-use crate::block::{morph_block, Dst, Src, BLOCK};
+use crate::block::{morph_block, moved_targets, Dst, Src, BLOCK};
 use crate::influences::{BlockPlan, Compact4, Packed, UNORM16};
+use crate::morph::active_mask;
 use crate::Influence4;
 
 /// Runs the AVX2+FMA loop if this CPU has it; `false` (nothing done) otherwise.
@@ -63,22 +64,29 @@ fn range<const N: bool, const T: bool>(s: V3, src: &Src<'_>, start: usize, dst: 
     let mut pb = [[0f32; 3]; BLOCK];
     let mut nb = [[0f32; 3]; BLOCK];
     let mut tb = [[0f32; 4]; BLOCK];
+    let active = src
+        .morph
+        .map_or(0, |(targets, weights)| active_mask(targets, weights));
     let mut off = 0;
     while off < len {
         let l = BLOCK.min(len - off);
         let v0 = start + off;
+        let moved = moved_targets(src, active, v0);
         #[allow(clippy::type_complexity)]
-        let (p, n, t): (&[[f32; 3]], &[[f32; 3]], &[[f32; 4]]) = match src.morph {
-            Some((targets, weights)) => {
-                morph_block::<true, N, T>(src, targets, weights, v0, l, &mut pb, &mut nb, &mut tb);
-                (&pb[..l], &nb[..l], &tb[..l])
-            }
-            None => (
-                &src.positions[v0..v0 + l],
-                if N { &src.normals[v0..v0 + l] } else { &[] },
-                if T { &src.tangents[v0..v0 + l] } else { &[] },
-            ),
-        };
+        let (p, n, t): (&[[f32; 3]], &[[f32; 3]], &[[f32; 4]]) =
+            match src.morph.filter(|_| moved != 0) {
+                Some((targets, weights)) => {
+                    morph_block::<true, N, T>(
+                        src, targets, weights, v0, l, &mut pb, &mut nb, &mut tb, moved,
+                    );
+                    (&pb[..l], &nb[..l], &tb[..l])
+                }
+                None => (
+                    &src.positions[v0..v0 + l],
+                    if N { &src.normals[v0..v0 + l] } else { &[] },
+                    if T { &src.tangents[v0..v0 + l] } else { &[] },
+                ),
+            };
         let po = &mut dst.positions[off..off + l];
         let no: &mut [[f32; 3]] = if N {
             &mut dst.normals[off..off + l]

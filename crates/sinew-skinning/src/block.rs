@@ -4,7 +4,7 @@
 
 use sinew_scene::MorphTarget;
 
-use crate::Influences;
+use crate::{Influences, MorphBlocks};
 use glam::Mat4;
 
 /// Vertices per block: morphed inputs and squared lengths of a block live on the stack, and
@@ -20,6 +20,8 @@ pub(crate) struct Src<'a> {
     pub influences: Option<&'a Influences>,
     /// Morph targets and weights, `None` when no target has a non-zero weight.
     pub morph: Option<(&'a [MorphTarget], &'a [f32])>,
+    /// Which blocks each target moves; `None`: every target may move every block.
+    pub morph_blocks: Option<&'a MorphBlocks>,
     pub positions: &'a [[f32; 3]],
     pub normals: &'a [[f32; 3]],
     pub tangents: &'a [[f32; 4]],
@@ -75,8 +77,9 @@ pub(crate) fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
     }
 }
 
-/// base + Σ_k w_k · Δ_k for one block (glTF 2.0 §3.7.2.2), skipping zero weights. A target
-/// without a stream displaces nothing; tangent deltas move xyz and keep the base's w.
+/// base + Σ_k w_k · Δ_k for one block (glTF 2.0 §3.7.2.2), skipping zero weights and the
+/// targets whose bit (`min(k, 63)`) is not in `moved`. A target without a stream displaces
+/// nothing; tangent deltas move xyz and keep the base's w.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn morph_block<const FMA: bool, const N: bool, const T: bool>(
@@ -88,6 +91,7 @@ pub(crate) fn morph_block<const FMA: bool, const N: bool, const T: bool>(
     pb: &mut [[f32; 3]; BLOCK],
     nb: &mut [[f32; 3]; BLOCK],
     tb: &mut [[f32; 4]; BLOCK],
+    moved: u64,
 ) {
     let pb = &mut pb[..l];
     pb.copy_from_slice(&src.positions[v0..v0 + l]);
@@ -99,8 +103,8 @@ pub(crate) fn morph_block<const FMA: bool, const N: bool, const T: bool>(
     if T {
         tb.copy_from_slice(&src.tangents[v0..v0 + l]);
     }
-    for (target, &w) in targets.iter().zip(weights) {
-        if w == 0.0 {
+    for (k, (target, &w)) in targets.iter().zip(weights).enumerate() {
+        if w == 0.0 || moved & 1 << k.min(63) == 0 {
             continue;
         }
         if let Some(d) = &target.positions {
@@ -128,5 +132,15 @@ pub(crate) fn morph_block<const FMA: bool, const N: bool, const T: bool>(
                 }
             }
         }
+    }
+}
+
+/// The targets a block must read: those with a non-zero weight (`active`, from
+/// `morph::active_mask`) that move block `v0 / BLOCK`; 0 when the block keeps its rest streams.
+#[inline(always)]
+pub(crate) fn moved_targets(src: &Src<'_>, active: u64, v0: usize) -> u64 {
+    match src.morph_blocks {
+        Some(blocks) => active & blocks.mask(v0 / BLOCK),
+        None => active,
     }
 }

@@ -5,7 +5,7 @@ use sinew_scene::MorphTarget;
 
 use crate::block::{Dst, Src, BLOCK};
 use crate::kernel;
-use crate::{Influences, SkinningError};
+use crate::{Influences, MorphBlocks, SkinningError};
 
 /// Vertices per parallel task in [`SkinningJob::run_parallel`] when the caller has no better
 /// figure: large enough that a task costs far more than rayon's scheduling, small enough that
@@ -55,6 +55,7 @@ pub struct MorphInput<'a> {
 pub struct SkinningJob<'a> {
     skin: Option<(&'a [Mat4], &'a Influences)>,
     morph: Option<MorphInput<'a>>,
+    morph_blocks: Option<&'a MorphBlocks>,
     positions: &'a [[f32; 3]],
     normals: Option<&'a [[f32; 3]]>,
     tangents: Option<&'a [[f32; 4]]>,
@@ -69,6 +70,7 @@ impl<'a> SkinningJob<'a> {
         Self {
             skin: None,
             morph: None,
+            morph_blocks: None,
             positions,
             normals: None,
             tangents: None,
@@ -105,6 +107,14 @@ impl<'a> SkinningJob<'a> {
         self
     }
 
+    /// Which blocks the morph targets move ([`MorphBlocks::new`] of the same targets, made
+    /// once): blocks that no weighted target moves skip the morph step. The same bits as
+    /// without.
+    pub fn morph_blocks(mut self, blocks: &'a MorphBlocks) -> Self {
+        self.morph_blocks = Some(blocks);
+        self
+    }
+
     /// Number of vertices.
     pub fn vertex_count(&self) -> usize {
         self.positions.len()
@@ -129,6 +139,7 @@ impl<'a> SkinningJob<'a> {
             self.out_tangents.is_some().then_some(self.tangents),
             self.skin,
             self.morph,
+            self.morph_blocks,
         )
     }
 
@@ -138,6 +149,7 @@ impl<'a> SkinningJob<'a> {
         let src = source(
             self.skin,
             self.morph,
+            self.morph_blocks,
             self.positions,
             self.normals.filter(|_| want_n),
             self.tangents.filter(|_| want_t),
@@ -190,13 +202,15 @@ fn same_len(stream: &'static str, len: usize, expected: usize) -> Result<(), Ski
 
 /// Checks a job's inputs against its `n` vertices: the rest normals and tangents when their
 /// outputs are asked for (`Some(input)`), the influences and joint matrices, and every morph
-/// target with a non-zero weight (only the streams that are output).
+/// target with a non-zero weight (only the streams that are output), and that the morph
+/// blocks were made for these targets and vertices.
 pub(crate) fn check_inputs(
     n: usize,
     normals: Option<Option<&[[f32; 3]]>>,
     tangents: Option<Option<&[[f32; 4]]>>,
     skin: Option<(&[Mat4], &Influences)>,
     morph: Option<MorphInput<'_>>,
+    morph_blocks: Option<&MorphBlocks>,
 ) -> Result<(), SkinningError> {
     let check = |stream, len| same_len(stream, len, n);
     if let Some(normals) = normals {
@@ -223,6 +237,9 @@ pub(crate) fn check_inputs(
             });
         }
     }
+    if let (Some(m), Some(blocks)) = (morph, morph_blocks) {
+        blocks.check(m.targets.len(), n)?;
+    }
     if let Some(m) = morph {
         for (t, &w) in m.targets.iter().zip(m.weights) {
             if w == 0.0 {
@@ -247,6 +264,7 @@ pub(crate) fn check_inputs(
 pub(crate) fn source<'a>(
     skin: Option<(&'a [Mat4], &'a Influences)>,
     morph: Option<MorphInput<'a>>,
+    morph_blocks: Option<&'a MorphBlocks>,
     positions: &'a [[f32; 3]],
     normals: Option<&'a [[f32; 3]]>,
     tangents: Option<&'a [[f32; 4]]>,
@@ -262,6 +280,7 @@ pub(crate) fn source<'a>(
         mats,
         influences,
         morph,
+        morph_blocks,
         positions,
         normals: normals.unwrap_or(&[]),
         tangents: tangents.unwrap_or(&[]),

@@ -10,8 +10,9 @@
 
 use glam::Mat4;
 
-use crate::block::{madd, morph_block, Dst, Src, BLOCK};
+use crate::block::{madd, morph_block, moved_targets, Dst, Src, BLOCK};
 use crate::influences::{BlockPlan, Group, Packed};
+use crate::morph::active_mask;
 
 /// The name of the code version the skinning loop runs on this CPU: `"x86-64-v3 (AVX2+FMA)"`
 /// or `"portable"` (SSE2 on x86-64 via the compiler's vectorizer, the compile-time target
@@ -77,22 +78,29 @@ fn range<const FMA: bool, const S: bool, const N: bool, const T: bool>(
     let mut pb = [[0f32; 3]; BLOCK];
     let mut nb = [[0f32; 3]; BLOCK];
     let mut tb = [[0f32; 4]; BLOCK];
+    let active = src
+        .morph
+        .map_or(0, |(targets, weights)| active_mask(targets, weights));
     let mut off = 0;
     while off < len {
         let l = BLOCK.min(len - off);
         let v0 = start + off;
+        let moved = moved_targets(src, active, v0);
         #[allow(clippy::type_complexity)]
-        let (p, n, t): (&[[f32; 3]], &[[f32; 3]], &[[f32; 4]]) = match src.morph {
-            Some((targets, weights)) => {
-                morph_block::<FMA, N, T>(src, targets, weights, v0, l, &mut pb, &mut nb, &mut tb);
-                (&pb[..l], &nb[..l], &tb[..l])
-            }
-            None => (
-                &src.positions[v0..v0 + l],
-                if N { &src.normals[v0..v0 + l] } else { &[] },
-                if T { &src.tangents[v0..v0 + l] } else { &[] },
-            ),
-        };
+        let (p, n, t): (&[[f32; 3]], &[[f32; 3]], &[[f32; 4]]) =
+            match src.morph.filter(|_| moved != 0) {
+                Some((targets, weights)) => {
+                    morph_block::<FMA, N, T>(
+                        src, targets, weights, v0, l, &mut pb, &mut nb, &mut tb, moved,
+                    );
+                    (&pb[..l], &nb[..l], &tb[..l])
+                }
+                None => (
+                    &src.positions[v0..v0 + l],
+                    if N { &src.normals[v0..v0 + l] } else { &[] },
+                    if T { &src.tangents[v0..v0 + l] } else { &[] },
+                ),
+            };
         let po = &mut dst.positions[off..off + l];
         let no: &mut [[f32; 3]] = if N {
             &mut dst.normals[off..off + l]

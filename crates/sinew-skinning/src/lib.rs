@@ -63,6 +63,7 @@ mod influences;
 mod job;
 mod joints;
 mod kernel;
+mod morph;
 pub mod reference;
 mod strided;
 mod system;
@@ -75,6 +76,7 @@ pub use influences::{Influence4, InfluenceEncoding, InfluenceOptions, Influences
 pub use job::{MorphInput, SkinningJob, DEFAULT_CHUNK_VERTICES};
 pub use joints::compute_joint_matrices;
 pub use kernel::selected_target;
+pub use morph::MorphBlocks;
 pub use strided::{StridedOutput, StridedSkinningJob, StridedStream};
 pub use system::{
     joint_matrices_in_view, joint_matrices_in_world, PreparedMesh, PreparedPrimitive, SkinTarget,

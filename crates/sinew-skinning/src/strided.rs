@@ -7,7 +7,7 @@ use sinew_scene::MorphTarget;
 use crate::block::Dst;
 use crate::job::{check_inputs, source, MorphInput};
 use crate::kernel;
-use crate::{Influences, SkinningError};
+use crate::{Influences, MorphBlocks, SkinningError};
 
 /// Vertices deformed per pass through the kernel before they are scattered to the caller's
 /// memory: the scratch (40 bytes a vertex) stays in L1.
@@ -87,6 +87,7 @@ impl StridedOutput<'_> {
 pub struct StridedSkinningJob<'a> {
     skin: Option<(&'a [Mat4], &'a Influences)>,
     morph: Option<MorphInput<'a>>,
+    morph_blocks: Option<&'a MorphBlocks>,
     positions: &'a [[f32; 3]],
     normals: Option<&'a [[f32; 3]]>,
     tangents: Option<&'a [[f32; 4]]>,
@@ -100,6 +101,7 @@ impl<'a> StridedSkinningJob<'a> {
         Self {
             skin: None,
             morph: None,
+            morph_blocks: None,
             positions,
             normals: None,
             tangents: None,
@@ -128,6 +130,14 @@ impl<'a> StridedSkinningJob<'a> {
     /// Applies morph targets first, as [`SkinningJob::morph`](crate::SkinningJob::morph).
     pub fn morph(mut self, targets: &'a [MorphTarget], weights: &'a [f32]) -> Self {
         self.morph = Some(MorphInput { targets, weights });
+        self
+    }
+
+    /// Which blocks the morph targets move ([`MorphBlocks::new`] of the same targets, made
+    /// once): blocks that no weighted target moves skip the morph step. The same bits as
+    /// without.
+    pub fn morph_blocks(mut self, blocks: &'a MorphBlocks) -> Self {
+        self.morph_blocks = Some(blocks);
         self
     }
 
@@ -174,6 +184,7 @@ impl<'a> StridedSkinningJob<'a> {
             self.out.tangent.is_some().then_some(self.tangents),
             self.skin,
             self.morph,
+            self.morph_blocks,
         )
     }
 
@@ -187,6 +198,7 @@ impl<'a> StridedSkinningJob<'a> {
         let src = source(
             self.skin,
             self.morph,
+            self.morph_blocks,
             self.positions,
             self.normals.filter(|_| want_n),
             self.tangents.filter(|_| want_t),

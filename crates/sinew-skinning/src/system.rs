@@ -11,8 +11,8 @@ use sinew_scene::{GlobalTransform, Mesh, MeshBinding, MorphWeights, SkinBinding}
 
 use crate::joints::{check_lengths, joint_matrix};
 use crate::{
-    compute_joint_matrices, Influences, JointBounds, SkinnedBounds, SkinningError, SkinningJob,
-    DEFAULT_CHUNK_VERTICES,
+    compute_joint_matrices, Influences, JointBounds, MorphBlocks, SkinnedBounds, SkinningError,
+    SkinningJob, DEFAULT_CHUNK_VERTICES,
 };
 
 /// One primitive, prepared for deformation.
@@ -21,6 +21,8 @@ pub struct PreparedPrimitive {
     /// Its influences, `None` when it is not skinned (no skin on the node, or no
     /// `JOINTS_0`/`WEIGHTS_0` on the primitive): then only morph targets apply.
     pub influences: Option<Influences>,
+    /// Which blocks of vertices its morph targets move, `None` without targets.
+    pub morph_blocks: Option<MorphBlocks>,
 }
 
 /// A mesh prepared once for a skin of a given joint count, shared through `Arc` by every
@@ -48,6 +50,8 @@ impl PreparedMesh {
                         Some(joints) => Influences::from_primitive(p, joints)?,
                         None => None,
                     },
+                    morph_blocks: (!p.targets.is_empty())
+                        .then(|| MorphBlocks::new(&p.targets, p.vertex_count)),
                 })
             })
             .collect::<Result<_, SkinningError>>()?;
@@ -225,6 +229,9 @@ impl SkinnedMesh {
             }
             if !prim.targets.is_empty() {
                 job = job.morph(&prim.targets, weights);
+            }
+            if let Some(blocks) = &prep.morph_blocks {
+                job = job.morph_blocks(blocks);
             }
             if job.vertex_count() > chunk {
                 job.run_parallel(chunk)?;
@@ -509,6 +516,9 @@ impl SkinningSystem {
                 }
                 if !primitive.targets.is_empty() {
                     job = job.morph(&primitive.targets, weights);
+                }
+                if let Some(blocks) = &prep.morph_blocks {
+                    job = job.morph_blocks(blocks);
                 }
                 job.run().err().map(|e| (node, e))
             })

@@ -725,3 +725,52 @@ fn joint_matrices_agree_on_every_path() {
         Err(SkinningError::MissingJointTransform(3))
     );
 }
+
+/// With [`MorphBlocks`] (targets moving only some blocks), the job skips the other blocks'
+/// morph step and gives the same bits as without, on both loops; masks made for other
+/// targets are refused.
+#[test]
+fn morph_blocks_skip_unmoved_blocks_with_the_same_bits() {
+    let mut rng = Rng(41);
+    let mats: Vec<Mat4> = (0..8).map(|_| rng.mat()).collect();
+    let mut prim = random_primitive(&mut rng, 1000, 8, 1, 2);
+    // Target 0 moves vertices 100..200 only, target 1 vertices 900.. only.
+    for (k, keep) in [(0, 100..200), (1, 900..1000)] {
+        let t = &mut prim.targets[k];
+        for v in (0..1000).filter(|v| !keep.contains(v)) {
+            t.positions.as_mut().unwrap()[v] = [0.0; 3];
+            t.normals.as_mut().unwrap()[v] = [0.0; 3];
+            t.tangents.as_mut().unwrap()[v] = [0.0; 3];
+        }
+    }
+    let blocks = MorphBlocks::new(&prim.targets, 1000);
+    assert_eq!(blocks.moved_blocks(), 3 + 2);
+    let inf = Influences::from_primitive(&prim, 8).unwrap().unwrap();
+    let run = |blocks: Option<&MorphBlocks>| {
+        let mut o = [vec![[0.0f32; 3]; 1000], vec![[0.0f32; 3]; 1000]];
+        let mut t = vec![[0.0f32; 4]; 1000];
+        let [po, no] = &mut o;
+        let mut job = SkinningJob::new(&prim.positions, po)
+            .normals(prim.normals.as_ref().unwrap(), no)
+            .tangents(prim.tangents.as_ref().unwrap(), &mut t)
+            .skin(&mats, &inf)
+            .morph(&prim.targets, &[0.6, -0.3]);
+        if let Some(b) = blocks {
+            job = job.morph_blocks(b);
+        }
+        job.run().map(|()| (o, t))
+    };
+    for portable in [false, true] {
+        crate::kernel::FORCE_PORTABLE.with(|f| f.set(portable));
+        assert_eq!(run(Some(&blocks)).unwrap(), run(None).unwrap());
+    }
+    crate::kernel::FORCE_PORTABLE.with(|f| f.set(false));
+    let other = MorphBlocks::new(&prim.targets[..1], 1000);
+    assert!(matches!(
+        run(Some(&other)),
+        Err(SkinningError::LengthMismatch {
+            stream: "morph blocks",
+            ..
+        })
+    ));
+}
