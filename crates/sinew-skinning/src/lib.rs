@@ -8,7 +8,9 @@
 //!   inverseBindMatrix[j]` over plain slices, so skinned vertices come out in the mesh node's
 //!   space and the engine draws them with that node's [`GlobalTransform`](sinew_scene::GlobalTransform).
 //! * [`Influences`]: a primitive's JOINTS_n/WEIGHTS_n sets repacked once (weights renormalized,
-//!   joint indices validated), shared through `Arc` by every instance ([`PreparedMesh`],
+//!   joint indices validated, each block of 64 vertices ordered by influence count so that the
+//!   loop blends only the influences a vertex has), and [`MorphBlocks`] (which blocks each
+//!   morph target moves), shared through `Arc` by every instance ([`PreparedMesh`],
 //!   [`SkinningCache`]).
 //! * [`SkinningJob`]: explicit input and output slices, [`SkinningJob::validate`] then
 //!   [`SkinningJob::run`] (or [`SkinningJob::run_parallel`]): morph targets first, then linear
