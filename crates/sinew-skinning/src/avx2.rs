@@ -223,6 +223,27 @@ impl Blend for Compact4 {
     }
 }
 
+/// [`blend`] of a run's entry `i`, each weight read where it is stored (so that it is
+/// broadcast straight from memory, as a load rather than a shuffle).
+#[inline(always)]
+fn blend_head<E: Blend, const K: usize>(
+    s: V3,
+    mats: &[Mat4],
+    head: &E,
+    decoded: &E::Decoded,
+    i: usize,
+) -> [__m256; 2] {
+    let zero = s.avx._mm256_setzero_ps();
+    let [mut lo, mut hi] = [zero, zero];
+    for k in 0..K {
+        let m: [__m256; 2] = bytemuck::cast(mats[head.joint(k)]);
+        let wk = s.avx._mm256_set1_ps(head.weight(decoded, i, k));
+        lo = s.fma._mm256_fmadd_ps(m[0], wk, lo);
+        hi = s.fma._mm256_fmadd_ps(m[1], wk, hi);
+    }
+    [lo, hi]
+}
+
 /// Σ_{k<K} w_k · M_{j_k} (glTF 2.0 §3.7.3, `1 <= K <= 4`), as two halves: columns (x, y),
 /// (z, w).
 #[inline(always)]
@@ -454,8 +475,6 @@ impl<E: Blend> RunOf<'_, E> {
         } else {
             &self.inf[i * self.groups]
         };
-        // Written out: `array::map` is not always inlined, and a call per vertex costs more
-        // than the blend.
         match K {
             0 => {
                 let g = self.groups;
@@ -475,21 +494,7 @@ impl<E: Blend> RunOf<'_, E> {
                 m
             }
             1 => bytemuck::cast(self.mats[head.joint(0)]),
-            _ => {
-                let w = [0, 1, 2, 3];
-                let w = [
-                    head.weight(decoded, i, w[0]),
-                    head.weight(decoded, i, w[1]),
-                    head.weight(decoded, i, w[2]),
-                    head.weight(decoded, i, w[3]),
-                ];
-                blend::<K>(
-                    s,
-                    self.mats,
-                    [head.joint(0), head.joint(1), head.joint(2), head.joint(3)],
-                    &w,
-                )
-            }
+            _ => blend_head::<E, K>(s, self.mats, head, decoded, i),
         }
     }
 }
