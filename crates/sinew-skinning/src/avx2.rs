@@ -432,13 +432,16 @@ impl<E: Blend> RunOf<'_, E> {
     ) {
         let (p, n, t, po, no, to) = io;
         let count = self.order.len();
+        // With one group, entry `i` is `inf[i]`: sliced to the run so that it is not
+        // bounds-checked per vertex.
+        let inf = if G1 { &self.inf[..count] } else { self.inf };
         let mut decoded = E::Decoded::default();
         if K > 1 {
             E::decode(s, self.inf.iter().step_by(self.groups), &mut decoded);
         }
         if SORTED {
             for (i, &local) in self.order.iter().enumerate() {
-                let m = self.matrix::<K, G1>(s, &decoded, i);
+                let m = self.matrix::<K, G1>(s, inf, &decoded, i);
                 vertex::<true, N, T>(s, m, usize::from(local), (p, n, t, po, no, to));
             }
         } else {
@@ -455,7 +458,7 @@ impl<E: Blend> RunOf<'_, E> {
             };
             let to = if T { &mut to[r] } else { to };
             for i in 0..count {
-                let m = self.matrix::<K, G1>(s, &decoded, i);
+                let m = self.matrix::<K, G1>(s, inf, &decoded, i);
                 vertex::<false, N, T>(s, m, i, (p, n, t, &mut *po, &mut *no, &mut *to));
             }
         }
@@ -466,20 +469,17 @@ impl<E: Blend> RunOf<'_, E> {
     fn matrix<const K: usize, const G1: bool>(
         &self,
         s: V3,
+        inf: &[E],
         decoded: &E::Decoded,
         i: usize,
     ) -> [__m256; 2] {
         let zero = [s.avx._mm256_setzero_ps(); 2];
-        let head = if G1 {
-            &self.inf[i]
-        } else {
-            &self.inf[i * self.groups]
-        };
+        let head = if G1 { &inf[i] } else { &inf[i * self.groups] };
         match K {
             0 => {
                 let g = self.groups;
                 let mut m = zero;
-                for a in &self.inf[i * g..(i + 1) * g] {
+                for a in &inf[i * g..(i + 1) * g] {
                     let b = blend::<4>(
                         s,
                         self.mats,
