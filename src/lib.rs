@@ -19,7 +19,9 @@
 //! Every error type is in the [`prelude`] (the loader's as `GltfError`).
 //!
 //! Cargo features: `gltf` (hand over a document parsed by the [`gltf`](https://docs.rs/gltf)
-//! crate: `GltfAsset::from_gltf`), `wgpu` and `vulkan` (GPU skinning back ends).
+//! crate: `GltfAsset::from_gltf`), `wgpu` and `vulkan` (GPU skinning back ends), `render`
+//! (`sinew::render`: the `sinew-render` preview renderer on wgpu, which draws CPU-skinned
+//! meshes and the GPU skinning system's output in place).
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
@@ -30,6 +32,9 @@ pub use runtime::{FrameReport, Runtime, RuntimeError};
 pub use sinew_animation as animation;
 #[doc(inline)]
 pub use sinew_gltf as gltf;
+#[cfg(feature = "render")]
+#[doc(inline)]
+pub use sinew_render as render;
 #[doc(inline)]
 pub use sinew_scene as scene;
 #[doc(inline)]
@@ -57,6 +62,7 @@ pub mod prelude {
     pub use sinew_transform::{HierarchyError, TransformError};
 
     pub use sinew_animation::{
-        animate, AdditiveReference, AnimationPlayer, LoopMode, PlayingClip, RuntimeClip,
+        animate, AdditiveReference, AnimationEvent, AnimationPlayer, LoopMode, PlayerEvent,
+        PlayingClip, RuntimeClip,
     };
 }
