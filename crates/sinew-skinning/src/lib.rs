@@ -8,7 +8,9 @@
 //!   inverseBindMatrix[j]` over plain slices, so skinned vertices come out in the mesh node's
 //!   space and the engine draws them with that node's [`GlobalTransform`](sinew_scene::GlobalTransform).
 //! * [`Influences`]: a primitive's JOINTS_n/WEIGHTS_n sets repacked once (weights renormalized,
-//!   joint indices validated), shared through `Arc` by every instance ([`PreparedMesh`],
+//!   joint indices validated, each block of 64 vertices ordered by influence count so that the
+//!   loop blends only the influences a vertex has), and [`MorphBlocks`] (which blocks each
+//!   morph target moves), shared through `Arc` by every instance ([`PreparedMesh`],
 //!   [`SkinningCache`]).
 //! * [`SkinningJob`]: explicit input and output slices, [`SkinningJob::validate`] then
 //!   [`SkinningJob::run`] (or [`SkinningJob::run_parallel`]): morph targets first, then linear
@@ -63,6 +65,7 @@ mod influences;
 mod job;
 mod joints;
 mod kernel;
+mod morph;
 pub mod reference;
 mod strided;
 mod system;
@@ -71,10 +74,11 @@ mod tests;
 
 pub use bounds::{JointBounds, SkinnedBounds};
 pub use error::SkinningError;
-pub use influences::{Influence4, Influences};
+pub use influences::{Influence4, InfluenceEncoding, InfluenceOptions, Influences};
 pub use job::{MorphInput, SkinningJob, DEFAULT_CHUNK_VERTICES};
 pub use joints::compute_joint_matrices;
 pub use kernel::selected_target;
+pub use morph::MorphBlocks;
 pub use strided::{StridedOutput, StridedSkinningJob, StridedStream};
 pub use system::{
     joint_matrices_in_view, joint_matrices_in_world, PreparedMesh, PreparedPrimitive, SkinTarget,
