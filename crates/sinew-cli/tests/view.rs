@@ -434,6 +434,42 @@ mod xdnd {
     };
     use x11rb::protocol::Event;
 
+    /// Answers the target's request for the selection (text/uri-list): the file's URI in the
+    /// property it names, then a SelectionNotify.
+    fn serve_selection(
+        conn: &impl Connection,
+        request: &xproto::SelectionRequestEvent,
+        uri_list: u32,
+        uri: &str,
+    ) -> Result<(), Box<dyn std::error::Error>> {
+        let property = if request.property == x11rb::NONE {
+            request.target
+        } else {
+            request.property
+        };
+        conn.change_property(
+            PropMode::REPLACE,
+            request.requestor,
+            property,
+            uri_list,
+            8,
+            uri.len() as u32,
+            uri.as_bytes(),
+        )?;
+        let notify = SelectionNotifyEvent {
+            response_type: xproto::SELECTION_NOTIFY_EVENT,
+            sequence: 0,
+            time: request.time,
+            requestor: request.requestor,
+            selection: request.selection,
+            target: request.target,
+            property,
+        };
+        conn.send_event(false, request.requestor, EventMask::NO_EVENT, notify)?;
+        conn.flush()?;
+        Ok(())
+    }
+
     /// Drops `path` on `window` (an X window id, as xdotool prints it) of `display`.
     pub fn drop_file(display: &str, window: &str, path: &Path) -> Result<(), String> {
         let fail = |e: &dyn std::fmt::Display| format!("XDND: {e}");
@@ -506,34 +542,7 @@ mod xdnd {
             };
             match event {
                 Event::SelectionRequest(request) => {
-                    // The target converts the selection to text/uri-list: hand it the file.
-                    let property = if request.property == x11rb::NONE {
-                        request.target
-                    } else {
-                        request.property
-                    };
-                    conn.change_property(
-                        PropMode::REPLACE,
-                        request.requestor,
-                        property,
-                        uri_list,
-                        8,
-                        uri.len() as u32,
-                        uri.as_bytes(),
-                    )
-                    .map_err(|e| fail(&e))?;
-                    let notify = SelectionNotifyEvent {
-                        response_type: xproto::SELECTION_NOTIFY_EVENT,
-                        sequence: 0,
-                        time: request.time,
-                        requestor: request.requestor,
-                        selection: request.selection,
-                        target: request.target,
-                        property,
-                    };
-                    conn.send_event(false, request.requestor, EventMask::NO_EVENT, notify)
-                        .map_err(|e| fail(&e))?;
-                    conn.flush().map_err(|e| fail(&e))?;
+                    serve_selection(&conn, &request, uri_list, &uri).map_err(|e| fail(&e))?;
                     served = true;
                 }
                 Event::ClientMessage(message) if message.type_ == status => {
