@@ -167,26 +167,13 @@ pub(crate) struct RootTrack {
 }
 
 /// Per clip of an asset, its root channels as a clip of their own (the root is node 0
-/// there): built once per asset and root node, shared by every player (cached by the clips'
-/// `Arc` identity while a player holds them).
-type RootClips = Arc<[RuntimeClip]>;
-type RootCache = Vec<(Weak<[Arc<AnimationClip>]>, usize, Weak<[RuntimeClip]>)>;
-static ROOT_CACHE: Mutex<RootCache> = Mutex::new(Vec::new());
-
+/// there); built with the rest of [`RootMotionShared`], so once per asset, settings and rest
+/// pose.
 fn root_clips(
-    animations: &Arc<[Arc<AnimationClip>]>,
+    animations: &[Arc<AnimationClip>],
     node: usize,
-) -> Result<RootClips, AnimationError> {
-    let mut cache = ROOT_CACHE.lock().unwrap_or_else(|e| e.into_inner());
-    cache.retain(|(a, _, r)| a.strong_count() > 0 && r.strong_count() > 0);
-    for (a, n, r) in cache.iter() {
-        if let (Some(a), Some(r)) = (a.upgrade(), r.upgrade()) {
-            if *n == node && Arc::ptr_eq(&a, animations) {
-                return Ok(r);
-            }
-        }
-    }
-    let built: RootClips = animations
+) -> Result<Vec<RuntimeClip>, AnimationError> {
+    animations
         .iter()
         .map(|clip| {
             // Only the root's channels, and only their time arrays (sampling locates the key
@@ -221,10 +208,7 @@ fn root_clips(
                 markers: Vec::new(),
             })
         })
-        .collect::<Result<Vec<_>, _>>()?
-        .into();
-    cache.push((Arc::downgrade(animations), node, Arc::downgrade(&built)));
-    Ok(built)
+        .collect()
 }
 
 /// What a player keeps for root motion.
@@ -276,7 +260,7 @@ pub(crate) struct RootMotionShared {
     rest_twist_local: Quat,
     rest: Transform,
     /// Per clip of the asset.
-    clips: RootClips,
+    clips: Vec<RuntimeClip>,
     tracks: Vec<RootTrack>,
 }
 
