@@ -22,6 +22,7 @@ use sinew::skinning::gpu::wgpu_backend::WgpuSkinner;
 use sinew::skinning::gpu::GpuSkinningSystem;
 use sinew::skinning::{SkinnedBounds, SkinningSystem};
 use sinew::transform::{Prefetch, TransformPropagation};
+use sinew_render::Bounds;
 
 /// The asset at `file`, or the built-in demo; the error names the file. A panic inside the
 /// loader (a bug: it is written to return errors) is turned into an error too, so that a
@@ -178,7 +179,7 @@ impl Scene {
         TransformPropagation::new()
             .run(&mut world)
             .map_err(|e| e.to_string())?;
-        let (lo, hi) = rest_bounds(&world);
+        let (lo, hi) = world_box(&world, false);
         let size = if lo.cmple(hi).all() {
             (hi - lo).max_element()
         } else {
@@ -492,38 +493,33 @@ impl Scene {
     /// The box around every mesh node this frame, in world space: the skinned bounds the
     /// skinning systems write, else the rest positions.
     pub fn bounds(&self) -> (Vec3, Vec3) {
-        let mut lo = Vec3::splat(f32::INFINITY);
-        let mut hi = Vec3::splat(f32::NEG_INFINITY);
-        let mut query = self
-            .world
-            .query::<(&MeshBinding, &GlobalTransform, Option<&SkinnedBounds>)>();
-        for (binding, global, skinned) in query.iter() {
-            let local = match skinned {
-                Some(b) => Some((b.min, b.max)),
-                None => mesh_bounds(binding),
-            };
-            if let Some((a, b)) = local {
-                let (a, b) = transformed_box(&global.0.to_mat4(), a, b);
-                lo = lo.min(a);
-                hi = hi.max(b);
-            }
-        }
-        (lo, hi)
+        world_box(&self.world, true)
     }
 }
 
-/// The rest positions' box of every mesh node of `world`, in world space.
-fn rest_bounds(world: &World) -> (Vec3, Vec3) {
-    let mut lo = Vec3::splat(f32::INFINITY);
-    let mut hi = Vec3::splat(f32::NEG_INFINITY);
-    for (binding, global) in world.query::<(&MeshBinding, &GlobalTransform)>().iter() {
-        if let Some((a, b)) = mesh_bounds(binding) {
-            let (a, b) = transformed_box(&global.0.to_mat4(), a, b);
-            lo = lo.min(a);
-            hi = hi.max(b);
+/// The box around every mesh node of `world`, in world space: each node's box (its
+/// `SkinnedBounds` when `skinned` and it has one, else its mesh's rest positions) moved by
+/// its `GlobalTransform`, corner by corner.
+fn world_box(world: &World, skinned: bool) -> (Vec3, Vec3) {
+    let mut bounds = Bounds::default();
+    let mut query = world.query::<(&MeshBinding, &GlobalTransform, Option<&SkinnedBounds>)>();
+    for (binding, global, skinned_bounds) in query.iter() {
+        let local = match skinned_bounds.filter(|_| skinned) {
+            Some(b) => Some((b.min, b.max)),
+            None => mesh_bounds(binding),
+        };
+        let Some((lo, hi)) = local else { continue };
+        let matrix = global.0.to_mat4();
+        for corner in 0..8 {
+            let pick = |bit: usize, a: f32, b: f32| if corner & bit == 0 { a } else { b };
+            bounds.add_point(matrix.transform_point3(Vec3::new(
+                pick(1, lo.x, hi.x),
+                pick(2, lo.y, hi.y),
+                pick(4, lo.z, hi.z),
+            )));
         }
     }
-    (lo, hi)
+    (bounds.min, bounds.max)
 }
 
 /// The box of a mesh's rest positions, in the mesh node's space.
@@ -535,23 +531,6 @@ fn mesh_bounds(binding: &MeshBinding) -> Option<(Vec3, Vec3)> {
         .filter_map(|p| p.bounds())
         .map(|(a, b)| (Vec3::from(a), Vec3::from(b)))
         .reduce(|(a, b), (c, d)| (a.min(c), b.max(d)))
-}
-
-/// The axis-aligned box around the box `lo..hi` moved by `matrix`.
-fn transformed_box(matrix: &sinew::glam::Mat4, lo: Vec3, hi: Vec3) -> (Vec3, Vec3) {
-    let mut out = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-    for corner in 0..8 {
-        let pick = |bit: usize, a: f32, b: f32| if corner & bit == 0 { a } else { b };
-        let p = matrix.transform_point3(Vec3::new(
-            pick(1, lo.x, hi.x),
-            pick(2, lo.y, hi.y),
-            pick(4, lo.z, hi.z),
-        ));
-        if p.is_finite() {
-            out = (out.0.min(p), out.1.max(p));
-        }
-    }
-    out
 }
 
 /// Every node of `asset` as a tree entry, and the default scene's roots (or, without a
