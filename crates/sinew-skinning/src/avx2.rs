@@ -2,15 +2,16 @@
 //! `kernel::run_range`.
 //!
 //! Blending is done two matrix columns at a time in 256-bit registers (8 fused multiply-adds
-//! for four influences), transforms in 128-bit columns with FMA, and normals/tangents are
-//! normalized in registers with `rsqrt` refined by one Newton–Raphson step (relative error
-//! about 1e-7, far inside the 1e-3 the oracle asks of normals), so the divider never limits.
+//! for four influences), transforms in 128-bit columns with FMA. Normals and tangents are
+//! normalized afterwards in a pass of their own over each block, eight side by side, with
+//! `rsqrt` refined by one Newton–Raphson step (relative error about 1e-7, far inside the 1e-3
+//! the oracle asks of normals), so the divider never limits.
 //!
 //! Safe Rust throughout: the `pulp` crate detects the CPU features once and hands out a
 //! token ([`V3`]) whose methods are the intrinsics, callable only when the features exist;
 //! memory goes through slices and `bytemuck` casts.
 
-use core::arch::x86_64::{__m128, __m256};
+use core::arch::x86_64::{__m128, __m256, _CMP_GT_OQ};
 
 use glam::Mat4;
 use pulp::x86::V3;
@@ -64,6 +65,7 @@ fn range<const N: bool, const T: bool>(s: V3, src: &Src<'_>, start: usize, dst: 
     let mut pb = [[0f32; 3]; BLOCK];
     let mut nb = [[0f32; 3]; BLOCK];
     let mut tb = [[0f32; 4]; BLOCK];
+    let mut scratch = Scratch::default();
     let active = src
         .morph
         .map_or(0, |(targets, weights)| active_mask(targets, weights));
@@ -111,8 +113,12 @@ fn range<const N: bool, const T: bool>(s: V3, src: &Src<'_>, start: usize, dst: 
                 };
                 let entries = v0 * g..(v0 + l) * g;
                 match influences.packed() {
-                    Packed::Wide(d) => skin_block::<_, N, T>(s, &block, &d[entries], io),
-                    Packed::Compact(d) => skin_block::<_, N, T>(s, &block, &d[entries], io),
+                    Packed::Wide(d) => {
+                        skin_block::<_, N, T>(s, &block, &d[entries], io, &mut scratch)
+                    }
+                    Packed::Compact(d) => {
+                        skin_block::<_, N, T>(s, &block, &d[entries], io, &mut scratch)
+                    }
                 }
             }
         }
@@ -302,34 +308,6 @@ fn normalize(s: V3, v: __m128) -> __m128 {
     s.sse._mm_and_ps(s.sse._mm_mul_ps(v, r), nonzero)
 }
 
-/// Normalizes two vectors at once (normal and tangent): both squared lengths in one
-/// register, one `rsqrt` and Newton–Raphson step for both.
-#[inline(always)]
-fn normalize2(s: V3, a: __m128, b: __m128) -> (__m128, __m128) {
-    let aa = s.sse._mm_mul_ps(a, a);
-    let bb = s.sse._mm_mul_ps(b, b);
-    // lo = (a0, b0, a1, b1), hi = (a2, b2, ·, ·): lanes 0 and 1 of lo + lo.zw + hi are
-    // |a|² and |b|² (the w lanes never enter).
-    let lo = s.sse._mm_unpacklo_ps(aa, bb);
-    let hi = s.sse._mm_unpackhi_ps(aa, bb);
-    let d = s
-        .sse
-        ._mm_add_ps(s.sse._mm_add_ps(lo, s.sse._mm_movehl_ps(lo, lo)), hi);
-    let r = s.sse._mm_rsqrt_ps(d);
-    let half_d = s.sse._mm_mul_ps(d, s.sse._mm_set1_ps(0.5));
-    let r = s.sse._mm_mul_ps(
-        r,
-        s.fma
-            ._mm_fnmadd_ps(s.sse._mm_mul_ps(half_d, r), r, s.sse._mm_set1_ps(1.5)),
-    );
-    let r = s
-        .sse
-        ._mm_and_ps(r, s.sse._mm_cmpgt_ps(d, s.sse._mm_setzero_ps()));
-    let ra = s.sse._mm_shuffle_ps::<0b00_00_00_00>(r, r);
-    let rb = s.sse._mm_shuffle_ps::<0b01_01_01_01>(r, r);
-    (s.sse._mm_mul_ps(a, ra), s.sse._mm_mul_ps(b, rb))
-}
-
 /// Stores xyz as element `v` of a packed `[f32; 3]` stream: one 16-byte store whose fourth
 /// lane spills into element `v + 1` (written next), except for the last element.
 #[inline(always)]
@@ -352,18 +330,49 @@ fn load3(s: V3, x: [f32; 3]) -> __m128 {
     s.sse._mm_setr_ps(x[0], x[1], x[2], 0.0)
 }
 
+/// A block's normals and tangents transformed but not yet normalized (xyz, and a tangent's w).
+///
+/// The vertex loop stores them here and a second loop over the block normalizes them into the
+/// outputs, eight vectors at a time side by side ([`normalize8`]). In one loop, each vertex's
+/// chain of dependent instructions (joint index → matrix loads → blend → transform → length →
+/// `rsqrt` step, about 80 cycles) is longer than the out-of-order window can overlap across
+/// vertices, so the processor waited on the normalization at the end of every vertex; split
+/// off, the vertex loop's chain ends at the transform, and eight lengths take one `rsqrt`
+/// instead of eight `dpps`. Outputs are only written, never read back (they may be a mapped
+/// GPU buffer).
+struct Scratch {
+    normals: [[f32; 4]; BLOCK],
+    tangents: [[f32; 4]; BLOCK],
+}
+
+impl Default for Scratch {
+    fn default() -> Self {
+        Self {
+            normals: [[0.0; 4]; BLOCK],
+            tangents: [[0.0; 4]; BLOCK],
+        }
+    }
+}
+
 /// Skins one block: each run of its plan (vertices with 1, 2, 3, 4 influences, then those
-/// with more) in a loop made for that count.
+/// with more) in a loop made for that count, then normalizes its normals and tangents.
 #[inline(always)]
-fn skin_block<E: Blend, const N: bool, const T: bool>(s: V3, b: &Block<'_>, inf: &[E], io: Io<'_>) {
-    let (p, n, t, po, no, to) = io;
+fn skin_block<E: Blend, const N: bool, const T: bool>(
+    s: V3,
+    b: &Block<'_>,
+    inf: &[E],
+    io: Io<'_>,
+    scratch: &mut Scratch,
+) {
+    let (p, n, t, po, no_out, to_out) = io;
     let l = po.len();
     let p = &p[..l];
     let n = if N { &n[..l] } else { n };
     let t = if T { &t[..l] } else { t };
     let po: &mut [f32] = bytemuck::cast_slice_mut(po);
-    let no: &mut [f32] = bytemuck::cast_slice_mut(if N { &mut no[..l] } else { no });
-    let to = if T { &mut to[..l] } else { to };
+    let Scratch { normals, tangents } = scratch;
+    let no: &mut [[f32; 4]] = if N { &mut normals[..l] } else { &mut [] };
+    let to: &mut [[f32; 4]] = if T { &mut tangents[..l] } else { &mut [] };
     let g = b.groups;
     let mut first = 0;
     for (class, &count) in b.plan.runs.iter().enumerate() {
@@ -398,6 +407,92 @@ fn skin_block<E: Blend, const N: bool, const T: bool>(s: V3, b: &Block<'_>, inf:
         }
         first += count;
     }
+    finish::<N, T>(s, normals, tangents, no_out, to_out);
+}
+
+/// Normalizes a block's transformed normals and tangents (`Scratch`) into the outputs (the
+/// first `no.len()` / `to.len()` vertices), eight at a time side by side.
+#[inline(always)]
+fn finish<const N: bool, const T: bool>(
+    s: V3,
+    normals: &[[f32; 4]; BLOCK],
+    tangents: &[[f32; 4]; BLOCK],
+    no: &mut [[f32; 3]],
+    to: &mut [[f32; 4]],
+) {
+    if N {
+        let l = no.len();
+        let no: &mut [f32] = bytemuck::cast_slice_mut(no);
+        for (g, rows) in normals.chunks_exact(8).take(l.div_ceil(8)).enumerate() {
+            let rows = normalize8(s, bytemuck::cast(<[[f32; 4]; 8]>::try_from(rows).unwrap()));
+            for (k, &row) in rows.iter().enumerate() {
+                let v = 8 * g + 2 * k;
+                if v < l {
+                    store3(no, v, s.avx._mm256_castps256_ps128(row));
+                }
+                if v + 1 < l {
+                    store3(no, v + 1, s.avx._mm256_extractf128_ps::<1>(row));
+                }
+            }
+        }
+    }
+    if T {
+        let l = to.len();
+        for (g, rows) in tangents.chunks_exact(8).take(l.div_ceil(8)).enumerate() {
+            let rows = normalize8(s, bytemuck::cast(<[[f32; 4]; 8]>::try_from(rows).unwrap()));
+            let out: [[f32; 4]; 8] = bytemuck::cast(rows);
+            let n = 8.min(l - 8 * g);
+            to[8 * g..8 * g + n].copy_from_slice(&out[..n]);
+        }
+    }
+}
+
+/// The in-lane 4×4 transpose of four rows: rows (a|b), (c|d), (e|f), (g|h) of four floats
+/// each become the columns x, y, z, w of (a, c, e, g | b, d, f, h); applied twice it gives
+/// the rows back.
+#[inline(always)]
+fn transpose(s: V3, r: [__m256; 4]) -> [__m256; 4] {
+    let t0 = s.avx._mm256_unpacklo_ps(r[0], r[1]);
+    let t1 = s.avx._mm256_unpackhi_ps(r[0], r[1]);
+    let t2 = s.avx._mm256_unpacklo_ps(r[2], r[3]);
+    let t3 = s.avx._mm256_unpackhi_ps(r[2], r[3]);
+    [
+        s.avx._mm256_shuffle_ps::<0b01_00_01_00>(t0, t2),
+        s.avx._mm256_shuffle_ps::<0b11_10_11_10>(t0, t2),
+        s.avx._mm256_shuffle_ps::<0b01_00_01_00>(t1, t3),
+        s.avx._mm256_shuffle_ps::<0b11_10_11_10>(t1, t3),
+    ]
+}
+
+/// Eight vectors (two to a row, xyzw) normalized by their xyz (zero stays zero), w kept: one
+/// `rsqrt` refined by one Newton–Raphson step for all eight.
+#[inline(always)]
+fn normalize8(s: V3, rows: [__m256; 4]) -> [__m256; 4] {
+    let [x, y, z, w] = transpose(s, rows);
+    let d = s
+        .fma
+        ._mm256_fmadd_ps(z, z, s.fma._mm256_fmadd_ps(y, y, s.avx._mm256_mul_ps(x, x)));
+    let r = s.avx._mm256_rsqrt_ps(d);
+    // r' = r · (1.5 − 0.5 · d · r²).
+    let half_d = s.avx._mm256_mul_ps(d, s.avx._mm256_set1_ps(0.5));
+    let r = s.avx._mm256_mul_ps(
+        r,
+        s.fma
+            ._mm256_fnmadd_ps(s.avx._mm256_mul_ps(half_d, r), r, s.avx._mm256_set1_ps(1.5)),
+    );
+    let nonzero = s
+        .avx
+        ._mm256_cmp_ps::<_CMP_GT_OQ>(d, s.avx._mm256_setzero_ps());
+    let r = s.avx._mm256_and_ps(r, nonzero);
+    transpose(
+        s,
+        [
+            s.avx._mm256_mul_ps(x, r),
+            s.avx._mm256_mul_ps(y, r),
+            s.avx._mm256_mul_ps(z, r),
+            w,
+        ],
+    )
 }
 
 /// One run of a block's plan: `inf` holds its entries' groups, `order` their vertices.
@@ -410,13 +505,14 @@ struct RunOf<'a, E> {
     first: usize,
 }
 
-/// A block's streams with the positions and normals out as flat `f32` (packed by 3).
+/// A block's streams with the positions out as flat `f32` (packed by 3), normals and
+/// tangents out to the block's `Scratch`.
 type FlatIo<'a> = (
     &'a [[f32; 3]],
     &'a [[f32; 3]],
     &'a [[f32; 4]],
     &'a mut [f32],
-    &'a mut [f32],
+    &'a mut [[f32; 4]],
     &'a mut [[f32; 4]],
 );
 
@@ -451,11 +547,7 @@ impl<E: Blend> RunOf<'_, E> {
             let n = if N { &n[r.clone()] } else { n };
             let t = if T { &t[r.clone()] } else { t };
             let po = &mut po[3 * r.start..3 * r.end];
-            let no = if N {
-                &mut no[3 * r.start..3 * r.end]
-            } else {
-                no
-            };
+            let no = if N { &mut no[r.clone()] } else { no };
             let to = if T { &mut to[r] } else { to };
             for i in 0..count {
                 let m = self.matrix::<K, G1>(s, inf, &decoded, i);
@@ -499,7 +591,8 @@ impl<E: Blend> RunOf<'_, E> {
     }
 }
 
-/// Transforms vertex `v` of the streams by the blended matrix `m` and stores it.
+/// Transforms vertex `v` of the streams by the blended matrix `m` and stores it (normals and
+/// tangents not yet normalized).
 #[inline(always)]
 fn vertex<const SORTED: bool, const N: bool, const T: bool>(
     s: V3,
@@ -510,17 +603,12 @@ fn vertex<const SORTED: bool, const N: bool, const T: bool>(
     let (p, n, t, po, no, to) = io;
     let c = columns(s, m);
     store::<SORTED>(po, v, point(s, &c, p[v]));
-    if N && T {
+    if N {
+        no[v] = bytemuck::cast(vector(s, &c, n[v]));
+    }
+    if T {
         let tv = t[v];
-        let tx = vector(s, &c, [tv[0], tv[1], tv[2]]);
-        let (nn, tt) = normalize2(s, vector(s, &c, n[v]), tx);
-        store::<SORTED>(no, v, nn);
-        to[v] = with_w(s, tt, tv[3]);
-    } else if N {
-        store::<SORTED>(no, v, normalize(s, vector(s, &c, n[v])));
-    } else if T {
-        let tv = t[v];
-        to[v] = with_w(s, normalize(s, vector(s, &c, [tv[0], tv[1], tv[2]])), tv[3]);
+        to[v] = with_w(s, vector(s, &c, [tv[0], tv[1], tv[2]]), tv[3]);
     }
 }
 

@@ -397,6 +397,56 @@ fn assert_within_compact_bound(
     eprintln!("compact positions: worst error / spread = {worst:e}");
 }
 
+/// Normals and tangents are normalized in a pass of their own, eight at a time: every length
+/// of a block's last group (meshes of 1 to 72 vertices), each stream alone and both, with
+/// zero vectors that must stay zero, against the reference.
+#[test]
+fn normals_and_tangents_alone_and_every_tail_length_match_the_reference() {
+    let mut rng = Rng(29);
+    let mats: Vec<Mat4> = (0..12).map(|_| rng.mat()).collect();
+    for vertices in 1..=72 {
+        let mut prim = random_primitive(&mut rng, vertices, 12, 1, 0);
+        let last = vertices - 1;
+        prim.normals.as_mut().unwrap()[last] = [0.0; 3];
+        prim.tangents.as_mut().unwrap()[last / 2] = [0.0, 0.0, 0.0, -1.0];
+        let inf = Influences::new(&prim.joints, &prim.weights, mats.len()).unwrap();
+        for (normals, tangents) in [(true, false), (false, true), (true, true)] {
+            let r = reference::deform(
+                &ReferenceInput {
+                    positions: &prim.positions,
+                    normals: prim.normals.as_deref().filter(|_| normals),
+                    tangents: prim.tangents.as_deref().filter(|_| tangents),
+                    joints: &prim.joints,
+                    weights: &prim.weights,
+                    targets: &[],
+                    morph_weights: &[],
+                },
+                &mats,
+            );
+            let mut p = vec![[0.0; 3]; vertices];
+            let mut n = vec![[9.0; 3]; if normals { vertices } else { 0 }];
+            let mut t = vec![[9.0; 4]; if tangents { vertices } else { 0 }];
+            let mut job = SkinningJob::new(&prim.positions, &mut p).skin(&mats, &inf);
+            if normals {
+                job = job.normals(prim.normals.as_ref().unwrap(), &mut n);
+            }
+            if tangents {
+                job = job.tangents(prim.tangents.as_ref().unwrap(), &mut t);
+            }
+            job.run().unwrap();
+            assert_close(&p, &r.positions, 1e-5, "positions");
+            assert_close(&n, &r.normals, 1e-5, "normals");
+            assert_close(&t, &r.tangents, 1e-5, "tangents");
+            if normals {
+                assert_eq!(n[last], [0.0; 3], "{vertices} vertices: zero normal");
+            }
+            if tangents {
+                assert_eq!(t[last / 2], [0.0, 0.0, 0.0, -1.0], "{vertices} vertices");
+            }
+        }
+    }
+}
+
 #[test]
 fn chunked_and_parallel_are_bit_identical() {
     let mut rng = Rng(17);
