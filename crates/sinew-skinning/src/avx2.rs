@@ -423,15 +423,20 @@ fn finish<const N: bool, const T: bool>(
     if N {
         let l = no.len();
         let no: &mut [f32] = bytemuck::cast_slice_mut(no);
-        for (g, rows) in normals.chunks_exact(8).take(l.div_ceil(8)).enumerate() {
+        // Whole groups of eight first, so that their stores are not checked one by one.
+        let whole = l / 8;
+        let groups = normals.chunks_exact(8).take(l.div_ceil(8));
+        for (g, rows) in groups.enumerate() {
             let rows = normalize8(s, bytemuck::cast(<[[f32; 4]; 8]>::try_from(rows).unwrap()));
-            for (k, &row) in rows.iter().enumerate() {
-                let v = 8 * g + 2 * k;
-                if v < l {
-                    store3(no, v, s.avx._mm256_castps256_ps128(row));
+            let rows: [__m128; 8] = bytemuck::cast(rows);
+            if g < whole {
+                let out = &mut no[24 * g..24 * g + 24];
+                for (k, &row) in rows.iter().enumerate() {
+                    store3(out, k, row);
                 }
-                if v + 1 < l {
-                    store3(no, v + 1, s.avx._mm256_extractf128_ps::<1>(row));
+            } else {
+                for (k, &row) in rows.iter().enumerate().take(l - 8 * g) {
+                    store3(no, 8 * g + k, row);
                 }
             }
         }
