@@ -446,8 +446,14 @@ fn finish<const N: bool, const T: bool>(
         for (g, rows) in tangents.chunks_exact(8).take(l.div_ceil(8)).enumerate() {
             let rows = normalize8(s, bytemuck::cast(<[[f32; 4]; 8]>::try_from(rows).unwrap()));
             let out: [[f32; 4]; 8] = bytemuck::cast(rows);
-            let n = 8.min(l - 8 * g);
-            to[8 * g..8 * g + n].copy_from_slice(&out[..n]);
+            match to.get_mut(8 * g..8 * g + 8) {
+                // A copy of fixed length (four 32-byte stores), not a call to `memcpy`.
+                Some(to) => to.copy_from_slice(&out),
+                None => {
+                    let n = l - 8 * g;
+                    to[8 * g..].copy_from_slice(&out[..n]);
+                }
+            }
         }
     }
 }
