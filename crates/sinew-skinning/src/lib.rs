@@ -17,8 +17,8 @@
 //!   blend skinning, written straight into the caller's slices (for example an engine's mapped
 //!   vertex buffer). On x86-64 CPUs with AVX2+FMA (detected at run time through the `pulp`
 //!   crate, in safe Rust) a hand-vectorized loop: four influences blended with eight 256-bit
-//!   fused multiply-adds, normals and tangents renormalized in registers; elsewhere a
-//!   portable loop. No allocation per frame; rayon splits large meshes into chunks with
+//!   fused multiply-adds, normals and tangents renormalized afterwards, eight at a time, in a
+//!   second pass over each block; elsewhere a portable loop. No allocation per frame; rayon splits large meshes into chunks with
 //!   bit-identical results. [`reference`](mod@reference) is the plain scalar version everything is checked
 //!   (and benchmarked) against.
 //! * [`SkinningSystem`]: the `hecs` system that runs all of it for every mesh node and writes
