@@ -11,7 +11,7 @@
 //! correction is rigid; so after a solve only the chain's subtree is updated, not the whole
 //! hierarchy propagated again.
 
-use glam::{Mat4, Quat, Vec3};
+use glam::{Mat4, Quat, Vec3, Vec3A, Vec4};
 use hecs::{Entity, World};
 use sinew_scene::{Affine3x4, Children, GlobalTransform};
 
@@ -111,18 +111,65 @@ fn weighted(q: Quat, weight: f32) -> Quat {
     Quat::IDENTITY.lerp(q, weight.max(0.0))
 }
 
-/// The rotation about the unit `axis` that turns the unit `from` onto the unit `to`, both
-/// perpendicular to it: the shortest arc between them (whose axis is `±axis`), or a half
-/// turn about `axis` itself where they are opposite (where the shortest arc's axis is any
-/// perpendicular). No trigonometry: the half-angle form `q = (from × to, 1 + from·to)`,
-/// normalized.
-fn twist_between(axis: Vec3, from: Vec3, to: Vec3) -> Quat {
-    let w = 1.0 + from.dot(to);
-    if w <= 1e-6 {
-        return Quat::from_xyzw(axis.x, axis.y, axis.z, 0.0);
+/// The shortest arc turning direction `from` toward direction `to`, neither of them
+/// normalized, as a quaternion of arbitrary length: `(from × to, |from| |to| + from · to)`,
+/// which is `2 |from| |to| cos(θ/2)` times the unit `(sin(θ/2) n, cos(θ/2))` by the
+/// half-angle identities, so it needs no normalization of its inputs and none here (one
+/// normalization of whatever it ends up multiplied into is enough). For opposite directions,
+/// a half turn about an axis perpendicular to `from`; `None` where either is zero (or its
+/// length is not finite).
+fn arc_unnormalized(from: Vec3A, to: Vec3A) -> Option<Quat> {
+    // Two square roots rather than one of the product: they run side by side, and the
+    // product of the squares would overflow an order of magnitude sooner.
+    let lengths = from.length() * to.length();
+    if !(lengths > 0.0 && lengths < f32::INFINITY) {
+        return None;
     }
-    let v = from.cross(to);
-    Quat::from_xyzw(v.x, v.y, v.z, w).normalize()
+    let w = lengths + from.dot(to);
+    // The threshold of glam's `Quat::from_rotation_arc`: `1 + cos θ` within two ulps of 0.
+    if w <= 2.0 * f32::EPSILON * lengths {
+        return Some(Quat::from_vec4(from.any_orthogonal_vector().extend(0.0)));
+    }
+    Some(Quat::from_vec4(from.cross(to).extend(w)))
+}
+
+/// The rotation about `axis` that turns `from` onto `to`, all three non-normalized and `from`,
+/// `to` perpendicular to `axis`, as a quaternion of arbitrary length: the shortest arc between
+/// them (whose axis is `±axis`), or a half turn about `axis` itself where they are opposite
+/// (where the shortest arc's axis is any perpendicular); `None` where `from` or `to` is zero.
+/// No trigonometry: the half-angle form of [`arc_unnormalized`].
+fn twist_unnormalized(axis: Vec3A, from: Vec3A, to: Vec3A) -> Option<Quat> {
+    let lengths = from.length() * to.length();
+    if !(lengths > 0.0 && lengths < f32::INFINITY) {
+        return None;
+    }
+    let w = lengths + from.dot(to);
+    if w <= 1e-6 * lengths {
+        return Some(Quat::from_vec4(axis.extend(0.0)));
+    }
+    Some(Quat::from_vec4(from.cross(to).extend(w)))
+}
+
+/// `q v q*` for a quaternion `q` of any length: `|q|²` times `v` turned by `q`'s rotation (the
+/// Hamilton product expanded, `u` the vector part: `(w² − u·u) v + 2 (u·v) u + 2 w (u × v)`).
+fn sandwich(q: Quat, v: Vec3A) -> Vec3A {
+    let u = Vec3A::from_vec4(Vec4::from(q));
+    let w = q.w;
+    v * (w * w - u.dot(u)) + u * (2.0 * u.dot(v)) + u.cross(v) * (2.0 * w)
+}
+
+/// `v`, scaled to unit length where its length lies outside `1e-4..=1e4`. Only the directions
+/// of the aim's vectors matter; the last joint's unnormalized turn is a product of four of
+/// these lengths and its normalization squares it, which stays far from overflow and underflow
+/// with them in this range, and the usual unit axes and targets at up to 10 km (or 100 m in
+/// centimetres) skip the division.
+fn moderate(v: Vec3A) -> Vec3A {
+    let squared = v.length_squared();
+    if (1e-8..=1e8).contains(&squared) {
+        v
+    } else {
+        v.normalize_or_zero()
+    }
 }
 
 /// A unit vector perpendicular to `v` (non-zero).
@@ -238,17 +285,33 @@ pub struct AimIk {
 impl AimIk {
     /// Checks the inputs: finite, non-zero axes, at least one joint.
     pub fn validate(&self, chain: &[AimJoint]) -> Result<(), IkError> {
-        if !self.target.is_finite() {
-            return Err(IkError::NotFinite("target"));
-        }
-        if !(self.forward.is_finite() && self.up.is_finite() && self.pole.is_finite()) {
-            return Err(IkError::NotFinite("axis or pole"));
+        // A sum of finite numbers is finite unless it overflows, and NaN and ±∞ carry through
+        // addition; so one test of the sum of all inputs passes the usual case, and only
+        // where it fails do the checks below name the culprit (or find the sum overflowed).
+        let axes = (self.target + self.forward + self.up + self.pole).extend(0.0);
+        let sum = chain.iter().fold(axes, |sum, j| {
+            sum + Vec4::from(j.rotation) + j.position.extend(j.weight)
+        });
+        if !sum.is_finite() {
+            self.find_not_finite(chain)?;
         }
         if self.forward.length_squared() == 0.0 {
             return Err(IkError::ZeroAxis("forward"));
         }
         if self.up.length_squared() == 0.0 {
             return Err(IkError::ZeroAxis("up"));
+        }
+        Ok(())
+    }
+
+    /// The input that is not finite, if any.
+    #[cold]
+    fn find_not_finite(&self, chain: &[AimJoint]) -> Result<(), IkError> {
+        if !self.target.is_finite() {
+            return Err(IkError::NotFinite("target"));
+        }
+        if !(self.forward.is_finite() && self.up.is_finite() && self.pole.is_finite()) {
+            return Err(IkError::NotFinite("axis or pole"));
         }
         if chain
             .iter()
@@ -273,42 +336,62 @@ impl AimIk {
         let Some(last) = chain.len().checked_sub(1) else {
             return Ok(());
         };
-        let forward = self.forward.normalize();
-        for k in 0..chain.len() {
-            let end = chain[last];
-            let fwd = end.rotation * forward;
-            let to_target = self.target - chain[k].position;
-            // The last joint turns its own forward axis (a unit vector: the rotation is) onto
-            // the target; a joint above it turns the point `reach` ahead of the last joint.
-            let ahead = if k == last {
-                Some(fwd)
-            } else {
-                let reach = end.position.distance(self.target).max(MIN_BONE);
-                (end.position + fwd * reach - chain[k].position).try_normalize()
-            };
-            let mut turn = match (ahead, to_target.try_normalize()) {
-                (Some(f), Some(t)) => Quat::from_rotation_arc(f, t),
-                _ => Quat::IDENTITY,
-            };
-            if k == last && self.pole.length_squared() > 0.0 {
-                // Twist about the new forward so that up leans toward the pole.
-                let new_fwd = turn * fwd;
-                let flat = |v: Vec3| (v - new_fwd * v.dot(new_fwd)).try_normalize();
-                let up_now = (turn * end.rotation) * self.up;
-                if let (Some(from), Some(to)) = (flat(up_now), flat(self.pole)) {
-                    turn = twist_between(new_fwd, from, to) * turn;
+        let target = Vec3A::from(self.target);
+        if last > 0 {
+            // The joints above the last turn the point `reach` ahead of it, which needs the
+            // forward axis of unit length.
+            let forward = Vec3A::from(self.forward).normalize();
+            for k in 0..last {
+                let end = chain[last];
+                let end_position = Vec3A::from(end.position);
+                let reach = end_position.distance(target).max(MIN_BONE);
+                let position = Vec3A::from(chain[k].position);
+                let ahead = end_position + (end.rotation * forward) * reach - position;
+                let turn = arc_unnormalized(ahead, target - position)
+                    .map_or(Quat::IDENTITY, Quat::normalize);
+                let turn = weighted(turn, chain[k].weight.clamp(0.0, 1.0));
+                corrections[k] = turn;
+                // The joint turns about itself; the joints below it about it. The products of
+                // unit quaternions stay unit to rounding, so they are not normalized again.
+                chain[k].rotation = turn * chain[k].rotation;
+                for j in &mut chain[k + 1..] {
+                    let offset = Vec3A::from(j.position) - position;
+                    j.position = Vec3::from(position + turn * offset);
+                    j.rotation = turn * j.rotation;
                 }
             }
-            let turn = weighted(turn, chain[k].weight.clamp(0.0, 1.0));
-            corrections[k] = turn;
-            // The joint turns about itself; the joints below it about it.
-            let pivot = chain[k].position;
-            chain[k].rotation = (turn * chain[k].rotation).normalize();
-            for j in &mut chain[k + 1..] {
-                j.position = pivot + turn * (j.position - pivot);
-                j.rotation = (turn * j.rotation).normalize();
+        }
+        // The last joint turns its own forward axis onto the target, then twists about the
+        // target direction so that its up axis leans toward the pole. Both turns are kept
+        // unnormalized (see `arc_unnormalized`) and their product is normalized once; only
+        // directions enter them, so the vectors are first brought to a moderate length.
+        let joint = chain[last];
+        let forward = moderate(Vec3A::from(self.forward));
+        let to_target = moderate(target - Vec3A::from(joint.position));
+        let forward_now = joint.rotation * forward;
+        let arc = arc_unnormalized(forward_now, to_target);
+        let mut turn = arc.unwrap_or(Quat::IDENTITY);
+        let pole = moderate(Vec3A::from(self.pole));
+        if pole.length_squared() > 0.0 {
+            // The turned forward axis: along the target, or where it was if it did not turn.
+            let axis = if arc.is_some() {
+                to_target
+            } else {
+                forward_now
+            };
+            // The turned up axis, of the length of `up` (the division runs beside the product).
+            let up = sandwich(turn, joint.rotation * moderate(Vec3A::from(self.up)))
+                * (1.0 / turn.length_squared());
+            // The parts of the turned up axis and of the pole perpendicular to that axis.
+            let inverse = 1.0 / axis.length_squared();
+            let flat = |v: Vec3A| v - axis * (v.dot(axis) * inverse);
+            if let Some(twist) = twist_unnormalized(axis, flat(up), flat(pole)) {
+                turn = twist * turn;
             }
         }
+        let turn = weighted(turn.normalize(), joint.weight.clamp(0.0, 1.0));
+        corrections[last] = turn;
+        chain[last].rotation = turn * joint.rotation;
         Ok(())
     }
 }
@@ -526,7 +609,10 @@ mod tests {
         for step in 0..=16 {
             let angle = -std::f32::consts::PI + step as f32 * std::f32::consts::TAU / 16.0;
             let to = Quat::from_axis_angle(axis, angle) * from;
-            let q = twist_between(axis, from, to);
+            // Lengths of no consequence: the turn is the normalized quaternion.
+            let q = twist_unnormalized((axis * 3.0).into(), (from * 0.5).into(), (to * 2.0).into())
+                .unwrap()
+                .normalize();
             assert!((q * from).distance(to) < 1e-5, "{angle}: {q:?}");
             assert!((q * axis).distance(axis) < 1e-5, "{angle}: about the axis");
             let want = Quat::from_axis_angle(axis, angle);
@@ -673,6 +759,155 @@ mod tests {
         assert!(neck_angle > 0.1 && neck_angle < std::f32::consts::FRAC_PI_2);
         // The head stays 1 from the neck.
         assert!((head.position.distance(chain[0].position) - 1.0).abs() < 1e-5);
+    }
+
+    /// One joint at `position` with orientation `rotation`, aimed by `aim`: its correction.
+    fn aim_one(aim: &AimIk, position: Vec3, rotation: Quat) -> (Quat, AimJoint) {
+        let mut chain = [AimJoint {
+            position,
+            rotation,
+            weight: 1.0,
+        }];
+        let mut correction = [Quat::IDENTITY];
+        aim.run(&mut chain, &mut correction).unwrap();
+        (correction[0], chain[0])
+    }
+
+    #[test]
+    fn the_aim_depends_on_directions_only_at_any_length_and_distance() {
+        // The last joint's turns are products of unnormalized vectors: axes of any length and
+        // targets from a micrometre to 10^15 away must give the rotation of unit axes.
+        let position = Vec3::new(0.2, 1.6, -0.1);
+        let rotation = Quat::from_euler(glam::EulerRot::YXZ, 0.7, -0.3, 0.2);
+        let direction = Vec3::new(0.6, 0.3, -0.74).normalize();
+        let unit = AimIk {
+            target: position + direction,
+            forward: Vec3::Z,
+            up: Vec3::Y,
+            pole: Vec3::new(0.1, 1.0, 0.2).normalize(),
+        };
+        for distance in [1e-6, 1e-4, 1e-3, 1.0, 1e3, 1e4, 2e4, 1e6, 1e9, 1e15] {
+            let target = position + direction * distance;
+            let unit = AimIk { target, ..unit };
+            let (want, joint) = aim_one(&unit, position, rotation);
+            // Forward points at the target (as rounded to f32); up lies in the plane of
+            // forward and the pole, on the pole's side.
+            let looking = joint.rotation * Vec3::Z;
+            let direction = (target - position).normalize();
+            assert!(
+                looking.abs_diff_eq(direction, 1e-6),
+                "{distance}: {looking}"
+            );
+            let up = joint.rotation * Vec3::Y;
+            assert!(
+                up.dot(looking.cross(unit.pole)).abs() < 1e-6,
+                "{distance}: {up}"
+            );
+            assert!(up.dot(unit.pole) > 0.0, "{distance}: {up}");
+            for scale in [1e-5, 2e-4, 0.5, 1.0, 40.0, 1e4, 1e7] {
+                let aim = AimIk {
+                    target,
+                    forward: unit.forward * scale,
+                    up: unit.up / scale,
+                    pole: unit.pole * scale * 3.0,
+                };
+                let (got, _) = aim_one(&aim, position, rotation);
+                assert!(
+                    got.dot(want).abs() > 1.0 - 1e-6,
+                    "distance {distance}, scale {scale}: {got} vs {want}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn aim_at_a_target_behind_turns_half_way_round_and_at_the_joint_not_at_all() {
+        let aim = AimIk {
+            target: Vec3::new(0.0, 1.0, -4.0),
+            forward: Vec3::Z,
+            up: Vec3::Y,
+            pole: Vec3::Y,
+        };
+        let (turn, joint) = aim_one(&aim, Vec3::Y, Quat::IDENTITY);
+        assert!((turn * Vec3::Z).abs_diff_eq(-Vec3::Z, 1e-6), "{turn}");
+        // The half turn is about an axis that keeps up toward the pole.
+        assert!(
+            (joint.rotation * Vec3::Y).abs_diff_eq(Vec3::Y, 1e-6),
+            "{turn}"
+        );
+        // A target on the joint: no direction to aim at, so only the twist toward the pole.
+        let on = AimIk {
+            target: Vec3::Y,
+            pole: Vec3::X,
+            ..aim
+        };
+        let (turn, _) = aim_one(&on, Vec3::Y, Quat::IDENTITY);
+        assert!((turn * Vec3::Z).abs_diff_eq(Vec3::Z, 1e-6), "{turn}");
+        assert!((turn * Vec3::Y).abs_diff_eq(Vec3::X, 1e-6), "{turn}");
+        // No pole: no twist.
+        let free = AimIk {
+            target: Vec3::new(3.0, 1.0, 0.0),
+            pole: Vec3::ZERO,
+            ..aim
+        };
+        let (turn, _) = aim_one(&free, Vec3::Y, Quat::IDENTITY);
+        assert!(turn.abs_diff_eq(Quat::from_rotation_y(std::f32::consts::FRAC_PI_2), 1e-6));
+    }
+
+    #[test]
+    fn aim_validation_names_each_input_that_is_not_finite() {
+        let aim = AimIk {
+            target: Vec3::new(1.0, 2.0, 3.0),
+            forward: Vec3::Z,
+            up: Vec3::Y,
+            pole: Vec3::Y,
+        };
+        let chain = [AimJoint {
+            position: Vec3::ZERO,
+            rotation: Quat::IDENTITY,
+            weight: 1.0,
+        }; 2];
+        assert_eq!(aim.validate(&chain), Ok(()));
+        // Inputs whose sum overflows, all finite: valid.
+        let huge = AimIk {
+            target: Vec3::splat(f32::MAX),
+            pole: Vec3::splat(f32::MAX),
+            ..aim
+        };
+        let mut big = chain;
+        big[1].position = Vec3::splat(f32::MAX);
+        big[1].weight = f32::MAX;
+        assert_eq!(huge.validate(&big), Ok(()));
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let target = AimIk {
+                target: Vec3::new(0.0, bad, 0.0),
+                ..aim
+            };
+            assert_eq!(target.validate(&chain), Err(IkError::NotFinite("target")));
+            let up = AimIk {
+                up: Vec3::new(0.0, 0.0, bad),
+                ..aim
+            };
+            assert_eq!(up.validate(&chain), Err(IkError::NotFinite("axis or pole")));
+            let mut joints = chain;
+            joints[1].rotation.w = bad;
+            assert_eq!(aim.validate(&joints), Err(IkError::NotFinite("joint")));
+            let mut joints = chain;
+            joints[0].weight = bad;
+            assert_eq!(aim.validate(&joints), Err(IkError::NotFinite("joint")));
+        }
+        // +∞ and −∞ in two inputs sum to NaN; still the first is named.
+        let both = AimIk {
+            target: Vec3::new(f32::INFINITY, 0.0, 0.0),
+            pole: Vec3::new(f32::NEG_INFINITY, 0.0, 0.0),
+            ..aim
+        };
+        assert_eq!(both.validate(&chain), Err(IkError::NotFinite("target")));
+        let zero = AimIk {
+            forward: Vec3::ZERO,
+            ..aim
+        };
+        assert_eq!(zero.validate(&chain), Err(IkError::ZeroAxis("forward")));
     }
 
     #[test]
