@@ -2,13 +2,12 @@
 
 use std::sync::Arc;
 
-use glam::Quat;
-
-use sinew_scene::{Marker, Transform};
+use sinew_scene::Marker;
 
 use super::mask_plan::MaskPlan;
 use super::LoopMode;
 use crate::events::{marker_crossings, Crossing};
+use crate::root_motion::{RootMotionState, RootSample};
 use crate::{AnimationEvent, Mask, RuntimeClip, SamplingCursor};
 
 /// One clip being played by an [`AnimationPlayer`](super::AnimationPlayer).
@@ -63,8 +62,8 @@ impl Default for LayerExtras {
 /// What a playing clip keeps for root motion.
 #[derive(Clone, Debug)]
 pub(super) struct LayerRoot {
-    /// The root's local transform at the last sample and its twist (`None`: start afresh).
-    pub(super) prev: Option<(Transform, Quat)>,
+    /// The root at the last sample (`None`: start afresh).
+    pub(super) prev: Option<RootSample>,
     pub(super) cursor: SamplingCursor,
     /// Loop wraps in the current frame (negative backwards).
     pub(super) wraps: f32,
@@ -302,6 +301,56 @@ impl PlayingClip {
         if !self.paused {
             self.time = self.wrap(self.time + dt * self.speed);
         }
+    }
+
+    /// The loop wraps of this frame's advance by `dt` (negative backwards), for root motion;
+    /// `to` is the unwrapped play head it moves to.
+    fn wraps(&self, to: f32) -> f32 {
+        let d = self.duration;
+        // Within one loop (most frames): no division, no `floor` (a libm call on x86-64).
+        let within = (0.0..d).contains(&to) && (0.0..d).contains(&self.time);
+        if self.mode != LoopMode::Repeat || d <= 0.0 || within {
+            0.0
+        } else {
+            (to / d).floor() - (self.time / d).floor()
+        }
+    }
+
+    /// Notes in the root-motion state the loop wraps of this frame's advance by `dt`, and
+    /// where the clip starts afresh, its root's sample at the play head before the advance.
+    #[inline]
+    pub(super) fn note_wraps(&mut self, dt: f32, rm: &RootMotionState) {
+        let to = if self.paused {
+            self.time
+        } else {
+            self.time + dt * self.speed
+        };
+        let wraps = self.wraps(to);
+        match self.extras.as_mut().and_then(|x| x.root.as_mut()) {
+            Some(root) if root.prev.is_some() => root.wraps = wraps,
+            _ => self.start_root(rm, wraps),
+        }
+    }
+
+    /// The root-motion state of a clip that starts afresh: its root's sample at the play head.
+    #[cold]
+    #[inline(never)]
+    fn start_root(&mut self, rm: &RootMotionState, wraps: f32) {
+        let (clip, time) = (self.clip(), self.sample_time());
+        let root = self.extras_mut().root.get_or_insert_with(|| LayerRoot {
+            prev: None,
+            cursor: rm.cursor(clip),
+            wraps: 0.0,
+        });
+        root.prev = Some(rm.root_sample(&rm.sample(clip, &mut root.cursor, time)));
+        root.wraps = wraps;
+    }
+
+    /// [`Self::note_wraps`] and [`Self::advance`] in one.
+    #[inline]
+    pub(super) fn advance_noting_wraps(&mut self, dt: f32, rm: &RootMotionState) {
+        self.note_wraps(dt, rm);
+        self.advance(dt);
     }
 
     /// [`Self::advance`], appending to `events` what happened on the way.

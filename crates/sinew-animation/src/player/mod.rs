@@ -31,7 +31,6 @@ use crate::{AnimationError, AnimationEvent, RuntimeClip};
 
 pub(crate) use binding::{Binding, Located, MAX_SPANS, NOT_FOUND};
 pub use blend::apply_delta;
-use layer::LayerRoot;
 pub use layer::PlayingClip;
 
 /// What happens when playback reaches the end of a clip (or its start, at negative speed).

@@ -5,7 +5,7 @@ use sinew_scene::Transform;
 
 use super::blend::sample_over;
 use super::mask_plan::MaskPlan;
-use super::{AnimationPlayer, LayerRoot, LoopMode};
+use super::AnimationPlayer;
 use crate::root_motion::ClipDelta;
 use crate::SamplingCursor;
 
@@ -152,58 +152,42 @@ impl AnimationPlayer {
     #[cold]
     #[inline(never)]
     pub(super) fn advance_with_events_and_root_motion(&mut self, dt: f32) {
-        if let Some(rm) = &self.root_motion {
+        if !self.recording_events {
+            // Root motion alone: each clip's loop wraps noted as it advances.
+            let rm = self.root_motion.as_deref().expect("root motion or events");
             for l in &mut self.layers {
-                let (clip, time) = (l.clip(), l.sample_time());
-                let to = if l.paused {
-                    l.time
-                } else {
-                    l.time + dt * l.speed
-                };
-                let d = l.duration;
-                // Within one loop (most frames): no division, no `floor` (a libm call on
-                // x86-64).
-                let within = (0.0..d).contains(&to) && (0.0..d).contains(&l.time);
-                let wraps = if l.mode != LoopMode::Repeat || d <= 0.0 || within {
-                    0.0
-                } else {
-                    (to / d).floor() - (l.time / d).floor()
-                };
-                let root = l.extras_mut().root.get_or_insert_with(|| LayerRoot {
-                    prev: None,
-                    cursor: rm.cursor(clip),
-                    wraps: 0.0,
-                });
-                if root.prev.is_none() {
-                    root.prev = Some(rm.with_twist(rm.sample(clip, &mut root.cursor, time)));
-                }
-                root.wraps = wraps;
+                l.advance_noting_wraps(dt, rm);
+            }
+            for a in &mut self.additive {
+                a.playing.advance(dt);
+            }
+            return;
+        }
+        if let Some(rm) = self.root_motion.as_deref() {
+            for l in &mut self.layers {
+                l.note_wraps(dt, rm);
             }
         }
-        let recording = if self.recording_events {
-            self.extras.as_deref_mut()
-        } else {
-            None
+        let Some((events, crossings)) = self
+            .extras
+            .as_deref_mut()
+            .and_then(|x| x.events.as_mut().map(|e| (e, &mut x.crossings)))
+        else {
+            for l in &mut self.layers {
+                l.advance(dt);
+            }
+            for a in &mut self.additive {
+                a.playing.advance(dt);
+            }
+            return;
         };
-        match recording.and_then(|x| x.events.as_mut().map(|e| (e, &mut x.crossings))) {
-            None => {
-                for l in &mut self.layers {
-                    l.advance(dt);
-                }
-                for a in &mut self.additive {
-                    a.playing.advance(dt);
-                }
-            }
-            Some((events, crossings)) => {
-                let layers = self
-                    .layers
-                    .iter_mut()
-                    .chain(self.additive.iter_mut().map(|a| &mut a.playing));
-                for l in layers {
-                    let markers = &self.animations[l.clip()].markers;
-                    l.advance_recording(dt, markers, crossings, events);
-                }
-            }
+        let layers = self
+            .layers
+            .iter_mut()
+            .chain(self.additive.iter_mut().map(|a| &mut a.playing));
+        for l in layers {
+            let markers = &self.animations[l.clip()].markers;
+            l.advance_recording(dt, markers, crossings, events);
         }
     }
 
@@ -214,17 +198,24 @@ impl AnimationPlayer {
             return;
         };
         let node = rm.settings.node;
-        // One clip at full weight, nothing added: the pose's root is that clip's sample.
-        let posed = (self.layers.len() == 1
-            && self.additive.is_empty()
-            && self.layers[0].mask_ref().is_none()
-            && self.layers[0].effective_weight() >= 1.0)
-            .then(|| self.pose.get(node).copied())
-            .flatten();
+        // One clip at full weight, nothing added (most frames): the pose's root is that
+        // clip's sample, and its delta is the delta.
+        if let ([l], [], Some(pose)) = (
+            &mut self.layers[..],
+            &self.additive[..],
+            self.pose.get_mut(node),
+        ) {
+            if l.effective_weight() >= 1.0 && l.mask_ref().is_none() {
+                let clip = l.clip();
+                if let Some(root) = l.extras.as_mut().and_then(|x| x.root.as_mut()) {
+                    rm.extract_alone(clip, &mut root.prev, root.wraps, pose);
+                    return;
+                }
+            }
+        }
         // The first clip's delta kept as is: alone at full weight it is the delta, and its
         // turn needs no angle.
         let mut first: Option<(ClipDelta, f32)> = None;
-        let mut posed_twist = None;
         let (mut translation, mut turn, mut total) = (Vec3::ZERO, 0.0f32, 0.0f32);
         for l in &mut self.layers {
             let (clip, time) = (l.clip(), l.sample_time());
@@ -232,13 +223,7 @@ impl AnimationPlayer {
             let Some(root) = l.extras.as_mut().and_then(|x| x.root.as_mut()) else {
                 continue;
             };
-            let now = rm.with_twist(match posed {
-                Some(pose) => pose,
-                None => rm.sample(clip, &mut root.cursor, time),
-            });
-            if posed.is_some() {
-                posed_twist = Some(now.1);
-            }
+            let now = rm.root_sample(&rm.sample(clip, &mut root.cursor, time));
             let prev = root.prev.replace(now).unwrap_or(now);
             if w <= 0.0 {
                 continue;
@@ -255,15 +240,16 @@ impl AnimationPlayer {
         match first {
             Some((delta, w)) if w == total && w >= 1.0 => rm.set_delta_of(delta),
             Some((delta, w)) => {
-                let inv = 1.0 / total.max(1.0);
+                // The rest pose, which does not move, makes up a sum of weights below 1.
+                let inverse = 1.0 / total.max(1.0);
                 translation += delta.translation * w;
                 turn += delta.yaw() * w;
-                rm.set_delta(translation * inv, turn * inv);
+                rm.set_delta(translation * inverse, turn * inverse);
             }
             None => rm.set_delta(Vec3::ZERO, 0.0),
         }
         if let Some(root) = self.pose.get_mut(node) {
-            rm.remove_from(root, posed_twist);
+            rm.remove_from(root, None);
         }
     }
 }
