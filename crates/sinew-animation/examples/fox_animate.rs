@@ -2,6 +2,9 @@
 //! machine (criterion reports wall time):
 //! `perf stat -e instructions:u,task-clock target/release/examples/fox_animate`.
 //!
+//! It prints the wall-clock and the process CPU time per frame; on a shared machine the CPU
+//! time leaves out the time other work held the CPU.
+//!
 //! Spawns INSTANCES (default 1,000) Fox instances, each playing `Run` (Repeat) at its own
 //! phase, and runs FRAMES (default 600) frames of `animate` at dt = 1/60 s on one thread.
 //! With MASK=1 `Run` carries a mask (weight 1 everywhere but the head's subtree, which keeps
@@ -63,7 +66,7 @@ fn main() {
         .build()
         .expect("pool");
     pool.install(|| animate(&mut world, 1.0 / 60.0)); // bind
-    let start = Instant::now();
+    let (start, cpu) = (Instant::now(), process_cpu_time());
     let mut reported = 0usize;
     for _ in 0..frames {
         pool.install(|| animate(&mut world, 1.0 / 60.0));
@@ -77,8 +80,26 @@ fn main() {
         println!("{reported} events");
     }
     let per_frame = start.elapsed().as_secs_f64() / frames as f64;
+    let cpu_per_frame = (process_cpu_time() - cpu) / frames as f64;
     println!(
-        "{instances} instances, {frames} frames: {:.1} µs per frame (wall)",
-        per_frame * 1e6
+        "{instances} instances, {frames} frames: {:.1} µs per frame (wall), {:.1} µs CPU",
+        per_frame * 1e6,
+        cpu_per_frame * 1e6
     );
+}
+
+/// The CPU time of the process's threads so far, seconds: the frames' work without the time
+/// the process waited for the CPU (the frame loop runs on the pool's one thread; the main
+/// thread sleeps meanwhile). Read from Linux's `/proc/self/task/*/schedstat` (nanoseconds on
+/// the CPU, the first field), which works under valgrind too; 0 where there is none.
+fn process_cpu_time() -> f64 {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return 0.0;
+    };
+    let nanoseconds: u64 = tasks
+        .flatten()
+        .filter_map(|task| std::fs::read_to_string(task.path().join("schedstat")).ok())
+        .filter_map(|stat| stat.split_whitespace().next()?.parse::<u64>().ok())
+        .sum();
+    nanoseconds as f64 * 1e-9
 }
