@@ -34,9 +34,14 @@ pub struct PlayingClip {
 }
 
 /// The state of a [`PlayingClip`] only its optional features use.
+///
+/// Laid out (and aligned) so that what a root-motion frame reads, the mask, the root's last
+/// sample and wraps and whether there is a mask plan, is one cache line.
 #[derive(Clone, Debug)]
+#[repr(C, align(64))]
 pub(super) struct LayerExtras {
     pub(super) mask: Option<Arc<Mask>>,
+    pub(super) root: Option<LayerRoot>,
     /// How `mask` applies to this clip under the player's binding; worked out on the first
     /// update that needs it, dropped when the mask or the binding changes.
     pub(super) mask_plan: Option<MaskPlan>,
@@ -44,27 +49,29 @@ pub(super) struct LayerExtras {
     pub(super) fresh: bool,
     /// Loop boundaries passed since it started (counted only while recording events).
     pub(super) loops: u32,
-    pub(super) root: Option<LayerRoot>,
+    /// Where the root's own clip was last sampled (see `RootMotionShared::sample`), for a
+    /// clip whose root is not the pose's.
+    pub(super) root_cursor: SamplingCursor,
 }
 
 impl Default for LayerExtras {
     fn default() -> Self {
         Self {
             mask: None,
+            root: None,
             mask_plan: None,
             fresh: true,
             loops: 0,
-            root: None,
+            root_cursor: SamplingCursor::default(),
         }
     }
 }
 
 /// What a playing clip keeps for root motion.
-#[derive(Clone, Debug)]
+#[derive(Clone, Copy, Debug)]
 pub(super) struct LayerRoot {
     /// The root at the last sample (`None`: start afresh).
     pub(super) prev: Option<RootSample>,
-    pub(super) cursor: SamplingCursor,
     /// Loop wraps in the current frame (negative backwards).
     pub(super) wraps: f32,
 }
@@ -337,13 +344,12 @@ impl PlayingClip {
     #[inline(never)]
     fn start_root(&mut self, rm: &RootMotionState, wraps: f32) {
         let (clip, time) = (self.clip(), self.sample_time());
-        let root = self.extras_mut().root.get_or_insert_with(|| LayerRoot {
-            prev: None,
-            cursor: rm.cursor(clip),
-            wraps: 0.0,
-        });
-        root.prev = Some(rm.root_sample(&rm.sample(clip, &mut root.cursor, time)));
-        root.wraps = wraps;
+        let x = self.extras_mut();
+        if x.root.is_none() {
+            x.root_cursor = rm.cursor(clip);
+        }
+        let prev = Some(rm.root_sample(&rm.sample(clip, &mut x.root_cursor, time)));
+        x.root = Some(LayerRoot { prev, wraps });
     }
 
     /// [`Self::note_wraps`] and [`Self::advance`] in one.

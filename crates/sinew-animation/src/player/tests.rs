@@ -710,3 +710,15 @@ fn root_motion_yaw_is_extracted_and_removed_from_the_pose() {
         assert!(qnear(p.pose()[0].rotation, lean), "{:?}", p.pose()[0]);
     }
 }
+
+#[test]
+fn what_a_root_motion_frame_reads_of_a_clips_extras_is_one_cache_line() {
+    use super::layer::LayerExtras;
+    use std::mem::{align_of, offset_of};
+    assert_eq!(align_of::<LayerExtras>(), 64);
+    // The mask, the root's last sample and wraps, and the first word of the mask plan (its
+    // `None` or not).
+    let hot = offset_of!(LayerExtras, mask_plan) + 8;
+    assert!(hot <= 64, "{hot} bytes");
+    assert!(offset_of!(LayerExtras, mask) < hot && offset_of!(LayerExtras, root) < hot);
+}

@@ -220,10 +220,13 @@ impl AnimationPlayer {
         for l in &mut self.layers {
             let (clip, time) = (l.clip(), l.sample_time());
             let w = l.effective_weight() * l.mask_ref().map_or(1.0, |m| m.weight(node));
-            let Some(root) = l.extras.as_mut().and_then(|x| x.root.as_mut()) else {
+            let Some(x) = l.extras.as_deref_mut() else {
                 continue;
             };
-            let now = rm.root_sample(&rm.sample(clip, &mut root.cursor, time));
+            let Some(root) = x.root.as_mut() else {
+                continue;
+            };
+            let now = rm.root_sample(&rm.sample(clip, &mut x.root_cursor, time));
             let prev = root.prev.replace(now).unwrap_or(now);
             if w <= 0.0 {
                 continue;
