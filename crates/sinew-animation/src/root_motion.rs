@@ -150,8 +150,9 @@ fn wrap_angle(a: f32) -> f32 {
 /// A rotation about the instance's Y axis, kept as the two non-zero components `(y, w)` of its
 /// unit quaternion `(0, y, 0, w)`. The twist of a rotation `q` about Y (the rotation about Y
 /// by [`yaw_of`]`(q)`) is one, found without trigonometry: the swing–twist decomposition's
-/// normalized `(0, q.y, 0, q.w)` part of `q`. The products of two such rotations (which commute) and of
-/// one with a general rotation need a fraction of a general quaternion product.
+/// normalized `(0, q.y, 0, q.w)` part of `q`. The products of two such rotations (which
+/// commute) and of one with a general rotation need a fraction of a general quaternion
+/// product.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct Twist {
     y: f32,
