@@ -116,13 +116,13 @@ fn weighted(q: Quat, weight: f32) -> Quat {
 /// which is `2 |from| |to| cos(θ/2)` times the unit `(sin(θ/2) n, cos(θ/2))` by the
 /// half-angle identities, so it needs no normalization of its inputs and none here (one
 /// normalization of whatever it ends up multiplied into is enough). For opposite directions,
-/// a half turn about an axis perpendicular to `from`; `None` where either is zero (or its
-/// length is not finite).
+/// a half turn about an axis perpendicular to `from`; `None` where either is zero (or the
+/// product of their lengths is not a normal number: below about 1e-38, or infinite).
 fn arc_unnormalized(from: Vec3A, to: Vec3A) -> Option<Quat> {
     // Two square roots rather than one of the product: they run side by side, and the
     // product of the squares would overflow an order of magnitude sooner.
     let lengths = from.length() * to.length();
-    if !(lengths > 0.0 && lengths < f32::INFINITY) {
+    if !lengths.is_normal() {
         return None;
     }
     let w = lengths + from.dot(to);
@@ -136,11 +136,12 @@ fn arc_unnormalized(from: Vec3A, to: Vec3A) -> Option<Quat> {
 /// The rotation about `axis` that turns `from` onto `to`, all three non-normalized and `from`,
 /// `to` perpendicular to `axis`, as a quaternion of arbitrary length: the shortest arc between
 /// them (whose axis is `±axis`), or a half turn about `axis` itself where they are opposite
-/// (where the shortest arc's axis is any perpendicular); `None` where `from` or `to` is zero.
+/// (where the shortest arc's axis is any perpendicular); `None` where `from` or `to` is zero
+/// (or, as in [`arc_unnormalized`], the product of their lengths is not a normal number).
 /// No trigonometry: the half-angle form of [`arc_unnormalized`].
 fn twist_unnormalized(axis: Vec3A, from: Vec3A, to: Vec3A) -> Option<Quat> {
     let lengths = from.length() * to.length();
-    if !(lengths > 0.0 && lengths < f32::INFINITY) {
+    if !lengths.is_normal() {
         return None;
     }
     let w = lengths + from.dot(to);
