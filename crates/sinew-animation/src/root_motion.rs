@@ -282,9 +282,7 @@ impl ClipDelta {
 /// A player's root-motion state: what it shares with every player of the same asset,
 /// settings and rest pose, and its own delta. Shared, the part every frame reads stays in
 /// cache across a crowd; a copy per player was a few more cache misses per player and frame.
-/// Aligned to a cache line, so that the player's block (48 bytes) is always one line.
 #[derive(Clone, Debug)]
-#[repr(align(64))]
 pub(crate) struct RootMotionState {
     shared: Arc<RootMotionShared>,
     pub(crate) delta: RootMotion,
@@ -587,12 +585,6 @@ mod tests {
         let (a, b) = (Quat::from_rotation_y(0.4), Quat::from_rotation_y(-2.9));
         let ab = Twist::normalized(a.y, a.w).after_inverse_of(Twist::normalized(b.y, b.w));
         assert!(ab.quat().abs_diff_eq(a * b.conjugate(), 1e-6), "{ab:?}");
-    }
-
-    #[test]
-    fn a_players_root_motion_block_is_one_cache_line() {
-        assert_eq!(std::mem::align_of::<RootMotionState>(), 64);
-        assert_eq!(std::mem::size_of::<RootMotionState>(), 64);
     }
 
     /// A parent turned off the instance's axes (Z-up to Y-up, as the Fox's, and then some),
