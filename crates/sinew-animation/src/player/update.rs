@@ -152,9 +152,8 @@ impl AnimationPlayer {
     #[cold]
     #[inline(never)]
     pub(super) fn advance_with_events_and_root_motion(&mut self, dt: f32) {
-        if !self.recording_events {
+        if let (false, Some(rm)) = (self.recording_events, self.root_motion.as_deref()) {
             // Root motion alone: each clip's loop wraps noted as it advances.
-            let rm = self.root_motion.as_deref().expect("root motion or events");
             for l in &mut self.layers {
                 l.advance_noting_wraps(dt, rm);
             }
