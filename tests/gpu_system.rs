@@ -246,6 +246,32 @@ fn crowd_survives_spawns_and_despawns<B: GpuSkinningBackend>(
     assert_eq!(gpu.batches().count(), 0);
 }
 
+/// A crowd larger than the system's pieces of parallel work (32 instances) in batches of 40:
+/// the poses written straight into the upload memory are cut at both boundaries, and every
+/// instance still gets its own.
+fn crowd_of_many_pieces<B: GpuSkinningBackend>(make: fn() -> Result<B, GpuError>, name: &str) {
+    let Some(backend) = available(make) else {
+        return;
+    };
+    let asset = GltfAsset::demo();
+    let mut world = World::new();
+    for i in 0..70 {
+        let instance = asset.spawn(&mut world).unwrap();
+        let mut player = AnimationPlayer::new(&instance).unwrap();
+        let clip = player.play_named("Walk").unwrap();
+        clip.set_loop_mode(LoopMode::Repeat);
+        clip.seek(0.017 * i as f32);
+        world.insert_one(instance.roots[0], player).unwrap();
+    }
+    let mut gpu = GpuSkinningSystem::new(backend).with_max_batch_instances(40);
+    animate(&mut world, 1.0 / 30.0);
+    TransformPropagation::new().run(&mut world).unwrap();
+    let expected = cpu_vertices(&mut world, &mut SkinningSystem::new());
+    compare(&mut gpu, &mut world, &expected, 2e-4, name);
+    assert_eq!(gpu.node_count(), 70);
+    assert_eq!(gpu.batches().count(), 2);
+}
+
 #[cfg(feature = "wgpu")]
 #[path = "gpu_system/picture.rs"]
 mod picture;
@@ -267,6 +293,11 @@ mod wgpu_back_end {
         super::crowd_survives_spawns_and_despawns(WgpuSkinner::standalone, "wgpu", u32::MAX);
         // Three instances a batch: slots move between batches too.
         super::crowd_survives_spawns_and_despawns(WgpuSkinner::standalone, "wgpu", 3);
+    }
+
+    #[test]
+    fn crowd_of_many_pieces() {
+        super::crowd_of_many_pieces(WgpuSkinner::standalone, "wgpu");
     }
 
     /// An engine's buffer: sinew writes the layout's streams at the engine's offset and no
@@ -647,5 +678,10 @@ mod vulkan_back_end {
     fn crowd_survives_spawns_and_despawns() {
         super::crowd_survives_spawns_and_despawns(VulkanSkinner::standalone, "vulkan", u32::MAX);
         super::crowd_survives_spawns_and_despawns(VulkanSkinner::standalone, "vulkan", 3);
+    }
+
+    #[test]
+    fn crowd_of_many_pieces() {
+        super::crowd_of_many_pieces(VulkanSkinner::standalone, "vulkan");
     }
 }

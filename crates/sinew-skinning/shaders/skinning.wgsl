@@ -12,7 +12,8 @@
 //   M       = Σ_i w_i · jointMatrix[joint_i]          (all influence sets, weights renormalized
 //                                                      on the CPU at upload)
 //   p' = M · (p, 1);  n' = normalize(M3 · n);  t' = (normalize(M3 · t.xyz), t.w)
-// where M3 is the upper 3×3 of M. A primitive without influence sets is only morphed
+// where M3 is the upper 3×3 of M; only M's first three rows are uploaded and blended (the
+// fourth never reaches the output). A primitive without influence sets is only morphed
 // (normals and tangents still renormalized).
 
 struct Params {
@@ -50,8 +51,10 @@ struct Params {
 @group(0) @binding(2) var<storage, read> influences: array<u32>;
 // Target-major: target k, vertex v, attribute a at (k * vertex_count + v) * attr_stride + a.
 @group(0) @binding(3) var<storage, read> morph_deltas: array<vec4<f32>>;
-// Instance i, joint j at i * joint_count + j.
-@group(0) @binding(4) var<storage, read> joint_matrices: array<mat4x4<f32>>;
+// Instance i, joint j at i * joint_count + j: the first three rows of the joint matrix, as
+// the three columns of a mat3x4 (48 bytes). The fourth row never reaches the output: a
+// position's xyz is rows 0-2 times (p, 1), and w is written as 1.
+@group(0) @binding(4) var<storage, read> joint_matrices: array<mat3x4<f32>>;
 // Instance i, target k at i * target_count + k.
 @group(0) @binding(5) var<storage, read> morph_weights: array<f32>;
 // Laid out as the `out_*`, `position_*`, `normal_*` and `tangent_*` parameters say.
@@ -76,7 +79,7 @@ fn safe_normalize(v: vec3<f32>) -> vec3<f32> {
     return v;
 }
 
-fn add_influence(m: ptr<function, mat4x4<f32>>, joint_base: u32, joint: u32, w: f32) {
+fn add_influence(m: ptr<function, mat3x4<f32>>, joint_base: u32, joint: u32, w: f32) {
     if w != 0.0 {
         let j = joint_matrices[joint_base + joint];
         *m = *m + j * w;
@@ -128,7 +131,8 @@ fn main(
     }
 
     if params.set_count > 0u {
-        var m = mat4x4<f32>(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
+        // The blended matrix's first three rows, as columns (see `joint_matrices`).
+        var m = mat3x4<f32>(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
         let joint_base = instance * params.joint_count;
         let inf_base = v * params.set_count * 6u;
         for (var s = 0u; s < params.set_count; s++) {
@@ -140,10 +144,10 @@ fn main(
             add_influence(&m, joint_base, j23 & 0xffffu, bitcast<f32>(influences[o + 4u]));
             add_influence(&m, joint_base, j23 >> 16u, bitcast<f32>(influences[o + 5u]));
         }
-        p = (m * vec4<f32>(p, 1.0)).xyz;
-        let m3 = mat3x3<f32>(m[0].xyz, m[1].xyz, m[2].xyz);
-        n = m3 * n;
-        t = vec4<f32>(m3 * t.xyz, t.w);
+        // Row vector times mat3x4: component r is dot(v, column r) = row r of M times v.
+        p = vec4<f32>(p, 1.0) * m;
+        n = vec4<f32>(n, 0.0) * m;
+        t = vec4<f32>(vec4<f32>(t.xyz, 0.0) * m, t.w);
     }
 
     let o = params.out_base + instance * params.out_instance_stride;

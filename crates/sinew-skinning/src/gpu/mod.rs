@@ -103,8 +103,8 @@
 //!   render pass that draws (or submit the skinning on the same queue earlier, as
 //!   [`GpuSkinningSystem::run`] does). wgpu's resource tracking puts the barrier between the
 //!   compute shader's storage writes and the vertex input's (or vertex shader's) reads; the
-//!   pose uploads of [`GpuSkinningSystem::prepare`] go through `Queue::write_buffer` and land
-//!   before the next submission.
+//!   poses of [`GpuSkinningSystem::prepare`] are written into `Queue::write_buffer_with`
+//!   staging memory and land before the next submission's commands.
 //! * Vulkan: after `record` into the engine's command buffer, a memory barrier
 //!   `srcStage = COMPUTE_SHADER, srcAccess = SHADER_WRITE → dstStage = VERTEX_INPUT,
 //!   dstAccess = VERTEX_ATTRIBUTE_READ` before the render pass (`record_vertex_barrier`
@@ -119,6 +119,7 @@ use sinew_scene::Primitive;
 
 mod layout;
 mod system;
+pub(crate) mod upload;
 #[cfg(feature = "vulkan")]
 #[allow(unsafe_code)]
 pub mod vulkan;
@@ -132,6 +133,7 @@ pub use system::{
     BatchInfo, GpuBatchSlot, GpuSkinnedMesh, GpuSkinningBackend, GpuSkinningStep,
     GpuSkinningSystem, OutputRequest, PrepareTimes,
 };
+pub use upload::{write_joint_matrix, PoseBytes, PoseMemory, JOINT_MATRIX_BYTES};
 
 /// The `ash` crate the Vulkan back end is built with (engines use it to match versions).
 #[cfg(feature = "vulkan")]
@@ -205,7 +207,7 @@ pub(crate) struct Params {
 /// | 1 | [`base`](Self::base): per vertex [`attr_stride`](Self::attr_stride) `vec4<f32>`: position (w 1), normal (w 0)?, tangent (w ±1)? | no |
 /// | 2 | [`influences`](Self::influences): per vertex, per set: `j0 \| j1 << 16`, `j2 \| j3 << 16`, 4 × f32 bits of renormalized weights | no |
 /// | 3 | [`morph_deltas`](Self::morph_deltas): target `k`, vertex `v`, attribute `a` at `(k · vertex_count + v) · attr_stride + a` | no |
-/// | 4 | joint matrices, `mat4x4<f32>` column-major, instance `i` joint `j` at `i · joint_count + j` | yes |
+/// | 4 | joint matrices, `mat3x4<f32>` (48 bytes: the first three rows of each, see [`write_joint_matrix`]), instance `i` joint `j` at `i · joint_count + j` | yes |
 /// | 5 | morph weights, `f32`, instance `i` target `k` at `i · target_count + k` | yes |
 /// | 6 | output (`array<f32>`), see [`OutputLayout`] | written |
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -305,7 +307,7 @@ impl PackedMesh {
             )));
         }
         layout.validate(self, buffer_size)?;
-        let joints = self.joint_count as u64 * instance_count as u64 * 64;
+        let joints = self.joint_count as u64 * instance_count as u64 * JOINT_MATRIX_BYTES as u64;
         let weights = self.target_count as u64 * instance_count as u64 * 4;
         for (what, bytes) in [
             ("output", buffer_size),

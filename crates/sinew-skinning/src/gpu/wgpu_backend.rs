@@ -8,8 +8,9 @@
 //!   makes the per-instance buffers of `instance_count` instances of it, among them the output
 //!   [`WgpuBatch::output_buffer`] (usage `VERTEX | STORAGE | COPY_SRC`, layout
 //!   [`OutputLayout`]) that the renderer binds as a vertex buffer.
-//! * Per frame: [`WgpuSkinner::write_pose`] (one `write_buffer` of all instances' joint
-//!   matrices, one of their morph weights), then [`WgpuSkinner::encode`] into the engine's
+//! * Per frame: [`WgpuSkinner::write_pose`] (one staged queue write of all instances' joint
+//!   matrices, one of their morph weights; or [`WgpuSkinner::begin_pose`] and
+//!   [`WgpuBatch::pose_memory`] to write them into the staging memory in place), then [`WgpuSkinner::encode`] into the engine's
 //!   encoder (one compute pass for all batches, one dispatch per batch) or
 //!   [`WgpuSkinner::skin`] (encode + submit). wgpu inserts the barrier between the compute
 //!   pass and a later render pass that reads the buffer as vertices.
@@ -38,7 +39,7 @@ use glam::Mat4;
 
 use super::{
     dispatch_size, GpuError, GpuSkinnedMesh, GpuSkinningBackend, OutputFormat, OutputLayout,
-    PackedMesh, ReadBack, Result,
+    PackedMesh, PoseBytes, PoseMemory, ReadBack, Result, JOINT_MATRIX_BYTES,
 };
 
 /// The component [`GpuSkinningSystem`](super::GpuSkinningSystem) writes with this back end.
@@ -88,9 +89,43 @@ pub struct WgpuBatch {
     weights: wgpu::Buffer,
     output: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
+    /// This frame's staging views of `joints` and `weights`, between `begin_pose` and
+    /// `finish_pose` (`None` for no bytes).
+    staged: (
+        Option<wgpu::QueueWriteBufferView>,
+        Option<wgpu::QueueWriteBufferView>,
+    ),
 }
 
 impl WgpuBatch {
+    /// This frame's input memory of the instances begun by [`WgpuSkinner::begin_pose`]:
+    /// wgpu staging memory for the joint matrices and morph weights, written in place.
+    ///
+    /// # Errors
+    /// [`GpuError::InvalidInput`] when no pose was begun.
+    pub fn pose_memory(&mut self) -> Result<PoseMemory<'_>> {
+        let packed = self.mesh.packed();
+        let missing = |count: u32, view: &Option<wgpu::QueueWriteBufferView>| {
+            count > 0 && self.active > 0 && view.is_none()
+        };
+        if missing(packed.joint_count, &self.staged.0)
+            || missing(packed.target_count, &self.staged.1)
+        {
+            return Err(GpuError::InvalidInput(
+                "pose_memory without begin_pose".into(),
+            ));
+        }
+        fn view(v: &mut Option<wgpu::QueueWriteBufferView>) -> PoseBytes<'_> {
+            v.as_mut()
+                .map_or_else(PoseBytes::empty, |v| PoseBytes::Staged(v.slice(..)))
+        }
+        let (joints, weights) = &mut self.staged;
+        Ok(PoseMemory {
+            joint_matrices: view(joints),
+            morph_weights: view(weights),
+        })
+    }
+
     /// The skinned vertices, laid out as [`output_layout`](Self::output_layout) says: a
     /// buffer of usage `VERTEX | STORAGE | COPY_SRC` made by the skinner, or the engine's own.
     pub fn output_buffer(&self) -> &wgpu::Buffer {
@@ -409,7 +444,7 @@ impl WgpuSkinner {
             let input = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST;
             let joints = self.buffer(
                 "sinew joint matrices",
-                64 * packed.joint_count as u64 * instance_count as u64,
+                JOINT_MATRIX_BYTES as u64 * packed.joint_count as u64 * instance_count as u64,
                 input,
             );
             let weights = self.buffer(
@@ -455,6 +490,7 @@ impl WgpuSkinner {
                 weights,
                 output,
                 bind_group,
+                staged: (None, None),
             }
         })
     }
@@ -462,8 +498,10 @@ impl WgpuSkinner {
     /// Uploads this frame's input of the first instances of `batch`: `joint_matrices` holds
     /// `joint_count` matrices per instance (instance-major, from [`compute_joint_matrices`](crate::compute_joint_matrices)),
     /// `morph_weights` holds `target_count` weights per instance, for as many instances as
-    /// the batch should skin (at most its capacity). Two queue writes in all; wgpu stages
-    /// them and orders them before the next submission, so this never waits for the GPU.
+    /// the batch should skin (at most its capacity). The same as
+    /// [`begin_pose`](Self::begin_pose), writing [`WgpuBatch::pose_memory`], and
+    /// [`finish_pose`](Self::finish_pose): two staged queue writes, which wgpu orders before
+    /// the next submission, so this never waits for the GPU.
     ///
     /// # Errors
     /// [`GpuError::InvalidInput`] on wrong lengths; [`GpuError::DeviceLost`] if the device is
@@ -474,31 +512,80 @@ impl WgpuSkinner {
         joint_matrices: &[Mat4],
         morph_weights: &[f32],
     ) -> Result<()> {
-        self.check_lost()?;
-        let packed = batch.mesh.packed();
-        let active = packed.check_pose(
+        let active = batch.mesh.packed().check_pose(
             batch.layout.instance_count,
             joint_matrices.len(),
             morph_weights.len(),
         )?;
-        if active != batch.active {
+        self.begin_pose(batch, active)?;
+        batch
+            .pose_memory()?
+            .write_all(joint_matrices, morph_weights);
+        self.finish_pose(batch);
+        Ok(())
+    }
+
+    /// Starts this frame's input of the first `instances` instances of `batch` (at most its
+    /// capacity): takes staging memory for their joint matrices and morph weights
+    /// (`Queue::write_buffer_with`), which [`WgpuBatch::pose_memory`] then gives to write in
+    /// place, and [`finish_pose`](Self::finish_pose) hands to the queue. Never waits for the
+    /// GPU: wgpu copies the staging memory into the batch's buffers at the next submission,
+    /// before its commands.
+    ///
+    /// # Errors
+    /// [`GpuError::InvalidInput`] when `instances` exceeds the batch's capacity;
+    /// [`GpuError::DeviceLost`] if the device is known to be lost; [`GpuError::Backend`] if
+    /// wgpu refuses the staging memory.
+    pub fn begin_pose(&self, batch: &mut WgpuBatch, instances: u32) -> Result<()> {
+        self.check_lost()?;
+        if instances > batch.layout.instance_count {
+            return Err(GpuError::InvalidInput(format!(
+                "{instances} instances for a batch of {}",
+                batch.layout.instance_count
+            )));
+        }
+        if instances != batch.active {
             // The shader's bound (`Params::instance_count`): the last workgroup must not skin
             // instances past the active ones with poses they were not given.
             let at = std::mem::offset_of!(super::Params, instance_count) as u64;
             self.queue
-                .write_buffer(&batch.params, at, bytemuck::bytes_of(&active));
-            batch.active = active;
+                .write_buffer(&batch.params, at, bytemuck::bytes_of(&instances));
+            batch.active = instances;
         }
-        if !joint_matrices.is_empty() {
-            // glam's `Mat4` is column-major `[f32; 16]`, the shader's `mat4x4<f32>` layout.
-            self.queue
-                .write_buffer(&batch.joints, 0, bytemuck::cast_slice(joint_matrices));
-        }
-        if !morph_weights.is_empty() {
-            self.queue
-                .write_buffer(&batch.weights, 0, bytemuck::cast_slice(morph_weights));
-        }
+        let packed = batch.mesh.packed();
+        let n = instances as u64;
+        let stage = |buffer: &wgpu::Buffer, bytes: u64| -> Result<_> {
+            let Some(size) = wgpu::BufferSize::new(bytes) else {
+                return Ok(None);
+            };
+            match self.queue.write_buffer_with(buffer, 0, size) {
+                Some(view) => Ok(Some(view)),
+                // wgpu reports why to the device's error handler or, for a lost device, to
+                // its lost callback, which runs on the next poll.
+                None => {
+                    let _ = self.device.poll(wgpu::PollType::Poll);
+                    self.check_lost()?;
+                    Err(GpuError::Backend(format!(
+                        "wgpu gave no staging memory for {bytes} bytes of pose"
+                    )))
+                }
+            }
+        };
+        batch.staged = (
+            stage(
+                &batch.joints,
+                JOINT_MATRIX_BYTES as u64 * packed.joint_count as u64 * n,
+            )?,
+            stage(&batch.weights, 4 * packed.target_count as u64 * n)?,
+        );
         Ok(())
+    }
+
+    /// Hands the pose written since [`begin_pose`](Self::begin_pose) to the queue: its
+    /// staging memory is copied into the batch's buffers at the next submission.
+    pub fn finish_pose(&self, batch: &mut WgpuBatch) {
+        // Dropping a `QueueWriteBufferView` schedules its copy.
+        batch.staged = (None, None);
     }
 
     /// Records the skinning of every batch into `encoder`: one compute pass, one dispatch
@@ -636,6 +723,18 @@ impl GpuSkinningBackend for WgpuSkinner {
 
     fn max_binding_size(&self) -> u64 {
         self.max_binding
+    }
+
+    fn begin_pose(&mut self, batch: &mut WgpuBatch, instances: u32) -> Result<()> {
+        WgpuSkinner::begin_pose(self, batch, instances)
+    }
+
+    fn pose_memory(batch: &mut WgpuBatch) -> Result<PoseMemory<'_>> {
+        batch.pose_memory()
+    }
+
+    fn finish_pose(&mut self, batch: &mut WgpuBatch) {
+        WgpuSkinner::finish_pose(self, batch)
     }
 
     fn write_pose(

@@ -115,8 +115,6 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
                         nodes: Vec::new(),
                         capacity: 0,
                         primitives: Vec::new(),
-                        joint_matrices: Vec::new(),
-                        morph_weights: Vec::new(),
                         moved: true,
                     });
                     let g = self.groups.len() - 1;
@@ -188,8 +186,6 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
                 let mesh = self.backend.upload_mesh(&packed)?;
                 primitives.push(Some(Primitive {
                     mesh,
-                    skinned,
-                    morphed,
                     batches: Vec::new(),
                     per_batch: 0,
                 }));

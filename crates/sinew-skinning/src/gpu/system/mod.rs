@@ -19,7 +19,7 @@ use glam::Mat4;
 use hecs::{Entity, World};
 use sinew_scene::Mesh;
 
-use super::{GpuError, OutputFormat, OutputLayout, PackedMesh, ReadBack, Result};
+use super::{GpuError, OutputFormat, OutputLayout, PackedMesh, PoseMemory, ReadBack, Result};
 use crate::{JointBounds, SkinnedBounds, SkinningReport};
 use batches::active_batches;
 
@@ -55,6 +55,17 @@ pub trait GpuSkinningBackend {
     /// The largest buffer one binding of the shader may cover (the device's storage binding
     /// limit): larger crowds are split into several batches.
     fn max_binding_size(&self) -> u64;
+    /// Starts this frame's input of the batch's first `instances` instances (the others are
+    /// not skinned this frame): the next pose copy of the batch's ring, waited for if the GPU
+    /// may still read it. Then [`pose_memory`](Self::pose_memory) gives the memory to write
+    /// and [`finish_pose`](Self::finish_pose) hands it to the GPU.
+    fn begin_pose(&mut self, batch: &mut Self::Batch, instances: u32) -> Result<()>;
+    /// The memory of the pose begun by [`begin_pose`](Self::begin_pose), written in place
+    /// (no copy after): every byte of it must be written before
+    /// [`finish_pose`](Self::finish_pose).
+    fn pose_memory(batch: &mut Self::Batch) -> Result<PoseMemory<'_>>;
+    /// Hands the pose written since [`begin_pose`](Self::begin_pose) to the GPU.
+    fn finish_pose(&mut self, batch: &mut Self::Batch);
     /// Uploads the joint matrices and morph weights of the batch's first
     /// `joint_matrices.len() / joint_count` instances (the others are not skinned this frame).
     fn write_pose(
@@ -131,10 +142,10 @@ pub struct BatchInfo<'a, Buffer> {
 
 type Allocator<E> = Box<dyn FnMut(&OutputRequest<'_>) -> Option<(E, u64)> + Send>;
 
+/// A primitive the GPU deforms; whether it is skinned and morphed is in its packed mesh's
+/// joint and target counts.
 struct Primitive<B: GpuSkinningBackend> {
     mesh: B::Mesh,
-    skinned: bool,
-    morphed: bool,
     /// Batch `k` holds the group's slots `k · per_batch ..`; all have room for `per_batch`
     /// instances (the device's binding limit decides how many fit one batch).
     batches: Vec<(B::Batch, OutputLayout)>,
@@ -173,8 +184,6 @@ struct Group<B: GpuSkinningBackend> {
     capacity: u32,
     /// `None` for a primitive the GPU leaves alone.
     primitives: Vec<Option<Primitive<B>>>,
-    joint_matrices: Vec<Mat4>,
-    morph_weights: Vec<f32>,
     /// The per-joint boxes, and this frame's box of each instance.
     joint_bounds: JointBounds,
     bounds: Vec<SkinnedBounds>,
@@ -212,8 +221,8 @@ struct Group<B: GpuSkinningBackend> {
 /// # Synchronization
 /// * wgpu: submit the encoder holding the skinning pass before (or in the same submission
 ///   as) the render pass that reads the outputs; wgpu orders the storage writes before the
-///   vertex reads. Pose uploads go through `Queue::write_buffer`, which wgpu stages and
-///   orders with the submissions, so nothing waits on the GPU.
+///   vertex reads. Poses are written into `Queue::write_buffer_with` staging memory, which
+///   wgpu copies before the next submission's commands, so nothing waits on the GPU.
 /// * Vulkan: after `record`, record `VulkanSkinner::record_vertex_barrier` (compute shader
 ///   write → vertex attribute read) before the draws; see the `vulkan` module for the
 ///   frames-in-flight rule of the pose buffers.
@@ -267,9 +276,12 @@ pub struct GpuSkinningSystem<B: GpuSkinningBackend> {
 /// Where one [`GpuSkinningSystem::prepare`] spent its time on the CPU.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct PrepareTimes {
-    /// Batches brought up to date, then every instance's joint matrices and morph weights.
+    /// Batches brought up to date, then every instance's joint matrices and morph weights,
+    /// written straight into the back end's upload memory.
     pub poses: Duration,
-    /// Written to the back end's buffers.
+    /// The back end's calls around those writes: the next pose copy of each batch found
+    /// (Vulkan, waited for if still read by the GPU) or its staging memory taken (wgpu), and
+    /// handed to the GPU after.
     pub upload: Duration,
 }
 
@@ -382,23 +394,28 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
     }
 
     /// Brings the batches up to date with `world` (new, despawned and changed mesh nodes),
-    /// computes every instance's joint matrices (in parallel) and morph weights, and uploads
-    /// them: everything of a frame but the dispatches.
+    /// computes every instance's joint matrices and morph weights (instances in parallel),
+    /// writing them straight into each batch's upload memory: everything of a frame but the
+    /// dispatches.
     ///
     /// # Errors
     /// A [`GpuError`] of the back end (device lost, out of memory). Problems of single nodes
-    /// (a despawned joint, a mesh the GPU cannot take) are listed in the report instead; such
-    /// a node keeps its last output.
+    /// are listed in the report instead: a mesh the GPU cannot take keeps its last output; a
+    /// node whose joints cannot be read (a despawned joint) is skinned in its bind pose
+    /// (identity joint matrices) that frame, as the upload memory holds no earlier pose.
     pub fn prepare(&mut self, world: &mut World) -> Result<SkinningReport> {
         let start = Instant::now();
         let mut report = SkinningReport::default();
         self.update_batches(world, &mut report)?;
-        self.compute_poses(world, &mut report);
+        let begin = Instant::now();
+        self.begin_upload()?;
+        let begun = Instant::now();
+        self.compute_poses(world, &mut report)?;
         let posed = Instant::now();
-        self.upload()?;
+        self.finish_upload();
         self.times = PrepareTimes {
-            poses: posed - start,
-            upload: posed.elapsed(),
+            poses: (begin - start) + (posed - begun),
+            upload: (begun - begin) + posed.elapsed(),
         };
         report.deformed = self.members.len() - report.errors.len().min(self.members.len());
         Ok(report)

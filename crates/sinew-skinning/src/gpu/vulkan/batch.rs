@@ -7,7 +7,10 @@ use ash::vk;
 use glam::Mat4;
 use gpu_allocator::MemoryLocation;
 
-use crate::gpu::{GpuError, OutputFormat, OutputLayout, PackedMesh, Result};
+use crate::gpu::{
+    GpuError, OutputFormat, OutputLayout, PackedMesh, PoseBytes, PoseMemory, Result,
+    JOINT_MATRIX_BYTES,
+};
 
 use super::submit::{memory_barrier, SHADER_READ, TRANSFER_WRITE};
 use super::{
@@ -294,7 +297,7 @@ impl VulkanSkinner {
             let joints = GpuBuffer::new(
                 &self.shared,
                 "sinew joint matrices",
-                64 * packed.joint_count as u64 * n,
+                JOINT_MATRIX_BYTES as u64 * packed.joint_count as u64 * n,
                 storage,
                 host,
             )?;
@@ -381,15 +384,9 @@ impl VulkanSkinner {
     /// Writes this frame's input of the first instances of `batch` straight into its
     /// host-visible buffers: `joint_matrices` holds `joint_count` matrices per instance
     /// (instance-major), `morph_weights` `target_count` weights per instance, for as many
-    /// instances as the batch should skin (at most its capacity).
-    ///
-    /// Each batch keeps [`FRAMES_IN_FLIGHT`] copies of its inputs and writes the next one
-    /// each call, so the GPU may still be reading the previous frames'. The skinner waits
-    /// here only for its own submission ([`submit`](Self::submit)) that read this copy
-    /// `FRAMES_IN_FLIGHT` frames ago; after [`record`](Self::record) into the engine's
-    /// command buffers, the engine must keep at most `FRAMES_IN_FLIGHT` frames in flight
-    /// (wait for frame `n - FRAMES_IN_FLIGHT` before writing frame `n`), as it does for its
-    /// own per-frame buffers.
+    /// instances as the batch should skin (at most its capacity). The same as
+    /// [`begin_pose`](Self::begin_pose), writing [`VulkanBatch::pose_memory`], and
+    /// [`finish_pose`](Self::finish_pose).
     ///
     /// # Errors
     /// [`GpuError::InvalidInput`] on wrong lengths.
@@ -399,12 +396,42 @@ impl VulkanSkinner {
         joint_matrices: &[Mat4],
         morph_weights: &[f32],
     ) -> Result<()> {
-        self.check_lost()?;
         let active = batch.mesh.packed().check_pose(
             batch.layout.instance_count,
             joint_matrices.len(),
             morph_weights.len(),
         )?;
+        self.begin_pose(batch, active)?;
+        batch
+            .pose_memory()?
+            .write_all(joint_matrices, morph_weights);
+        self.finish_pose(batch);
+        Ok(())
+    }
+
+    /// Starts this frame's input of the first `instances` instances of `batch` (at most its
+    /// capacity): moves to the batch's next copy of its host-visible inputs, whose memory
+    /// [`VulkanBatch::pose_memory`] then gives to write in place.
+    ///
+    /// Each batch keeps [`FRAMES_IN_FLIGHT`] copies of its inputs and takes the next one
+    /// each call, so the GPU may still be reading the previous frames'. The skinner waits
+    /// here only for its own submission ([`submit`](Self::submit)) that read this copy
+    /// `FRAMES_IN_FLIGHT` frames ago; after [`record`](Self::record) into the engine's
+    /// command buffers, the engine must keep at most `FRAMES_IN_FLIGHT` frames in flight
+    /// (wait for frame `n - FRAMES_IN_FLIGHT` before writing frame `n`), as it does for its
+    /// own per-frame buffers.
+    ///
+    /// # Errors
+    /// [`GpuError::InvalidInput`] when `instances` exceeds the batch's capacity; device
+    /// errors while waiting.
+    pub fn begin_pose(&mut self, batch: &mut VulkanBatch, instances: u32) -> Result<()> {
+        self.check_lost()?;
+        if instances > batch.layout.instance_count {
+            return Err(GpuError::InvalidInput(format!(
+                "{instances} instances for a batch of {}",
+                batch.layout.instance_count
+            )));
+        }
         // The next frame's copy of the inputs; the skinner's own submission that last read it
         // was FRAMES_IN_FLIGHT submissions ago, so this rarely waits.
         batch.current = (batch.current + 1) % FRAMES_IN_FLIGHT;
@@ -413,21 +440,39 @@ impl VulkanSkinner {
         // The shader's bound: the last workgroup must not skin instances past the active
         // ones with poses they were not given.
         let params = crate::gpu::Params {
-            instance_count: active,
+            instance_count: instances,
             ..batch.params
         };
         slot.params.mapped_mut()?[..std::mem::size_of::<crate::gpu::Params>()]
             .copy_from_slice(bytemuck::bytes_of(&params));
-        batch.active = active;
-        if !joint_matrices.is_empty() {
-            // glam's `Mat4` is column-major `[f32; 16]`, the shader's `mat4x4<f32>` layout.
-            let bytes: &[u8] = bytemuck::cast_slice(joint_matrices);
-            slot.joints.mapped_mut()?[..bytes.len()].copy_from_slice(bytes);
-        }
-        if !morph_weights.is_empty() {
-            let bytes: &[u8] = bytemuck::cast_slice(morph_weights);
-            slot.weights.mapped_mut()?[..bytes.len()].copy_from_slice(bytes);
-        }
+        batch.active = instances;
         Ok(())
+    }
+
+    /// Ends the pose begun by [`begin_pose`](Self::begin_pose). The memory is host-coherent,
+    /// so there is nothing to flush: the next submission that dispatches the batch reads it.
+    pub fn finish_pose(&mut self, batch: &mut VulkanBatch) {
+        let _ = batch;
+    }
+}
+
+impl VulkanBatch {
+    /// This frame's input memory of the instances begun by [`VulkanSkinner::begin_pose`]:
+    /// the current copy's mapped joint-matrix and morph-weight buffers, written in place.
+    ///
+    /// # Errors
+    /// [`GpuError::Backend`] if the memory is not mapped (a defect, reported not panicked).
+    pub fn pose_memory(&mut self) -> Result<PoseMemory<'_>> {
+        let packed = self.mesh.packed();
+        let n = self.active as usize;
+        let joint_bytes = JOINT_MATRIX_BYTES * packed.joint_count as usize * n;
+        let weight_bytes = 4 * packed.target_count as usize * n;
+        let slot = &mut self.poses[self.current];
+        let joints = &mut slot.joints.mapped_mut()?[..joint_bytes];
+        let weights = &mut slot.weights.mapped_mut()?[..weight_bytes];
+        Ok(PoseMemory {
+            joint_matrices: PoseBytes::Mapped(joints),
+            morph_weights: PoseBytes::Mapped(weights),
+        })
     }
 }

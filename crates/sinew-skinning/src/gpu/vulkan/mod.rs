@@ -17,7 +17,8 @@
 //!   compute shader's writes to the vertex input's reads:
 //!   `srcStage = COMPUTE_SHADER, srcAccess = SHADER_WRITE → dstStage = VERTEX_INPUT,
 //!   dstAccess = VERTEX_ATTRIBUTE_READ` — [`VulkanSkinner::record_vertex_barrier`] records
-//!   exactly that. The per-frame inputs ([`VulkanSkinner::write_pose`]) live in host-visible
+//!   exactly that. The per-frame inputs ([`VulkanSkinner::write_pose`], or
+//!   [`VulkanSkinner::begin_pose`] and [`VulkanBatch::pose_memory`] written in place) live in host-visible
 //!   memory written directly, [`FRAMES_IN_FLIGHT`] copies per batch used in turn, so the
 //!   engine may have up to that many frames on the GPU (and must wait for older ones before
 //!   writing a new frame's poses, as for its own per-frame buffers).
@@ -52,7 +53,8 @@ use glam::Mat4;
 use gpu_allocator::vulkan::Allocator;
 
 use super::{
-    GpuError, GpuSkinnedMesh, GpuSkinningBackend, OutputLayout, PackedMesh, ReadBack, Result,
+    GpuError, GpuSkinnedMesh, GpuSkinningBackend, OutputLayout, PackedMesh, PoseMemory, ReadBack,
+    Result,
 };
 pub use batch::{VulkanBatch, VulkanMesh};
 use memory::GpuBuffer;
@@ -297,6 +299,18 @@ impl GpuSkinningBackend for VulkanSkinner {
 
     fn max_binding_size(&self) -> u64 {
         self.max_binding
+    }
+
+    fn begin_pose(&mut self, batch: &mut VulkanBatch, instances: u32) -> Result<()> {
+        VulkanSkinner::begin_pose(self, batch, instances)
+    }
+
+    fn pose_memory(batch: &mut VulkanBatch) -> Result<PoseMemory<'_>> {
+        batch.pose_memory()
+    }
+
+    fn finish_pose(&mut self, batch: &mut VulkanBatch) {
+        VulkanSkinner::finish_pose(self, batch)
     }
 
     fn write_pose(
