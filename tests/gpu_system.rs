@@ -16,6 +16,7 @@ use std::collections::HashMap;
 use sinew::animation::{animate, AnimationPlayer, LoopMode};
 use sinew::gltf::GltfAsset;
 use sinew::hecs::{Entity, World};
+use sinew::scene::{MeshBinding, MorphWeights, SkinBinding};
 use sinew::skinning::gpu::{
     Arrangement, GpuError, GpuSkinnedMesh, GpuSkinningBackend, GpuSkinningSystem, OutputFormat,
     VertexFormat,
@@ -272,6 +273,59 @@ fn crowd_of_many_pieces<B: GpuSkinningBackend>(make: fn() -> Result<B, GpuError>
     assert_eq!(gpu.batches().count(), 2);
 }
 
+/// A node whose joint was despawned is reported and skinned in its bind pose (identity joint
+/// matrices) that frame: the upload memory the poses are written into holds no earlier pose,
+/// so nothing stale or uninitialized reaches the GPU.
+fn a_node_without_its_joints_is_in_its_bind_pose<B: GpuSkinningBackend>(
+    make: fn() -> Result<B, GpuError>,
+    name: &str,
+) {
+    let Some(backend) = available(make) else {
+        return;
+    };
+    let asset = GltfAsset::demo();
+    let mut world = World::new();
+    asset.spawn(&mut world).unwrap();
+    TransformPropagation::new().run(&mut world).unwrap();
+    let mut gpu = GpuSkinningSystem::new(backend);
+    assert!(gpu.run(&mut world).unwrap().errors.is_empty(), "{name}");
+    let (node, joint) = world
+        .query::<(Entity, &SkinBinding)>()
+        .iter()
+        .map(|(e, s)| (e, s.joints[1]))
+        .next()
+        .expect("the demo is skinned");
+    let (positions, targets) = {
+        let binding = world.get::<&MeshBinding>(node).unwrap();
+        let mesh = &binding.mesh;
+        (
+            mesh.primitives[0].positions.clone(),
+            mesh.morph_target_count(),
+        )
+    };
+    // No morph either, so that the bind pose is the primitive's positions.
+    world
+        .insert_one(node, MorphWeights(vec![0.0; targets]))
+        .unwrap();
+    world.despawn(joint).unwrap();
+    let report = gpu.run(&mut world).unwrap();
+    assert!(
+        report.errors.iter().any(|&(e, _)| e == node),
+        "{name}: {:?}",
+        report.errors
+    );
+    let out = gpu.read_back(node, 0).unwrap();
+    assert_eq!(out.positions.len(), positions.len());
+    for (v, (got, rest)) in out.positions.iter().zip(&positions).enumerate() {
+        for k in 0..3 {
+            assert!(
+                (got[k] - rest[k]).abs() <= 1e-4 * (1.0 + rest[k].abs()),
+                "{name}: vertex {v}: {got:?} against the bind pose {rest:?}"
+            );
+        }
+    }
+}
+
 #[cfg(feature = "wgpu")]
 #[path = "gpu_system/picture.rs"]
 mod picture;
@@ -298,6 +352,11 @@ mod wgpu_back_end {
     #[test]
     fn crowd_of_many_pieces() {
         super::crowd_of_many_pieces(WgpuSkinner::standalone, "wgpu");
+    }
+
+    #[test]
+    fn a_node_without_its_joints_is_in_its_bind_pose() {
+        super::a_node_without_its_joints_is_in_its_bind_pose(WgpuSkinner::standalone, "wgpu");
     }
 
     /// An engine's buffer: sinew writes the layout's streams at the engine's offset and no
@@ -683,5 +742,10 @@ mod vulkan_back_end {
     #[test]
     fn crowd_of_many_pieces() {
         super::crowd_of_many_pieces(VulkanSkinner::standalone, "vulkan");
+    }
+
+    #[test]
+    fn a_node_without_its_joints_is_in_its_bind_pose() {
+        super::a_node_without_its_joints_is_in_its_bind_pose(VulkanSkinner::standalone, "vulkan");
     }
 }
