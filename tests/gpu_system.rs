@@ -2,8 +2,9 @@
 //! `../shared/oracle` by `skinning_oracle.rs`): every deformed model of `../shared/assets`,
 //! posed as oracle samples say, skinned by both GPU back ends in several output layouts,
 //! matches the CPU vertices within the oracle's tolerances; instances spawned and despawned
-//! between frames keep their own vertices; an engine's buffer is written only where the
-//! layout says.
+//! between frames keep their own vertices, in crowds larger than the pose pass's pieces too; a
+//! node that lost a joint is skinned in its bind pose; an engine's buffer is written only where
+//! the layout says.
 //!
 //! Skips without a GPU adapter unless `SINEW_REQUIRE_GPU=1`; skips without the shared data
 //! unless `SINEW_REQUIRE_SHARED=1`.
