@@ -108,6 +108,8 @@ pub(crate) enum Sendable<'a> {
 impl<'a> PoseBytes<'a> {
     /// The same memory as a [`Sendable`]; `unit` is the size of what will be written into it,
     /// [`JOINT_MATRIX_BYTES`] or 4 (a weight).
+    // `unit` matters only to wgpu's staged memory.
+    #[cfg_attr(not(feature = "wgpu"), allow(unused_variables))]
     pub(crate) fn into_sendable(self, unit: usize) -> Sendable<'a> {
         match self {
             Self::Mapped(b) => Sendable::Mapped(b),
