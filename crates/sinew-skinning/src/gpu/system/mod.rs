@@ -228,7 +228,10 @@ struct Group<B: GpuSkinningBackend> {
 ///   frames-in-flight rule of the pose buffers.
 ///
 /// ```
+/// # #[cfg(not(feature = "wgpu"))] fn main() {} // the example needs the `wgpu` feature
+/// # #[cfg(feature = "wgpu")]
 /// use sinew_skinning::gpu::{wgpu_backend::WgpuSkinner, GpuError, GpuSkinnedMesh, GpuSkinningSystem};
+/// # #[cfg(feature = "wgpu")]
 /// # fn main() -> Result<(), Box<dyn std::error::Error>> {
 /// let asset = sinew_gltf::GltfAsset::demo();
 /// let mut world = hecs::World::new();
