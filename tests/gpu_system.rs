@@ -2,8 +2,9 @@
 //! `../shared/oracle` by `skinning_oracle.rs`): every deformed model of `../shared/assets`,
 //! posed as oracle samples say, skinned by both GPU back ends in several output layouts,
 //! matches the CPU vertices within the oracle's tolerances; instances spawned and despawned
-//! between frames keep their own vertices; an engine's buffer is written only where the
-//! layout says.
+//! between frames keep their own vertices, in crowds larger than the pose pass's pieces too; a
+//! node that lost a joint is skinned in its bind pose; an engine's buffer is written only where
+//! the layout says.
 //!
 //! Skips without a GPU adapter unless `SINEW_REQUIRE_GPU=1`; skips without the shared data
 //! unless `SINEW_REQUIRE_SHARED=1`.
@@ -16,6 +17,7 @@ use std::collections::HashMap;
 use sinew::animation::{animate, AnimationPlayer, LoopMode};
 use sinew::gltf::GltfAsset;
 use sinew::hecs::{Entity, World};
+use sinew::scene::{MeshBinding, MorphWeights, SkinBinding};
 use sinew::skinning::gpu::{
     Arrangement, GpuError, GpuSkinnedMesh, GpuSkinningBackend, GpuSkinningSystem, OutputFormat,
     VertexFormat,
@@ -246,6 +248,85 @@ fn crowd_survives_spawns_and_despawns<B: GpuSkinningBackend>(
     assert_eq!(gpu.batches().count(), 0);
 }
 
+/// A crowd larger than the system's pieces of parallel work (32 instances) in batches of 40:
+/// the poses written straight into the upload memory are cut at both boundaries, and every
+/// instance still gets its own.
+fn crowd_of_many_pieces<B: GpuSkinningBackend>(make: fn() -> Result<B, GpuError>, name: &str) {
+    let Some(backend) = available(make) else {
+        return;
+    };
+    let asset = GltfAsset::demo();
+    let mut world = World::new();
+    for i in 0..70 {
+        let instance = asset.spawn(&mut world).unwrap();
+        let mut player = AnimationPlayer::new(&instance).unwrap();
+        let clip = player.play_named("Walk").unwrap();
+        clip.set_loop_mode(LoopMode::Repeat);
+        clip.seek(0.017 * i as f32);
+        world.insert_one(instance.roots[0], player).unwrap();
+    }
+    let mut gpu = GpuSkinningSystem::new(backend).with_max_batch_instances(40);
+    animate(&mut world, 1.0 / 30.0);
+    TransformPropagation::new().run(&mut world).unwrap();
+    let expected = cpu_vertices(&mut world, &mut SkinningSystem::new());
+    compare(&mut gpu, &mut world, &expected, 2e-4, name);
+    assert_eq!(gpu.node_count(), 70);
+    assert_eq!(gpu.batches().count(), 2);
+}
+
+/// A node whose joint was despawned is reported and skinned in its bind pose (identity joint
+/// matrices) that frame: the upload memory the poses are written into holds no earlier pose,
+/// so nothing stale or uninitialized reaches the GPU.
+fn a_node_without_its_joints_is_in_its_bind_pose<B: GpuSkinningBackend>(
+    make: fn() -> Result<B, GpuError>,
+    name: &str,
+) {
+    let Some(backend) = available(make) else {
+        return;
+    };
+    let asset = GltfAsset::demo();
+    let mut world = World::new();
+    asset.spawn(&mut world).unwrap();
+    TransformPropagation::new().run(&mut world).unwrap();
+    let mut gpu = GpuSkinningSystem::new(backend);
+    assert!(gpu.run(&mut world).unwrap().errors.is_empty(), "{name}");
+    let (node, joint) = world
+        .query::<(Entity, &SkinBinding)>()
+        .iter()
+        .map(|(e, s)| (e, s.joints[1]))
+        .next()
+        .expect("the demo is skinned");
+    let (positions, targets) = {
+        let binding = world.get::<&MeshBinding>(node).unwrap();
+        let mesh = &binding.mesh;
+        (
+            mesh.primitives[0].positions.clone(),
+            mesh.morph_target_count(),
+        )
+    };
+    // No morph either, so that the bind pose is the primitive's positions.
+    world
+        .insert_one(node, MorphWeights(vec![0.0; targets]))
+        .unwrap();
+    world.despawn(joint).unwrap();
+    let report = gpu.run(&mut world).unwrap();
+    assert!(
+        report.errors.iter().any(|&(e, _)| e == node),
+        "{name}: {:?}",
+        report.errors
+    );
+    let out = gpu.read_back(node, 0).unwrap();
+    assert_eq!(out.positions.len(), positions.len());
+    for (v, (got, rest)) in out.positions.iter().zip(&positions).enumerate() {
+        for k in 0..3 {
+            assert!(
+                (got[k] - rest[k]).abs() <= 1e-4 * (1.0 + rest[k].abs()),
+                "{name}: vertex {v}: {got:?} against the bind pose {rest:?}"
+            );
+        }
+    }
+}
+
 #[cfg(feature = "wgpu")]
 #[path = "gpu_system/picture.rs"]
 mod picture;
@@ -267,6 +348,16 @@ mod wgpu_back_end {
         super::crowd_survives_spawns_and_despawns(WgpuSkinner::standalone, "wgpu", u32::MAX);
         // Three instances a batch: slots move between batches too.
         super::crowd_survives_spawns_and_despawns(WgpuSkinner::standalone, "wgpu", 3);
+    }
+
+    #[test]
+    fn crowd_of_many_pieces() {
+        super::crowd_of_many_pieces(WgpuSkinner::standalone, "wgpu");
+    }
+
+    #[test]
+    fn a_node_without_its_joints_is_in_its_bind_pose() {
+        super::a_node_without_its_joints_is_in_its_bind_pose(WgpuSkinner::standalone, "wgpu");
     }
 
     /// An engine's buffer: sinew writes the layout's streams at the engine's offset and no
@@ -647,5 +738,15 @@ mod vulkan_back_end {
     fn crowd_survives_spawns_and_despawns() {
         super::crowd_survives_spawns_and_despawns(VulkanSkinner::standalone, "vulkan", u32::MAX);
         super::crowd_survives_spawns_and_despawns(VulkanSkinner::standalone, "vulkan", 3);
+    }
+
+    #[test]
+    fn crowd_of_many_pieces() {
+        super::crowd_of_many_pieces(VulkanSkinner::standalone, "vulkan");
+    }
+
+    #[test]
+    fn a_node_without_its_joints_is_in_its_bind_pose() {
+        super::a_node_without_its_joints_is_in_its_bind_pose(VulkanSkinner::standalone, "vulkan");
     }
 }
