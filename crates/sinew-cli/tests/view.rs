@@ -64,7 +64,18 @@ impl Display {
             }
             let name = format!(":{number}");
             let mut server = Command::new("Xvfb")
-                .args([&name, "-screen", "0", "1024x768x24", "-nolisten", "tcp"])
+                // `-noreset`: by default the server resets when its last client leaves (here the
+                // readiness check below), and a client connecting during the reset (the viewer)
+                // is refused.
+                .args([
+                    &name,
+                    "-screen",
+                    "0",
+                    "1024x768x24",
+                    "-nolisten",
+                    "tcp",
+                    "-noreset",
+                ])
                 .stdout(Stdio::null())
                 .stderr(Stdio::null())
                 .spawn()
@@ -72,7 +83,12 @@ impl Display {
             let started = Instant::now();
             while started.elapsed() < Duration::from_secs(10) {
                 // Ready once it takes connections (its socket appears a little before).
-                if socket.exists() && x11rb::connect(Some(&name)).is_ok() {
+                // Ours only while our server is still running: one started by another
+                // process on the same number makes ours exit.
+                if socket.exists()
+                    && x11rb::connect(Some(&name)).is_ok()
+                    && matches!(server.try_wait(), Ok(None))
+                {
                     return Self { name, server };
                 }
                 if server.try_wait().unwrap().is_some() {
