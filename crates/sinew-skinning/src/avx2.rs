@@ -59,8 +59,57 @@ impl pulp::NullaryFnOnce for Run<'_, '_, '_, '_> {
     }
 }
 
+/// Ranges at least this long read joint matrices from a [`JointTable`] copy when the skin has
+/// at most 256 joints: filling it costs about as much as the bounds checks it saves on a few
+/// hundred vertices.
+const TABLE_MIN_VERTICES: usize = 512;
+
 #[inline(always)]
 fn range<const N: bool, const T: bool>(s: V3, src: &Src<'_>, start: usize, dst: &mut Dst<'_>) {
+    let len = dst.len();
+    match src.influences {
+        Some(influences) if influences.joint_count() <= 256 && len >= TABLE_MIN_VERTICES => {
+            let mut table = [Mat4::ZERO; 256];
+            let n = influences.joint_count().min(src.mats.len());
+            table[..n].copy_from_slice(&src.mats[..n]);
+            blocks::<_, N, T>(s, src, start, dst, &table)
+        }
+        _ => blocks::<_, N, T>(s, src, start, dst, src.mats),
+    }
+}
+
+/// Where the loop reads joint matrices from: the job's slice (each index bounds-checked), or
+/// a copy in a table of 256, which an index below 256 reads without a check (with one check
+/// per influence the check is a tenth of a one- or two-influence vertex's instructions).
+trait JointTable: Copy {
+    /// The matrix of `joint` (below the skin's joint count) as two halves.
+    fn matrix(self, joint: usize) -> [__m256; 2];
+}
+
+impl JointTable for &[Mat4] {
+    #[inline(always)]
+    fn matrix(self, joint: usize) -> [__m256; 2] {
+        bytemuck::cast(self[joint])
+    }
+}
+
+impl JointTable for &[Mat4; 256] {
+    #[inline(always)]
+    fn matrix(self, joint: usize) -> [__m256; 2] {
+        // Only used when the skin has at most 256 joints: `Influences` checked every joint
+        // index against that count, so the byte is the whole index.
+        bytemuck::cast(self[usize::from(joint as u8)])
+    }
+}
+
+#[inline(always)]
+fn blocks<M: JointTable, const N: bool, const T: bool>(
+    s: V3,
+    src: &Src<'_>,
+    start: usize,
+    dst: &mut Dst<'_>,
+    mats: M,
+) {
     let len = dst.len();
     let mut pb = [[0f32; 3]; BLOCK];
     let mut nb = [[0f32; 3]; BLOCK];
@@ -106,7 +155,7 @@ fn range<const N: bool, const T: bool>(s: V3, src: &Src<'_>, start: usize, dst: 
             Some(influences) => {
                 let g = influences.groups();
                 let block = Block {
-                    mats: src.mats,
+                    mats,
                     groups: g,
                     plan: influences.plan(v0 / BLOCK),
                     order: &influences.order()[v0..v0 + l],
@@ -114,10 +163,10 @@ fn range<const N: bool, const T: bool>(s: V3, src: &Src<'_>, start: usize, dst: 
                 let entries = v0 * g..(v0 + l) * g;
                 match influences.packed() {
                     Packed::Wide(d) => {
-                        skin_block::<_, N, T>(s, &block, &d[entries], io, &mut scratch)
+                        skin_block::<_, _, N, T>(s, &block, &d[entries], io, &mut scratch)
                     }
                     Packed::Compact(d) => {
-                        skin_block::<_, N, T>(s, &block, &d[entries], io, &mut scratch)
+                        skin_block::<_, _, N, T>(s, &block, &d[entries], io, &mut scratch)
                     }
                 }
             }
@@ -138,8 +187,8 @@ type Io<'a> = (
 );
 
 /// What the loop over one block needs besides its streams and stored influences.
-struct Block<'a> {
-    mats: &'a [Mat4],
+struct Block<'a, M> {
+    mats: M,
     groups: usize,
     plan: &'a BlockPlan,
     /// For each stored entry of the block, its vertex within the block.
@@ -232,9 +281,9 @@ impl Blend for Compact4 {
 /// [`blend`] of a run's entry `i`, each weight read where it is stored (so that it is
 /// broadcast straight from memory, as a load rather than a shuffle).
 #[inline(always)]
-fn blend_head<E: Blend, const K: usize>(
+fn blend_head<E: Blend, M: JointTable, const K: usize>(
     s: V3,
-    mats: &[Mat4],
+    mats: M,
     head: &E,
     decoded: &E::Decoded,
     i: usize,
@@ -242,7 +291,7 @@ fn blend_head<E: Blend, const K: usize>(
     let zero = s.avx._mm256_setzero_ps();
     let [mut lo, mut hi] = [zero, zero];
     for k in 0..K {
-        let m: [__m256; 2] = bytemuck::cast(mats[head.joint(k)]);
+        let m = mats.matrix(head.joint(k));
         let wk = s.avx._mm256_set1_ps(head.weight(decoded, i, k));
         lo = s.fma._mm256_fmadd_ps(m[0], wk, lo);
         hi = s.fma._mm256_fmadd_ps(m[1], wk, hi);
@@ -253,11 +302,16 @@ fn blend_head<E: Blend, const K: usize>(
 /// Σ_{k<K} w_k · M_{j_k} (glTF 2.0 §3.7.3, `1 <= K <= 4`), as two halves: columns (x, y),
 /// (z, w).
 #[inline(always)]
-fn blend<const K: usize>(s: V3, mats: &[Mat4], joints: [usize; 4], w: &[f32; 4]) -> [__m256; 2] {
+fn blend<M: JointTable, const K: usize>(
+    s: V3,
+    mats: M,
+    joints: [usize; 4],
+    w: &[f32; 4],
+) -> [__m256; 2] {
     let zero = s.avx._mm256_setzero_ps();
     let [mut lo, mut hi] = [zero, zero];
     for k in 0..K {
-        let m: [__m256; 2] = bytemuck::cast(mats[joints[k]]);
+        let m = mats.matrix(joints[k]);
         let wk = s.avx._mm256_set1_ps(w[k]);
         lo = s.fma._mm256_fmadd_ps(m[0], wk, lo);
         hi = s.fma._mm256_fmadd_ps(m[1], wk, hi);
@@ -357,9 +411,9 @@ impl Default for Scratch {
 /// Skins one block: each run of its plan (vertices with 1, 2, 3, 4 influences, then those
 /// with more) in a loop made for that count, then normalizes its normals and tangents.
 #[inline(always)]
-fn skin_block<E: Blend, const N: bool, const T: bool>(
+fn skin_block<E: Blend, M: JointTable, const N: bool, const T: bool>(
     s: V3,
-    b: &Block<'_>,
+    b: &Block<'_, M>,
     inf: &[E],
     io: Io<'_>,
     scratch: &mut Scratch,
@@ -507,8 +561,8 @@ fn normalize8(s: V3, rows: [__m256; 4]) -> [__m256; 4] {
 }
 
 /// One run of a block's plan: `inf` holds its entries' groups, `order` their vertices.
-struct RunOf<'a, E> {
-    mats: &'a [Mat4],
+struct RunOf<'a, E, M> {
+    mats: M,
     groups: usize,
     inf: &'a [E],
     order: &'a [u8],
@@ -527,7 +581,7 @@ type FlatIo<'a> = (
     &'a mut [[f32; 4]],
 );
 
-impl<E: Blend> RunOf<'_, E> {
+impl<E: Blend, M: JointTable> RunOf<'_, E, M> {
     /// `K` influences per vertex (0: all groups, four each); `SORTED`: entries are not in
     /// vertex order, so each output is stored alone (the 16-byte store of `store3` could
     /// spill into a neighbour already written); `G1`: one group per vertex.
@@ -583,7 +637,7 @@ impl<E: Blend> RunOf<'_, E> {
                 let g = self.groups;
                 let mut m = zero;
                 for a in &inf[i * g..(i + 1) * g] {
-                    let b = blend::<4>(
+                    let b = blend::<M, 4>(
                         s,
                         self.mats,
                         [a.joint(0), a.joint(1), a.joint(2), a.joint(3)],
@@ -596,8 +650,8 @@ impl<E: Blend> RunOf<'_, E> {
                 }
                 m
             }
-            1 => bytemuck::cast(self.mats[head.joint(0)]),
-            _ => blend_head::<E, K>(s, self.mats, head, decoded, i),
+            1 => self.mats.matrix(head.joint(0)),
+            _ => blend_head::<E, M, K>(s, self.mats, head, decoded, i),
         }
     }
 }

@@ -349,6 +349,51 @@ fn compare_with_reference() {
     eprintln!("kernel: {}", selected_target());
 }
 
+/// Skins at the edges of the AVX2 loop's joint table (at most 256 joints, ranges of at least
+/// 512 vertices) and past them, with joint matrices beyond the skin's count, against the
+/// reference: every influence count, sorted and unsorted blocks, positions alone and with
+/// normals and tangents.
+#[test]
+fn joint_table_edges_match_the_reference() {
+    let mut rng = Rng(29);
+    let cases = [
+        (1, 600),
+        (255, 600),
+        (256, 700),
+        (257, 600),
+        (300, 513),
+        (256, 511),
+    ];
+    // One set (mostly 1 to 4 influences) and two (mostly 5 to 8).
+    for ((joints, vertices), sets) in cases.into_iter().flat_map(|c| [(c, 1), (c, 2)]) {
+        let prim = random_primitive(&mut rng, vertices, joints, sets, 0);
+        // Matrices beyond the skin's joints are never read.
+        let mats: Vec<Mat4> = (0..joints + 3).map(|_| rng.mat()).collect();
+        let r = reference_of(&prim, &mats[..joints], &[]);
+        for sort_by_count in [false, true] {
+            let options = InfluenceOptions {
+                encoding: InfluenceEncoding::Wide,
+                sort_by_count,
+            };
+            let inf =
+                Influences::with_options(&prim.joints, &prim.weights, joints, options).unwrap();
+            let what = format!(
+                "{joints} joints, {vertices} vertices, {sets} sets, sorted: {sort_by_count}"
+            );
+            let mut p = vec![[0.0; 3]; vertices];
+            SkinningJob::new(&prim.positions, &mut p)
+                .skin(&mats, &inf)
+                .run()
+                .unwrap();
+            assert_close(&p, &r.positions, 1e-5, &format!("positions alone, {what}"));
+            let o = run_job_with(&prim, &mats[..joints], &[], None, options);
+            assert_close(&o.p, &r.positions, 1e-5, &what);
+            assert_close(&o.n, &r.normals, 1e-5, &what);
+            assert_close(&o.t, &r.tangents, 1e-5, &what);
+        }
+    }
+}
+
 /// Positions skinned with compact influences against the reference: within the documented
 /// bound of [`InfluenceEncoding::Compact`], `(n − 1) / 65535 · max_{i,j} |M_i·p − M_j·p|` for
 /// a vertex with `n` influences (plus float rounding, 1e-5 relative).
