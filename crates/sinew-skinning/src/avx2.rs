@@ -12,6 +12,7 @@
 //! memory goes through slices and `bytemuck` casts.
 
 use core::arch::x86_64::{__m128, __m256, _CMP_GT_OQ};
+use std::cell::RefCell;
 
 use glam::Mat4;
 use pulp::x86::V3;
@@ -26,23 +27,44 @@ pub(crate) fn try_run_range(src: &Src<'_>, start: usize, dst: &mut Dst<'_>) -> b
     let Some(simd) = V3::try_new() else {
         return false;
     };
-    simd.vectorize(Run {
-        simd,
-        src,
-        start,
-        dst,
-    });
+    let run = |dst: &mut Dst<'_>, table: Option<&[Mat4; 256]>| {
+        simd.vectorize(Run {
+            simd,
+            src,
+            start,
+            dst,
+            table,
+        })
+    };
+    match src.influences.map(|i| i.joint_count().min(src.mats.len())) {
+        // Copying a matrix costs about as much as the bounds checks of a few vertices.
+        Some(n) if n <= 256 && dst.len() >= 4 * n => JOINT_TABLE.with_borrow_mut(|table| {
+            table[..n].copy_from_slice(&src.mats[..n]);
+            run(dst, Some(table))
+        }),
+        _ => run(dst, None),
+    }
     true
 }
 
-struct Run<'a, 'b, 'c, 'd> {
+thread_local! {
+    /// Each thread's [`JointTable`] copy of a job's joint matrices (skins of at most 256
+    /// joints). Per thread rather than on the stack: nothing to clear per job (entries past
+    /// the skin's joint count are never read), and 16 KiB less stack for a loop that a
+    /// debug build runs in deep frames.
+    static JOINT_TABLE: RefCell<[Mat4; 256]> = const { RefCell::new([Mat4::ZERO; 256]) };
+}
+
+struct Run<'a, 'b, 'c, 'd, 'e> {
     simd: V3,
     src: &'a Src<'b>,
     start: usize,
     dst: &'c mut Dst<'d>,
+    /// The joint matrices copied into a table, when the skin fits one.
+    table: Option<&'e [Mat4; 256]>,
 }
 
-impl pulp::NullaryFnOnce for Run<'_, '_, '_, '_> {
+impl pulp::NullaryFnOnce for Run<'_, '_, '_, '_, '_> {
     type Output = ();
 
     #[inline(always)]
@@ -50,31 +72,16 @@ impl pulp::NullaryFnOnce for Run<'_, '_, '_, '_> {
         let n = !self.dst.normals.is_empty();
         let t = !self.dst.tangents.is_empty();
         let (s, src, start, dst) = (self.simd, self.src, self.start, self.dst);
-        match (n, t) {
-            (false, false) => range::<false, false>(s, src, start, dst),
-            (true, false) => range::<true, false>(s, src, start, dst),
-            (false, true) => range::<false, true>(s, src, start, dst),
-            (true, true) => range::<true, true>(s, src, start, dst),
+        match (self.table, n, t) {
+            (Some(m), false, false) => blocks::<_, false, false>(s, src, start, dst, m),
+            (Some(m), true, false) => blocks::<_, true, false>(s, src, start, dst, m),
+            (Some(m), false, true) => blocks::<_, false, true>(s, src, start, dst, m),
+            (Some(m), true, true) => blocks::<_, true, true>(s, src, start, dst, m),
+            (None, false, false) => blocks::<_, false, false>(s, src, start, dst, src.mats),
+            (None, true, false) => blocks::<_, true, false>(s, src, start, dst, src.mats),
+            (None, false, true) => blocks::<_, false, true>(s, src, start, dst, src.mats),
+            (None, true, true) => blocks::<_, true, true>(s, src, start, dst, src.mats),
         }
-    }
-}
-
-/// Ranges at least this long read joint matrices from a [`JointTable`] copy when the skin has
-/// at most 256 joints: filling it costs about as much as the bounds checks it saves on a few
-/// hundred vertices.
-const TABLE_MIN_VERTICES: usize = 512;
-
-#[inline(always)]
-fn range<const N: bool, const T: bool>(s: V3, src: &Src<'_>, start: usize, dst: &mut Dst<'_>) {
-    let len = dst.len();
-    match src.influences {
-        Some(influences) if influences.joint_count() <= 256 && len >= TABLE_MIN_VERTICES => {
-            let mut table = [Mat4::ZERO; 256];
-            let n = influences.joint_count().min(src.mats.len());
-            table[..n].copy_from_slice(&src.mats[..n]);
-            blocks::<_, N, T>(s, src, start, dst, &table)
-        }
-        _ => blocks::<_, N, T>(s, src, start, dst, src.mats),
     }
 }
 
@@ -102,7 +109,11 @@ impl JointTable for &[Mat4; 256] {
     }
 }
 
-#[inline(always)]
+/// The range's blocks, one by one. Not inlined in debug builds: there, without stack slot
+/// reuse, the eight instances (joint table or not, normals, tangents) inlined together need
+/// over 1 MiB of stack.
+#[cfg_attr(debug_assertions, inline(never))]
+#[cfg_attr(not(debug_assertions), inline(always))]
 fn blocks<M: JointTable, const N: bool, const T: bool>(
     s: V3,
     src: &Src<'_>,

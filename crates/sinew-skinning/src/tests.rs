@@ -350,19 +350,21 @@ fn compare_with_reference() {
 }
 
 /// Skins at the edges of the AVX2 loop's joint table (at most 256 joints, ranges of at least
-/// 512 vertices) and past them, with joint matrices beyond the skin's count, against the
+/// 4 vertices a joint) and past them, with joint matrices beyond the skin's count, against the
 /// reference: every influence count, sorted and unsorted blocks, positions alone and with
-/// normals and tangents.
+/// normals and tangents. One thread runs them in turn, so the table holds the previous
+/// case's matrices past the current joint count.
 #[test]
 fn joint_table_edges_match_the_reference() {
     let mut rng = Rng(29);
     let cases = [
+        (300, 1300),
+        (257, 1100),
+        (256, 1100),
+        (256, 1023),
+        (255, 1100),
+        (20, 600),
         (1, 600),
-        (255, 600),
-        (256, 700),
-        (257, 600),
-        (300, 513),
-        (256, 511),
     ];
     // One set (mostly 1 to 4 influences) and two (mostly 5 to 8).
     for ((joints, vertices), sets) in cases.into_iter().flat_map(|c| [(c, 1), (c, 2)]) {
