@@ -5,7 +5,10 @@
 //! for four influences), transforms in 128-bit columns with FMA. Normals and tangents are
 //! normalized afterwards in a pass of their own over each block, eight side by side, with
 //! `rsqrt` refined by one Newton–Raphson step (relative error about 1e-7, far inside the 1e-3
-//! the oracle asks of normals), so the divider never limits.
+//! the oracle asks of normals), so the divider never limits. Positions-only jobs on skins of
+//! at most 256 joints read their joint matrices from a per-thread copy indexed by the joint's
+//! byte, so that no influence is bounds-checked (see BENCHMARKS.md, "Where a Fox vertex's
+//! instructions go").
 //!
 //! Safe Rust throughout: the `pulp` crate detects the CPU features once and hands out a
 //! token ([`V3`]) whose methods are the intrinsics, callable only when the features exist;
@@ -36,12 +39,17 @@ pub(crate) fn try_run_range(src: &Src<'_>, start: usize, dst: &mut Dst<'_>) -> b
             table,
         })
     };
+    // Positions alone only: with normals (`mesh100k`, four influences) the table measured
+    // 3–8 % slower for 6 % fewer instructions. Copying a matrix costs about as much as the
+    // bounds checks of a few vertices.
+    let positions_only = dst.normals.is_empty() && dst.tangents.is_empty();
     match src.influences.map(|i| i.joint_count().min(src.mats.len())) {
-        // Copying a matrix costs about as much as the bounds checks of a few vertices.
-        Some(n) if n <= 256 && dst.len() >= 4 * n => JOINT_TABLE.with_borrow_mut(|table| {
-            table[..n].copy_from_slice(&src.mats[..n]);
-            run(dst, Some(table))
-        }),
+        Some(n) if positions_only && n <= 256 && dst.len() >= 4 * n => {
+            JOINT_TABLE.with_borrow_mut(|table| {
+                table[..n].copy_from_slice(&src.mats[..n]);
+                run(dst, Some(table))
+            })
+        }
         _ => run(dst, None),
     }
     true
@@ -60,7 +68,8 @@ struct Run<'a, 'b, 'c, 'd, 'e> {
     src: &'a Src<'b>,
     start: usize,
     dst: &'c mut Dst<'d>,
-    /// The joint matrices copied into a table, when the skin fits one.
+    /// The joint matrices copied into a table, when the skin fits one and only positions are
+    /// skinned.
     table: Option<&'e [Mat4; 256]>,
 }
 
@@ -72,11 +81,9 @@ impl pulp::NullaryFnOnce for Run<'_, '_, '_, '_, '_> {
         let n = !self.dst.normals.is_empty();
         let t = !self.dst.tangents.is_empty();
         let (s, src, start, dst) = (self.simd, self.src, self.start, self.dst);
-        match (self.table, n, t) {
-            (Some(m), false, false) => blocks::<_, false, false>(s, src, start, dst, m),
-            (Some(m), true, false) => blocks::<_, true, false>(s, src, start, dst, m),
-            (Some(m), false, true) => blocks::<_, false, true>(s, src, start, dst, m),
-            (Some(m), true, true) => blocks::<_, true, true>(s, src, start, dst, m),
+        // The table is only given for positions alone (`try_run_range`).
+        match (self.table.filter(|_| !n && !t), n, t) {
+            (Some(m), _, _) => blocks::<_, false, false>(s, src, start, dst, m),
             (None, false, false) => blocks::<_, false, false>(s, src, start, dst, src.mats),
             (None, true, false) => blocks::<_, true, false>(s, src, start, dst, src.mats),
             (None, false, true) => blocks::<_, false, true>(s, src, start, dst, src.mats),
