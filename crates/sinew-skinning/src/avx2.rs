@@ -5,13 +5,17 @@
 //! for four influences), transforms in 128-bit columns with FMA. Normals and tangents are
 //! normalized afterwards in a pass of their own over each block, eight side by side, with
 //! `rsqrt` refined by one Newton–Raphson step (relative error about 1e-7, far inside the 1e-3
-//! the oracle asks of normals), so the divider never limits.
+//! the oracle asks of normals), so the divider never limits. Positions-only jobs on skins of
+//! at most 256 joints read their joint matrices from a per-thread copy indexed by the joint's
+//! byte, so that no influence is bounds-checked (see BENCHMARKS.md, "Where a Fox vertex's
+//! instructions go").
 //!
 //! Safe Rust throughout: the `pulp` crate detects the CPU features once and hands out a
 //! token ([`V3`]) whose methods are the intrinsics, callable only when the features exist;
 //! memory goes through slices and `bytemuck` casts.
 
 use core::arch::x86_64::{__m128, __m256, _CMP_GT_OQ};
+use std::cell::RefCell;
 
 use glam::Mat4;
 use pulp::x86::V3;
@@ -26,23 +30,50 @@ pub(crate) fn try_run_range(src: &Src<'_>, start: usize, dst: &mut Dst<'_>) -> b
     let Some(simd) = V3::try_new() else {
         return false;
     };
-    simd.vectorize(Run {
-        simd,
-        src,
-        start,
-        dst,
-    });
+    let run = |dst: &mut Dst<'_>, table: Option<&[Mat4; 256]>| {
+        simd.vectorize(Run {
+            simd,
+            src,
+            start,
+            dst,
+            table,
+        })
+    };
+    // Positions alone only: with normals (`mesh100k`, four influences) the table measured
+    // 3–8 % slower for 6 % fewer instructions. Copying a matrix costs about as much as the
+    // bounds checks of a few vertices.
+    let positions_only = dst.normals.is_empty() && dst.tangents.is_empty();
+    match src.influences.map(|i| i.joint_count().min(src.mats.len())) {
+        Some(n) if positions_only && n <= 256 && dst.len() >= 4 * n => {
+            JOINT_TABLE.with_borrow_mut(|table| {
+                table[..n].copy_from_slice(&src.mats[..n]);
+                run(dst, Some(table))
+            })
+        }
+        _ => run(dst, None),
+    }
     true
 }
 
-struct Run<'a, 'b, 'c, 'd> {
+thread_local! {
+    /// Each thread's [`JointTable`] copy of a job's joint matrices (skins of at most 256
+    /// joints). Per thread rather than on the stack: nothing to clear per job (entries past
+    /// the skin's joint count are never read), and 16 KiB less stack for a loop that a
+    /// debug build runs in deep frames.
+    static JOINT_TABLE: RefCell<[Mat4; 256]> = const { RefCell::new([Mat4::ZERO; 256]) };
+}
+
+struct Run<'a, 'b, 'c, 'd, 'e> {
     simd: V3,
     src: &'a Src<'b>,
     start: usize,
     dst: &'c mut Dst<'d>,
+    /// The joint matrices copied into a table, when the skin fits one and only positions are
+    /// skinned.
+    table: Option<&'e [Mat4; 256]>,
 }
 
-impl pulp::NullaryFnOnce for Run<'_, '_, '_, '_> {
+impl pulp::NullaryFnOnce for Run<'_, '_, '_, '_, '_> {
     type Output = ();
 
     #[inline(always)]
@@ -50,17 +81,53 @@ impl pulp::NullaryFnOnce for Run<'_, '_, '_, '_> {
         let n = !self.dst.normals.is_empty();
         let t = !self.dst.tangents.is_empty();
         let (s, src, start, dst) = (self.simd, self.src, self.start, self.dst);
-        match (n, t) {
-            (false, false) => range::<false, false>(s, src, start, dst),
-            (true, false) => range::<true, false>(s, src, start, dst),
-            (false, true) => range::<false, true>(s, src, start, dst),
-            (true, true) => range::<true, true>(s, src, start, dst),
+        // The table is only given for positions alone (`try_run_range`).
+        match (self.table.filter(|_| !n && !t), n, t) {
+            (Some(m), _, _) => blocks::<_, false, false>(s, src, start, dst, m),
+            (None, false, false) => blocks::<_, false, false>(s, src, start, dst, src.mats),
+            (None, true, false) => blocks::<_, true, false>(s, src, start, dst, src.mats),
+            (None, false, true) => blocks::<_, false, true>(s, src, start, dst, src.mats),
+            (None, true, true) => blocks::<_, true, true>(s, src, start, dst, src.mats),
         }
     }
 }
 
-#[inline(always)]
-fn range<const N: bool, const T: bool>(s: V3, src: &Src<'_>, start: usize, dst: &mut Dst<'_>) {
+/// Where the loop reads joint matrices from: the job's slice (each index bounds-checked), or
+/// a copy in a table of 256, which an index below 256 reads without a check (with one check
+/// per influence the check is a tenth of a one- or two-influence vertex's instructions).
+trait JointTable: Copy {
+    /// The matrix of `joint` (below the skin's joint count) as two halves.
+    fn matrix(self, joint: usize) -> [__m256; 2];
+}
+
+impl JointTable for &[Mat4] {
+    #[inline(always)]
+    fn matrix(self, joint: usize) -> [__m256; 2] {
+        bytemuck::cast(self[joint])
+    }
+}
+
+impl JointTable for &[Mat4; 256] {
+    #[inline(always)]
+    fn matrix(self, joint: usize) -> [__m256; 2] {
+        // Only used when the skin has at most 256 joints: `Influences` checked every joint
+        // index against that count, so the byte is the whole index.
+        bytemuck::cast(self[usize::from(joint as u8)])
+    }
+}
+
+/// The range's blocks, one by one. Not inlined in debug builds: there, without stack slot
+/// reuse, the eight instances (joint table or not, normals, tangents) inlined together need
+/// over 1 MiB of stack.
+#[cfg_attr(debug_assertions, inline(never))]
+#[cfg_attr(not(debug_assertions), inline(always))]
+fn blocks<M: JointTable, const N: bool, const T: bool>(
+    s: V3,
+    src: &Src<'_>,
+    start: usize,
+    dst: &mut Dst<'_>,
+    mats: M,
+) {
     let len = dst.len();
     let mut pb = [[0f32; 3]; BLOCK];
     let mut nb = [[0f32; 3]; BLOCK];
@@ -106,7 +173,7 @@ fn range<const N: bool, const T: bool>(s: V3, src: &Src<'_>, start: usize, dst: 
             Some(influences) => {
                 let g = influences.groups();
                 let block = Block {
-                    mats: src.mats,
+                    mats,
                     groups: g,
                     plan: influences.plan(v0 / BLOCK),
                     order: &influences.order()[v0..v0 + l],
@@ -114,10 +181,10 @@ fn range<const N: bool, const T: bool>(s: V3, src: &Src<'_>, start: usize, dst: 
                 let entries = v0 * g..(v0 + l) * g;
                 match influences.packed() {
                     Packed::Wide(d) => {
-                        skin_block::<_, N, T>(s, &block, &d[entries], io, &mut scratch)
+                        skin_block::<_, _, N, T>(s, &block, &d[entries], io, &mut scratch)
                     }
                     Packed::Compact(d) => {
-                        skin_block::<_, N, T>(s, &block, &d[entries], io, &mut scratch)
+                        skin_block::<_, _, N, T>(s, &block, &d[entries], io, &mut scratch)
                     }
                 }
             }
@@ -138,8 +205,8 @@ type Io<'a> = (
 );
 
 /// What the loop over one block needs besides its streams and stored influences.
-struct Block<'a> {
-    mats: &'a [Mat4],
+struct Block<'a, M> {
+    mats: M,
     groups: usize,
     plan: &'a BlockPlan,
     /// For each stored entry of the block, its vertex within the block.
@@ -232,9 +299,9 @@ impl Blend for Compact4 {
 /// [`blend`] of a run's entry `i`, each weight read where it is stored (so that it is
 /// broadcast straight from memory, as a load rather than a shuffle).
 #[inline(always)]
-fn blend_head<E: Blend, const K: usize>(
+fn blend_head<E: Blend, M: JointTable, const K: usize>(
     s: V3,
-    mats: &[Mat4],
+    mats: M,
     head: &E,
     decoded: &E::Decoded,
     i: usize,
@@ -242,7 +309,7 @@ fn blend_head<E: Blend, const K: usize>(
     let zero = s.avx._mm256_setzero_ps();
     let [mut lo, mut hi] = [zero, zero];
     for k in 0..K {
-        let m: [__m256; 2] = bytemuck::cast(mats[head.joint(k)]);
+        let m = mats.matrix(head.joint(k));
         let wk = s.avx._mm256_set1_ps(head.weight(decoded, i, k));
         lo = s.fma._mm256_fmadd_ps(m[0], wk, lo);
         hi = s.fma._mm256_fmadd_ps(m[1], wk, hi);
@@ -253,11 +320,16 @@ fn blend_head<E: Blend, const K: usize>(
 /// Σ_{k<K} w_k · M_{j_k} (glTF 2.0 §3.7.3, `1 <= K <= 4`), as two halves: columns (x, y),
 /// (z, w).
 #[inline(always)]
-fn blend<const K: usize>(s: V3, mats: &[Mat4], joints: [usize; 4], w: &[f32; 4]) -> [__m256; 2] {
+fn blend<M: JointTable, const K: usize>(
+    s: V3,
+    mats: M,
+    joints: [usize; 4],
+    w: &[f32; 4],
+) -> [__m256; 2] {
     let zero = s.avx._mm256_setzero_ps();
     let [mut lo, mut hi] = [zero, zero];
     for k in 0..K {
-        let m: [__m256; 2] = bytemuck::cast(mats[joints[k]]);
+        let m = mats.matrix(joints[k]);
         let wk = s.avx._mm256_set1_ps(w[k]);
         lo = s.fma._mm256_fmadd_ps(m[0], wk, lo);
         hi = s.fma._mm256_fmadd_ps(m[1], wk, hi);
@@ -357,9 +429,9 @@ impl Default for Scratch {
 /// Skins one block: each run of its plan (vertices with 1, 2, 3, 4 influences, then those
 /// with more) in a loop made for that count, then normalizes its normals and tangents.
 #[inline(always)]
-fn skin_block<E: Blend, const N: bool, const T: bool>(
+fn skin_block<E: Blend, M: JointTable, const N: bool, const T: bool>(
     s: V3,
-    b: &Block<'_>,
+    b: &Block<'_, M>,
     inf: &[E],
     io: Io<'_>,
     scratch: &mut Scratch,
@@ -507,8 +579,8 @@ fn normalize8(s: V3, rows: [__m256; 4]) -> [__m256; 4] {
 }
 
 /// One run of a block's plan: `inf` holds its entries' groups, `order` their vertices.
-struct RunOf<'a, E> {
-    mats: &'a [Mat4],
+struct RunOf<'a, E, M> {
+    mats: M,
     groups: usize,
     inf: &'a [E],
     order: &'a [u8],
@@ -527,7 +599,7 @@ type FlatIo<'a> = (
     &'a mut [[f32; 4]],
 );
 
-impl<E: Blend> RunOf<'_, E> {
+impl<E: Blend, M: JointTable> RunOf<'_, E, M> {
     /// `K` influences per vertex (0: all groups, four each); `SORTED`: entries are not in
     /// vertex order, so each output is stored alone (the 16-byte store of `store3` could
     /// spill into a neighbour already written); `G1`: one group per vertex.
@@ -583,7 +655,7 @@ impl<E: Blend> RunOf<'_, E> {
                 let g = self.groups;
                 let mut m = zero;
                 for a in &inf[i * g..(i + 1) * g] {
-                    let b = blend::<4>(
+                    let b = blend::<M, 4>(
                         s,
                         self.mats,
                         [a.joint(0), a.joint(1), a.joint(2), a.joint(3)],
@@ -596,8 +668,8 @@ impl<E: Blend> RunOf<'_, E> {
                 }
                 m
             }
-            1 => bytemuck::cast(self.mats[head.joint(0)]),
-            _ => blend_head::<E, K>(s, self.mats, head, decoded, i),
+            1 => self.mats.matrix(head.joint(0)),
+            _ => blend_head::<E, M, K>(s, self.mats, head, decoded, i),
         }
     }
 }
