@@ -35,20 +35,21 @@ pub struct PlayingClip {
 
 /// The state of a [`PlayingClip`] only its optional features use.
 ///
-/// Laid out (and aligned) so that what a root-motion frame reads, the mask, the root's last
-/// sample and wraps and whether there is a mask plan, is one cache line.
+/// Laid out (and aligned) so that what a frame with root motion or events reads, the mask,
+/// the root's last sample and wraps, the event state and whether there is a mask plan, is one
+/// cache line.
 #[derive(Clone, Debug)]
 #[repr(C, align(64))]
 pub(super) struct LayerExtras {
     pub(super) mask: Option<Arc<Mask>>,
     pub(super) root: Option<LayerRoot>,
-    /// How `mask` applies to this clip under the player's binding; worked out on the first
-    /// update that needs it, dropped when the mask or the binding changes.
-    pub(super) mask_plan: Option<MaskPlan>,
     /// Not moved yet since it started (events: a marker at the start time is reported).
     pub(super) fresh: bool,
     /// Loop boundaries passed since it started (counted only while recording events).
     pub(super) loops: u32,
+    /// How `mask` applies to this clip under the player's binding; worked out on the first
+    /// update that needs it, dropped when the mask or the binding changes.
+    pub(super) mask_plan: Option<MaskPlan>,
     /// Where the root's own clip was last sampled (see `RootMotionShared::sample`), for a
     /// clip whose root is not the pose's.
     pub(super) root_cursor: SamplingCursor,

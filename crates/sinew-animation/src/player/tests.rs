@@ -712,13 +712,20 @@ fn root_motion_yaw_is_extracted_and_removed_from_the_pose() {
 }
 
 #[test]
-fn what_a_root_motion_frame_reads_of_a_clips_extras_is_one_cache_line() {
+fn what_a_root_motion_or_events_frame_reads_of_a_clips_extras_is_one_cache_line() {
     use super::layer::LayerExtras;
     use std::mem::{align_of, offset_of};
     assert_eq!(align_of::<LayerExtras>(), 64);
-    // The mask, the root's last sample and wraps, and the first word of the mask plan (its
-    // `None` or not).
+    // The mask, the root's last sample and wraps, the event state, and the first word of the
+    // mask plan (its `None` or not).
     let hot = offset_of!(LayerExtras, mask_plan) + 8;
     assert!(hot <= 64, "{hot} bytes");
-    assert!(offset_of!(LayerExtras, mask) < hot && offset_of!(LayerExtras, root) < hot);
+    for field in [
+        offset_of!(LayerExtras, mask),
+        offset_of!(LayerExtras, root),
+        offset_of!(LayerExtras, fresh),
+        offset_of!(LayerExtras, loops),
+    ] {
+        assert!(field < hot, "{field} >= {hot}");
+    }
 }
