@@ -8,15 +8,17 @@
 //! Spawns INSTANCES (default 1,000) Fox instances, each playing `Run` (Repeat) at its own
 //! phase, and runs FRAMES (default 600) frames of `animate` at dt = 1/60 s on one thread.
 //! With MASK=1 `Run` carries a mask (weight 1 everywhere but the head's subtree, which keeps
-//! the rest pose), with EVENTS=1 the players record events (two markers on `Run`, drained
-//! every frame), with ROOT=1 they extract root motion. Needs SINEW_ASSETS (or
+//! the rest pose), with EVENTS=1 the players record events (two markers on `Run`, collected
+//! every frame with `collect_events`), with ROOT=1 they extract root motion. Needs SINEW_ASSETS (or
 //! ../shared/assets).
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use hecs::World;
-use sinew_animation::{animate, AnimationPlayer, LoopMode, Mask, RootMotionSettings};
+use sinew_animation::{
+    animate, collect_events, AnimationPlayer, LoopMode, Mask, RootMotionSettings,
+};
 use sinew_gltf::GltfAsset;
 
 fn main() {
@@ -68,12 +70,15 @@ fn main() {
     pool.install(|| animate(&mut world, 1.0 / 60.0)); // bind
     let (start, cpu) = (Instant::now(), process_cpu_time());
     let mut reported = 0usize;
+    // Read as an engine reads them: one list for the frame, emptied and refilled, so that
+    // neither it nor the players' queues allocate per frame.
+    let mut frame_events = Vec::new();
     for _ in 0..frames {
         pool.install(|| animate(&mut world, 1.0 / 60.0));
         if events == 1 {
-            for player in world.query_mut::<&mut AnimationPlayer>() {
-                reported += player.drain_events().len();
-            }
+            collect_events(&mut world, &mut frame_events);
+            reported += frame_events.len();
+            frame_events.clear();
         }
     }
     if events == 1 {

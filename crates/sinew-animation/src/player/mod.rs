@@ -336,8 +336,12 @@ impl AnimationPlayer {
     /// (the queue keeps its capacity: no allocation per frame). What
     /// [`crate::events::collect_events`] runs on every player.
     pub fn drain_events_into(&mut self, entity: Entity, out: &mut Vec<PlayerEvent>) {
-        if let Some(events) = self.extras.as_mut().and_then(|x| x.events.as_mut()) {
-            out.extend(events.drain(..).map(|event| PlayerEvent { entity, event }));
+        match self.extras.as_mut().and_then(|x| x.events.as_mut()) {
+            // Most frames have no event: skip the drain's setup and tail move.
+            Some(events) if !events.is_empty() => {
+                out.extend(events.drain(..).map(|event| PlayerEvent { entity, event }));
+            }
+            _ => {}
         }
     }
 
