@@ -2,7 +2,7 @@
 
 use sinew_scene::{Mesh, MorphTarget, Primitive, PrimitiveMode};
 
-use crate::accessor::{chunked, Decoder};
+use crate::accessor::{chunked, ComponentType as Ct, Decoder};
 use crate::error::{Error, Result};
 use crate::json::{self, Obj};
 
@@ -14,6 +14,43 @@ use super::{each, Ctx};
 /// The attribute sets of one primitive: `TEXCOORD_n`, `COLOR_n`, `JOINTS_n`, `WEIGHTS_n`,
 /// each as `(n, accessor, element path)`.
 type AttributeSets = [Vec<(u64, usize, String)>; 4];
+
+/// A numbered attribute semantic (glTF 2.0 §3.7.2.1, "Meshes"): its name before the set
+/// index, the accessor types and component types it allows, and how the error says the
+/// latter. Listed in the order of [`AttributeSets`].
+struct NumberedSet {
+    prefix: &'static str,
+    types: &'static [&'static str],
+    component_ok: fn(Ct, bool) -> bool,
+    expected: &'static str,
+}
+
+const NUMBERED_SETS: [NumberedSet; 4] = [
+    NumberedSet {
+        prefix: "TEXCOORD_",
+        types: &["VEC2"],
+        component_ok: float_or_small_int_ok,
+        expected: "FLOAT or 8/16-bit integers",
+    },
+    NumberedSet {
+        prefix: "COLOR_",
+        types: &["VEC3", "VEC4"],
+        component_ok: unsigned_normalized_ok,
+        expected: "FLOAT or normalized UNSIGNED_BYTE/UNSIGNED_SHORT",
+    },
+    NumberedSet {
+        prefix: "JOINTS_",
+        types: &["VEC4"],
+        component_ok: joints_ok,
+        expected: "UNSIGNED_BYTE/UNSIGNED_SHORT",
+    },
+    NumberedSet {
+        prefix: "WEIGHTS_",
+        types: &["VEC4"],
+        component_ok: unsigned_normalized_ok,
+        expected: "FLOAT or normalized UNSIGNED_BYTE/UNSIGNED_SHORT",
+    },
+];
 
 pub(super) fn parse_meshes(cx: &mut Ctx, dec: &Decoder, materials: usize) -> Result<Vec<Mesh>> {
     let mut meshes = Vec::new();
@@ -160,42 +197,13 @@ fn read_attributes(
                 prim.tangents = Some(chunked(dec.f32s(a)?));
             }
             _ => {
-                if let Some(n) = set("TEXCOORD_") {
-                    dec.expect(
-                        a,
-                        || site.clone(),
-                        &["VEC2"],
-                        float_or_small_int_ok,
-                        "FLOAT or 8/16-bit integers",
-                    )?;
-                    sets[0].push((n, a, site));
-                } else if let Some(n) = set("COLOR_") {
-                    dec.expect(
-                        a,
-                        || site.clone(),
-                        &["VEC3", "VEC4"],
-                        unsigned_normalized_ok,
-                        "FLOAT or normalized UNSIGNED_BYTE/UNSIGNED_SHORT",
-                    )?;
-                    sets[1].push((n, a, site));
-                } else if let Some(n) = set("JOINTS_") {
-                    dec.expect(
-                        a,
-                        || site.clone(),
-                        &["VEC4"],
-                        joints_ok,
-                        "UNSIGNED_BYTE/UNSIGNED_SHORT",
-                    )?;
-                    sets[2].push((n, a, site));
-                } else if let Some(n) = set("WEIGHTS_") {
-                    dec.expect(
-                        a,
-                        || site.clone(),
-                        &["VEC4"],
-                        unsigned_normalized_ok,
-                        "FLOAT or normalized UNSIGNED_BYTE/UNSIGNED_SHORT",
-                    )?;
-                    sets[3].push((n, a, site));
+                let numbered = NUMBERED_SETS
+                    .iter()
+                    .enumerate()
+                    .find_map(|(i, s)| Some((i, s, set(s.prefix)?)));
+                if let Some((i, s, n)) = numbered {
+                    dec.expect(a, || site.clone(), s.types, s.component_ok, s.expected)?;
+                    sets[i].push((n, a, site));
                 } else if !name.starts_with('_') {
                     cx.warnings
                         .push(format!("{site}: unknown attribute semantic, ignored"));
