@@ -101,10 +101,27 @@ pub struct PlayerEvent {
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 pub fn collect_events(world: &mut World, out: &mut Vec<PlayerEvent>) {
-    for (entity, player) in world.query_mut::<(Entity, &mut AnimationPlayer)>() {
-        if player.is_recording_events() {
-            player.drain_events_into(entity, out);
-        }
+    // Two passes, so that a player with nothing queued (most of them, most frames) costs one
+    // flag read: the first finds the players with events, by their place in the query's
+    // order; the second takes theirs, skipping the others without reading their entities
+    // (an `Entity` is read from the world's entity table, a cache line of its own).
+    let pending: Vec<usize> = world
+        .query_mut::<&AnimationPlayer>()
+        .into_iter()
+        .enumerate()
+        .filter_map(|(i, player)| player.events_pending().then_some(i))
+        .collect();
+    let mut players = world
+        .query_mut::<(Entity, &mut AnimationPlayer)>()
+        .into_iter();
+    let mut next = 0;
+    for i in pending {
+        // The world is unchanged between the passes: the same players in the same order.
+        let Some((entity, player)) = players.nth(i - next) else {
+            break;
+        };
+        next = i + 1;
+        player.drain_events_into(entity, out);
     }
 }
 
@@ -224,6 +241,62 @@ pub fn marker_crossings(
         };
         visit_period(out, markers, mode, d, k * period, passed);
     }
+}
+
+/// The widest interval `(after, before)` around the play head `head` (as
+/// [`crate::PlayingClip`] keeps it, see [`marker_crossings`]) that holds no position
+/// [`marker_crossings`] reports: no marker, no loop boundary, no end of a Once clip. A frame
+/// moving the head from `from` to `to` with `after <= from <= before` and
+/// `after < to < before` crosses nothing (the interval it passes lies inside), so the player
+/// need not run the job. The interval depends only on the markers, the mode and the
+/// duration, not on where the head is inside it: a seek within it keeps it valid.
+///
+/// `backward`: where `head` is exactly on such a position, the interval below it rather than
+/// the one above (the side the head is moving to). Positions are computed with the same
+/// arithmetic as [`marker_crossings`]'s within the head's own period, so the comparisons
+/// agree with it exactly. A non-finite `head` gives `(NaN, NaN)`, which no frame is inside.
+pub(crate) fn quiet_interval(
+    markers: &[Marker],
+    mode: LoopMode,
+    duration: f32,
+    head: f32,
+    backward: bool,
+) -> (f32, f32) {
+    let d = duration;
+    if !head.is_finite() {
+        return (f32::NAN, f32::NAN);
+    }
+    if d <= 0.0 {
+        // The job reports nothing for a clip of duration 0.
+        return (f32::NEG_INFINITY, f32::INFINITY);
+    }
+    let (mut after, mut before) = (f32::NEG_INFINITY, f32::INFINITY);
+    let mut note = |x: f32| {
+        if x < head || (x == head && !backward) {
+            after = after.max(x);
+        } else {
+            before = before.min(x);
+        }
+    };
+    // The ends: Loop boundaries (Repeat: 0 and d; PingPong: 0, d and 2d), Finished (Once:
+    // 0 backwards, d forwards; a Once head is clamped to [0, d], and nothing lies outside).
+    note(0.0);
+    note(d);
+    if mode == LoopMode::PingPong {
+        note(2.0 * d);
+    }
+    for m in markers.iter().filter(|m| (0.0..=d).contains(&m.time)) {
+        note(m.time);
+        if mode == LoopMode::PingPong && m.time > 0.0 && m.time < d {
+            note(0.0 + 2.0 * d - m.time);
+        }
+    }
+    if mode != LoopMode::Once && !(after.is_finite() && before.is_finite()) {
+        // A Repeat or PingPong head on an end, moving out of its period: the positions beyond
+        // are the next period's, computed by the job with another base; left to the job.
+        return (f32::NAN, f32::NAN);
+    }
+    (after, before)
 }
 
 /// The interval one frame's play head passes: `(from, to]` forwards, `[to, from)`
@@ -416,6 +489,74 @@ mod tests {
                 assert_eq!(whole, pieces, "{mode:?} from {from} to {to}");
             }
         }
+    }
+
+    #[test]
+    fn nothing_is_crossed_inside_a_quiet_interval() {
+        // For heads on markers, on ends and between, in both directions: every frame that
+        // stays inside the interval (the player's test) crosses nothing in the job, and the
+        // interval reaches the items around the head (a frame just past either end crosses
+        // one).
+        let sets = [
+            markers(&[0.13, 0.61, 0.9]),
+            markers(&[0.0, 0.5, 1.0]),
+            markers(&[0.5, 0.5, -0.2, 1.7]),
+            markers(&[]),
+        ];
+        let mut seed = 3u32;
+        let mut next = || {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (seed >> 8) as f32 / (1u32 << 24) as f32
+        };
+        let mut inside = 0;
+        for m in &sets {
+            for mode in [LoopMode::Once, LoopMode::Repeat, LoopMode::PingPong] {
+                let period = if mode == LoopMode::PingPong { 2.0 } else { 1.0 };
+                let mut heads: Vec<f32> = m.iter().map(|m| m.time).collect();
+                heads.extend([0.0, 1.0, 2.0 - 0.61, 0.2, 0.7, 1.3, 1.95]);
+                for head in heads {
+                    if !(0.0..=1.0).contains(&head) && mode != LoopMode::PingPong
+                        || !(0.0..period).contains(&head) && mode != LoopMode::Once
+                    {
+                        continue;
+                    }
+                    for backward in [false, true] {
+                        let (after, before) = quiet_interval(m, mode, 1.0, head, backward);
+                        if after.is_nan() {
+                            assert!(mode != LoopMode::Once && (head == 0.0) && backward);
+                            continue;
+                        }
+                        assert!(
+                            after <= head && head <= before,
+                            "{head} in {after}..{before}"
+                        );
+                        for _ in 0..200 {
+                            let lo = after.max(-3.0);
+                            let hi = before.min(5.0);
+                            let from = lo + (hi - lo) * next();
+                            let to = lo + (hi - lo) * next();
+                            if after < to && to < before && after <= from && from <= before {
+                                inside += 1;
+                                let out = run(m, mode, from, to, false);
+                                assert_eq!(out, [], "{mode:?} {from} → {to} in {after}..{before}");
+                            }
+                        }
+                        // Just past the finite ends: something is there.
+                        for (end, outward) in [(after, -1.0f32), (before, 1.0)] {
+                            if end.is_finite() {
+                                let beyond = end + outward * 1e-3;
+                                let from = head.clamp(after, before);
+                                if from != beyond && end != from {
+                                    let out = run(m, mode, from, beyond, false);
+                                    assert_ne!(out, [], "{mode:?} {from} → {beyond}");
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        assert!(inside > 10_000, "{inside}");
     }
 
     #[test]

@@ -6,14 +6,14 @@ use sinew_scene::Marker;
 
 use super::mask_plan::MaskPlan;
 use super::LoopMode;
-use crate::events::{marker_crossings, Crossing};
+use crate::events::{marker_crossings, quiet_interval, Crossing};
 use crate::root_motion::{RootMotionState, RootSample};
 use crate::{AnimationEvent, Mask, RuntimeClip, SamplingCursor};
 
 /// One clip being played by an [`AnimationPlayer`](super::AnimationPlayer).
 #[derive(Clone, Debug)]
 pub struct PlayingClip {
-    /// Index in `animations` (u32: keeps the struct at 96 bytes, with `extras`).
+    /// Index in `animations` (u32: keeps the struct at 104 bytes, with `extras` and `quiet`).
     pub(super) clip: u32,
     pub(super) duration: f32,
     /// Play head; in `[0, d]` (Once, Repeat) or `[0, 2d)` (PingPong).
@@ -27,6 +27,12 @@ pub struct PlayingClip {
     pub(super) fade_elapsed: f32,
     pub(super) fade_duration: f32,
     pub(super) cursor: SamplingCursor,
+    /// While recording events: the play head positions between the nearest markers or loop
+    /// boundaries around the head, found when the head last crossed one (see
+    /// `events::quiet_interval`). A frame that stays inside reports nothing, and is
+    /// advanced without the event job or the clip's `extras`. `(NaN, NaN)` (nothing is
+    /// inside) until found, and again when the loop mode changes or recording restarts.
+    pub(super) quiet: (f32, f32),
     /// Mask, event and root-motion state; `None` (a clip without a mask that started with
     /// nothing recorded, fresh, no loops counted) keeps the struct as small as before these
     /// features.
@@ -92,6 +98,7 @@ impl PlayingClip {
             fade_elapsed: 0.0,
             fade_duration: 0.0,
             cursor: runtime.cursor(),
+            quiet: (f32::NAN, f32::NAN),
             extras: None,
         }
     }
@@ -222,6 +229,7 @@ impl PlayingClip {
         let t = self.sample_time();
         self.mode = mode;
         self.time = self.wrap(t);
+        self.quiet = (f32::NAN, f32::NAN);
         if let Some(root) = self.extras.as_mut().and_then(|x| x.root.as_mut()) {
             root.prev = None;
         }
@@ -360,6 +368,29 @@ impl PlayingClip {
         self.advance(dt);
     }
 
+    /// [`Self::advance`] when the frame, recording events, has nothing to report: the play
+    /// head stays inside `quiet` (or does not move) and no fade-in completes. Returns
+    /// whether it advanced; when not, [`Self::advance_recording`] must. Reads nothing
+    /// outside the struct: most frames of a clip with events take this path.
+    #[inline]
+    pub(super) fn advance_quietly(&mut self, dt: f32) -> bool {
+        let from = self.time;
+        let to = if self.paused {
+            from
+        } else {
+            from + dt * self.speed
+        };
+        let (after, before) = self.quiet;
+        // The same test as `events::quiet_interval` documents; a head that does not move
+        // reports nothing (the job's own first test), and stays fresh.
+        let inside = to == from || (after <= from && from <= before && after < to && to < before);
+        if !inside || (self.fade_to == 1.0 && self.is_fading()) {
+            return false;
+        }
+        self.advance(dt);
+        true
+    }
+
     /// [`Self::advance`], appending to `events` what happened on the way.
     pub(super) fn advance_recording(
         &mut self,
@@ -409,6 +440,12 @@ impl PlayingClip {
             });
         }
         self.advance(dt);
+        if to != from {
+            // Not fresh any more (a fresh clip keeps `(NaN, NaN)`, so that its first move
+            // reports a marker at its start).
+            let backward = to < from;
+            self.quiet = quiet_interval(markers, self.mode, self.duration, self.time, backward);
+        }
         if fading_in && !self.is_fading() {
             events.push(AnimationEvent::CrossfadeCompleted { clip });
         }

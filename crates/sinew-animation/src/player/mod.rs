@@ -118,6 +118,10 @@ pub struct AnimationPlayer {
     /// Whether events are recorded (the queue is in `extras`): a flag here, so that a frame
     /// need not look into `extras` to know.
     recording_events: bool,
+    /// Whether the event queue may hold events (set when one is queued, cleared when it is
+    /// drained): beside `recording_events`, so that [`crate::collect_events`] reads one
+    /// line of a player with nothing queued, not its `extras`.
+    events_pending: bool,
     pub(crate) binding: Option<Binding>,
     pub(crate) pose: Vec<Transform>,
     pub(crate) pose_weights: Vec<f32>,
@@ -191,6 +195,7 @@ impl AnimationPlayer {
             additive: Vec::new(),
             paused: false,
             recording_events: false,
+            events_pending: false,
             binding: None,
             pose: Vec::new(),
             pose_weights: Vec::new(),
@@ -296,6 +301,7 @@ impl AnimationPlayer {
                     let fresh = l.extras.as_ref().is_none_or(|x| x.fresh);
                     let (time, paused) = (l.time, l.paused);
                     l.extras_mut().fresh = fresh && time == 0.0 && !paused;
+                    l.quiet = (f32::NAN, f32::NAN);
                 }
                 self.extras.get_or_insert_with(Box::default).events = Some(Vec::new());
                 self.recording_events = true;
@@ -305,9 +311,16 @@ impl AnimationPlayer {
                     x.events = None;
                 }
                 self.recording_events = false;
+                self.events_pending = false;
             }
             _ => {}
         }
+    }
+
+    /// Whether events may be queued (see `events_pending`).
+    #[inline]
+    pub(crate) fn events_pending(&self) -> bool {
+        self.events_pending
     }
 
     /// Whether [`Self::record_events`] is on.
@@ -326,6 +339,7 @@ impl AnimationPlayer {
 
     /// Takes the recorded events, oldest first.
     pub fn drain_events(&mut self) -> Vec<AnimationEvent> {
+        self.events_pending = false;
         match self.extras.as_mut().and_then(|x| x.events.as_mut()) {
             Some(events) => std::mem::take(events),
             None => Vec::new(),
@@ -336,8 +350,11 @@ impl AnimationPlayer {
     /// (the queue keeps its capacity: no allocation per frame). What
     /// [`crate::events::collect_events`] runs on every player.
     pub fn drain_events_into(&mut self, entity: Entity, out: &mut Vec<PlayerEvent>) {
+        if !std::mem::take(&mut self.events_pending) {
+            // Most frames have no event: the queue is not looked at.
+            return;
+        }
         match self.extras.as_mut().and_then(|x| x.events.as_mut()) {
-            // Most frames have no event: skip the drain's setup and tail move.
             Some(events) if !events.is_empty() => {
                 out.extend(events.drain(..).map(|event| PlayerEvent { entity, event }));
             }
@@ -348,6 +365,7 @@ impl AnimationPlayer {
     fn started(&mut self, clip: usize) {
         if let Some(events) = self.extras.as_mut().and_then(|x| x.events.as_mut()) {
             events.push(AnimationEvent::Started { clip });
+            self.events_pending = true;
         }
     }
 

@@ -729,3 +729,81 @@ fn what_a_root_motion_or_events_frame_reads_of_a_clips_extras_is_one_cache_line(
         assert!(field < hot, "{field} >= {hot}");
     }
 }
+
+#[test]
+fn frames_that_cross_nothing_skip_the_event_job_and_report_the_same() {
+    // Two players driven alike; the reference forgets its clips' quiet intervals before
+    // every frame, so that each of its frames runs the event job. Frames land exactly on
+    // markers and ends (dyadic steps), in both directions, over several loops in one step,
+    // in every loop mode, paused, seeking, crossfading; events are read every few frames.
+    let (mut world, inst, [a, ..]) = setup();
+    let inst = with_markers(&inst, 0, &[0.0, 0.5, 1.5, 2.0]);
+    let inst = with_markers(&inst, 2, &[0.25, 0.75]);
+    let mut fast = player_at(&inst, &mut world, a);
+    let mut slow = player_at(&inst, &mut world, a);
+    let mut seed = 11u32;
+    let mut next = move || {
+        seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        seed >> 8
+    };
+    let (mut skipped, mut fast_events, mut slow_events) = (0, Vec::new(), Vec::new());
+    for p in [&mut fast, &mut slow] {
+        p.record_events(true);
+        p.play(0).unwrap().set_loop_mode(LoopMode::Repeat);
+    }
+    for frame in 0..4000 {
+        let action = next() % 64;
+        let value = next();
+        for p in [&mut fast, &mut slow] {
+            match action {
+                0..=3 => p.set_speed([1.0, -1.0, 2.0, -0.5, 9.0, -9.0, 0.0][value as usize % 7]),
+                4 => p.set_loop_mode(
+                    [LoopMode::Once, LoopMode::Repeat, LoopMode::PingPong][value as usize % 3],
+                ),
+                // Onto a marker or an end exactly, or anywhere.
+                5 => p.seek([0.0, 0.5, 1.5, 2.0, 0.3, 3.5][value as usize % 6]),
+                6 if p.is_paused() => p.resume(),
+                6 => p.pause(),
+                7 | 8 => {
+                    p.crossfade(2 - (p.playing()[0].clip() == 2) as usize * 2, 0.25)
+                        .unwrap();
+                }
+                _ => {}
+            }
+        }
+        let dt = [0.25, 0.125, 1.0 / 60.0, 0.5, 3.0][next() as usize % 5];
+        skipped += fast
+            .playing()
+            .iter()
+            .filter(|l| l.quiet.0.is_finite())
+            .count();
+        for l in &mut slow.layers {
+            l.quiet = (f32::NAN, f32::NAN);
+        }
+        fast.update(dt);
+        slow.update(dt);
+        let heads = |p: &AnimationPlayer| {
+            let clips = p.playing().iter();
+            clips
+                .map(|l| (l.clip(), l.time, l.loop_count()))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(heads(&fast), heads(&slow), "frame {frame}");
+        if frame % 5 == 0 {
+            fast_events.extend(fast.drain_events());
+            slow_events.extend(slow.drain_events());
+            assert_eq!(fast_events, slow_events, "frame {frame}");
+        }
+    }
+    let markers = fast_events
+        .iter()
+        .filter(|e| matches!(e, AnimationEvent::Marker { .. }))
+        .count();
+    assert!(markers > 500, "{markers} markers");
+    let faded = fast_events
+        .iter()
+        .filter(|e| matches!(e, AnimationEvent::CrossfadeCompleted { .. }))
+        .count();
+    assert!(faded > 20, "{faded} crossfades completed");
+    assert!(skipped > 1000, "the quiet path ran {skipped} times");
+}

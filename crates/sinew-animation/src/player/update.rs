@@ -167,26 +167,27 @@ impl AnimationPlayer {
                 l.note_wraps(dt, rm);
             }
         }
-        let Some((events, crossings)) = self
-            .extras
-            .as_deref_mut()
-            .and_then(|x| x.events.as_mut().map(|e| (e, &mut x.crossings)))
-        else {
-            for l in &mut self.layers {
-                l.advance(dt);
-            }
-            for a in &mut self.additive {
-                a.playing.advance(dt);
-            }
-            return;
-        };
         let layers = self
             .layers
             .iter_mut()
             .chain(self.additive.iter_mut().map(|a| &mut a.playing));
         for l in layers {
+            // Most frames cross nothing: advanced from the clip's own fields, without the
+            // player's event queue, the clip's markers or its extras.
+            if l.advance_quietly(dt) {
+                continue;
+            }
+            let Some((events, crossings)) = self
+                .extras
+                .as_deref_mut()
+                .and_then(|x| x.events.as_mut().map(|e| (e, &mut x.crossings)))
+            else {
+                l.advance(dt);
+                continue;
+            };
             let markers = &self.animations[l.clip()].markers;
             l.advance_recording(dt, markers, crossings, events);
+            self.events_pending |= !events.is_empty();
         }
     }
 
