@@ -6,14 +6,14 @@ use sinew_scene::Marker;
 
 use super::mask_plan::MaskPlan;
 use super::LoopMode;
-use crate::events::{marker_crossings, quiet_interval, Crossing};
+use crate::events::{marker_crossings, narrow_bound, quiet_bound, widen_bound, Crossing};
 use crate::root_motion::{RootMotionState, RootSample};
 use crate::{AnimationEvent, Mask, RuntimeClip, SamplingCursor};
 
 /// One clip being played by an [`AnimationPlayer`](super::AnimationPlayer).
 #[derive(Clone, Debug)]
 pub struct PlayingClip {
-    /// Index in `animations` (u32: keeps the struct at 104 bytes, with `extras` and `quiet`).
+    /// Index in `animations` (u32: keeps the struct at 96 bytes, with `extras`).
     pub(super) clip: u32,
     pub(super) duration: f32,
     /// Play head; in `[0, d]` (Once, Repeat) or `[0, 2d)` (PingPong).
@@ -27,17 +27,23 @@ pub struct PlayingClip {
     pub(super) fade_elapsed: f32,
     pub(super) fade_duration: f32,
     pub(super) cursor: SamplingCursor,
-    /// While recording events: the play head positions between the nearest markers or loop
-    /// boundaries around the head, found when the head last crossed one (see
-    /// `events::quiet_interval`). A frame that stays inside reports nothing, and is
-    /// advanced without the event job or the clip's `extras`. `(NaN, NaN)` (nothing is
-    /// inside) until found, and again when the loop mode changes or recording restarts.
-    pub(super) quiet: (f32, f32),
+    /// While recording events: the nearest marker or loop boundary ahead of the play head
+    /// in the direction of `speed` (see `events::quiet_bound`), found when the head last
+    /// crossed one, in 16 bits (`events::narrow_bound`: it fits in the padding after `mode`
+    /// and `paused`, so the struct stays at 96 bytes; more made the plain path slower). A
+    /// frame that moves the head on, short of it, reports nothing, and is advanced without
+    /// the event job or the clip's `extras`. NaN until found, and again when the play head
+    /// is moved (seek, loop mode) or recording restarts. A bound found for the other
+    /// direction (the speed turned since) cannot be passed that way: the job runs.
+    pub(super) quiet: u16,
     /// Mask, event and root-motion state; `None` (a clip without a mask that started with
     /// nothing recorded, fresh, no loops counted) keeps the struct as small as before these
     /// features.
     pub(super) extras: Option<Box<LayerExtras>>,
 }
+
+/// `PlayingClip::quiet` before a bound is found: NaN, which no frame is short of.
+pub(super) const NO_BOUND: u16 = 0x7fc0;
 
 /// The state of a [`PlayingClip`] only its optional features use.
 ///
@@ -98,7 +104,7 @@ impl PlayingClip {
             fade_elapsed: 0.0,
             fade_duration: 0.0,
             cursor: runtime.cursor(),
-            quiet: (f32::NAN, f32::NAN),
+            quiet: NO_BOUND,
             extras: None,
         }
     }
@@ -195,6 +201,7 @@ impl PlayingClip {
     /// Moves the play head to `time` seconds (wrapped for Repeat / PingPong, clamped for Once).
     pub fn seek(&mut self, time: f32) {
         self.time = self.wrap(time);
+        self.quiet = NO_BOUND;
         if let Some(root) = self.extras.as_mut().and_then(|x| x.root.as_mut()) {
             root.prev = None;
         }
@@ -229,7 +236,7 @@ impl PlayingClip {
         let t = self.sample_time();
         self.mode = mode;
         self.time = self.wrap(t);
-        self.quiet = (f32::NAN, f32::NAN);
+        self.quiet = NO_BOUND;
         if let Some(root) = self.extras.as_mut().and_then(|x| x.root.as_mut()) {
             root.prev = None;
         }
@@ -369,7 +376,7 @@ impl PlayingClip {
     }
 
     /// [`Self::advance`] when the frame, recording events, has nothing to report: the play
-    /// head stays inside `quiet` (or does not move) and no fade-in completes. Returns
+    /// head moves on short of `quiet` (or does not move) and no fade-in completes. Returns
     /// whether it advanced; when not, [`Self::advance_recording`] must. Reads nothing
     /// outside the struct: most frames of a clip with events take this path.
     #[inline]
@@ -380,14 +387,30 @@ impl PlayingClip {
         } else {
             from + dt * self.speed
         };
-        let (after, before) = self.quiet;
-        // The same test as `events::quiet_interval` documents; a head that does not move
+        // The test `events::quiet_bound` documents: the head has moved only towards the
+        // bound since it was found (a seek forgets it; a frame the other way, whether the
+        // speed turned or `dt` is negative, takes the job). A head that does not move
         // reports nothing (the job's own first test), and stays fresh.
-        let inside = to == from || (after <= from && from <= before && after < to && to < before);
+        let bound = widen_bound(self.quiet);
+        let moved = to != from;
+        let inside = !moved
+            || if self.speed > 0.0 {
+                from < to && to < bound
+            } else {
+                bound < to && to < from
+            };
         if !inside || (self.fade_to == 1.0 && self.is_fading()) {
             return false;
         }
-        self.advance(dt);
+        // `advance` without its wrap: a head that moved short of its bound is its own wrap
+        // but for Once's clamp (for Repeat and PingPong it stays in `[0, period)`, and a
+        // bound exists only for a duration above 0); one that did not move already is.
+        self.fade_elapsed += dt.abs();
+        self.time = if moved && self.mode == LoopMode::Once {
+            to.clamp(0.0, self.duration)
+        } else {
+            to
+        };
         true
     }
 
@@ -441,10 +464,12 @@ impl PlayingClip {
         }
         self.advance(dt);
         if to != from {
-            // Not fresh any more (a fresh clip keeps `(NaN, NaN)`, so that its first move
-            // reports a marker at its start).
-            let backward = to < from;
-            self.quiet = quiet_interval(markers, self.mode, self.duration, self.time, backward);
+            // Not fresh any more (a fresh clip keeps no bound, so that its first move reports
+            // a marker at its start). The bound is the speed's way, whichever way this frame
+            // went (a negative `dt` turns it).
+            let backward = self.speed <= 0.0; // `set_speed` keeps it finite
+            let bound = quiet_bound(markers, self.mode, self.duration, self.time, backward);
+            self.quiet = narrow_bound(bound, backward);
         }
         if fading_in && !self.is_fading() {
             events.push(AnimationEvent::CrossfadeCompleted { clip });

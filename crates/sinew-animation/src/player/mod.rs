@@ -301,7 +301,7 @@ impl AnimationPlayer {
                     let fresh = l.extras.as_ref().is_none_or(|x| x.fresh);
                     let (time, paused) = (l.time, l.paused);
                     l.extras_mut().fresh = fresh && time == 0.0 && !paused;
-                    l.quiet = (f32::NAN, f32::NAN);
+                    l.quiet = layer::NO_BOUND;
                 }
                 self.extras.get_or_insert_with(Box::default).events = Some(Vec::new());
                 self.recording_events = true;

@@ -732,7 +732,7 @@ fn what_a_root_motion_or_events_frame_reads_of_a_clips_extras_is_one_cache_line(
 
 #[test]
 fn frames_that_cross_nothing_skip_the_event_job_and_report_the_same() {
-    // Two players driven alike; the reference forgets its clips' quiet intervals before
+    // Two players driven alike; the reference forgets its clips' quiet bounds before
     // every frame, so that each of its frames runs the event job. Frames land exactly on
     // markers and ends (dyadic steps), in both directions, over several loops in one step,
     // in every loop mode, paused, seeking, crossfading; events are read every few frames.
@@ -771,14 +771,15 @@ fn frames_that_cross_nothing_skip_the_event_job_and_report_the_same() {
                 _ => {}
             }
         }
-        let dt = [0.25, 0.125, 1.0 / 60.0, 0.5, 3.0][next() as usize % 5];
+        // A negative step moves against the speed.
+        let dt = [0.25, 0.125, 1.0 / 60.0, 0.5, 3.0, -0.125][next() as usize % 6];
         skipped += fast
             .playing()
             .iter()
-            .filter(|l| l.quiet.0.is_finite())
+            .filter(|l| l.quiet != layer::NO_BOUND)
             .count();
         for l in &mut slow.layers {
-            l.quiet = (f32::NAN, f32::NAN);
+            l.quiet = layer::NO_BOUND;
         }
         fast.update(dt);
         slow.update(dt);

@@ -1,11 +1,14 @@
 //! The per-frame update: clips advanced (with events and root motion when on), then the pose.
 
+use std::sync::Arc;
+
 use glam::Vec3;
-use sinew_scene::Transform;
+use sinew_scene::{AnimationClip, Transform};
 
 use super::blend::sample_over;
+use super::layer::PlayingClip;
 use super::mask_plan::MaskPlan;
-use super::AnimationPlayer;
+use super::{AnimationPlayer, Extras};
 use crate::root_motion::ClipDelta;
 use crate::SamplingCursor;
 
@@ -167,27 +170,14 @@ impl AnimationPlayer {
                 l.note_wraps(dt, rm);
             }
         }
-        let layers = self
-            .layers
-            .iter_mut()
-            .chain(self.additive.iter_mut().map(|a| &mut a.playing));
-        for l in layers {
-            // Most frames cross nothing: advanced from the clip's own fields, without the
-            // player's event queue, the clip's markers or its extras.
-            if l.advance_quietly(dt) {
-                continue;
-            }
-            let Some((events, crossings)) = self
-                .extras
-                .as_deref_mut()
-                .and_then(|x| x.events.as_mut().map(|e| (e, &mut x.crossings)))
-            else {
-                l.advance(dt);
-                continue;
-            };
-            let markers = &self.animations[l.clip()].markers;
-            l.advance_recording(dt, markers, crossings, events);
-            self.events_pending |= !events.is_empty();
+        // The clips' list by reference: read only by a frame that reports something.
+        let (extras, animations) = (&mut self.extras, &self.animations);
+        let pending = &mut self.events_pending;
+        for l in &mut self.layers {
+            advance_recording(l, dt, extras, animations, pending);
+        }
+        for a in &mut self.additive {
+            advance_recording(&mut a.playing, dt, extras, animations, pending);
         }
     }
 
@@ -255,4 +245,42 @@ impl AnimationPlayer {
             rm.remove_from(root, None);
         }
     }
+}
+
+/// Advances one clip of a player recording events. Most frames cross nothing: the clip is
+/// advanced from its own fields, without the player's event queue, the clip's markers or
+/// its extras.
+#[inline(always)]
+fn advance_recording(
+    clip: &mut PlayingClip,
+    dt: f32,
+    extras: &mut Option<Box<Extras>>,
+    animations: &Arc<[Arc<AnimationClip>]>,
+    pending: &mut bool,
+) {
+    if !clip.advance_quietly(dt) {
+        advance_reporting(clip, dt, extras, animations, pending);
+    }
+}
+
+/// [`advance_recording`] of a frame that may report something: the event job runs.
+#[cold]
+#[inline(never)]
+fn advance_reporting(
+    clip: &mut PlayingClip,
+    dt: f32,
+    extras: &mut Option<Box<Extras>>,
+    animations: &Arc<[Arc<AnimationClip>]>,
+    pending: &mut bool,
+) {
+    let Some((events, crossings)) = extras
+        .as_deref_mut()
+        .and_then(|x| x.events.as_mut().map(|e| (e, &mut x.crossings)))
+    else {
+        clip.advance(dt);
+        return;
+    };
+    let markers = &animations[clip.clip()].markers;
+    clip.advance_recording(dt, markers, crossings, events);
+    *pending |= !events.is_empty();
 }
