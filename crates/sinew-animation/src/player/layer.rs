@@ -13,7 +13,8 @@ use crate::{AnimationEvent, Mask, RuntimeClip, SamplingCursor};
 /// One clip being played by an [`AnimationPlayer`](super::AnimationPlayer).
 #[derive(Clone, Debug)]
 pub struct PlayingClip {
-    /// Index in `animations` (u32: keeps the struct at 96 bytes, with `extras`).
+    /// Index in `animations` (u32: keeps the struct within 96 bytes, with `extras` and the
+    /// event state; 104 made the plain path slower).
     pub(super) clip: u32,
     pub(super) duration: f32,
     /// Play head; in `[0, d]` (Once, Repeat) or `[0, 2d)` (PingPong).
@@ -29,16 +30,20 @@ pub struct PlayingClip {
     pub(super) cursor: SamplingCursor,
     /// While recording events: the nearest marker or loop boundary ahead of the play head
     /// in the direction of `speed` (see `events::quiet_bound`), found when the head last
-    /// crossed one, in 16 bits (`events::narrow_bound`: it fits in the padding after `mode`
-    /// and `paused`, so the struct stays at 96 bytes; more made the plain path slower). A
+    /// crossed one, in 16 bits (`events::narrow_bound`, beside `mode` and `paused`). A
     /// frame that moves the head on, short of it, reports nothing, and is advanced without
     /// the event job or the clip's `extras`. NaN until found, and again when the play head
     /// is moved (seek, loop mode) or recording restarts. A bound found for the other
     /// direction (the speed turned since) cannot be passed that way: the job runs.
     pub(super) quiet: u16,
-    /// Mask, event and root-motion state; `None` (a clip without a mask that started with
-    /// nothing recorded, fresh, no loops counted) keeps the struct as small as before these
-    /// features.
+    /// Not moved yet since it started (events: a marker at the start time is reported).
+    /// Here rather than in `extras`, as `loops`, so that a clip with events and no mask or
+    /// root motion has no `extras`, which the frame would read.
+    pub(super) fresh: bool,
+    /// Loop boundaries passed since it started (counted only while recording events).
+    pub(super) loops: u32,
+    /// Mask and root-motion state; `None` (a clip without either) keeps the struct as small
+    /// as before these features, and its frame from reading another cache line.
     pub(super) extras: Option<Box<LayerExtras>>,
 }
 
@@ -47,37 +52,19 @@ pub(super) const NO_BOUND: u16 = 0x7fc0;
 
 /// The state of a [`PlayingClip`] only its optional features use.
 ///
-/// Laid out (and aligned) so that what a frame with root motion or events reads, the mask,
-/// the root's last sample and wraps, the event state and whether there is a mask plan, is one
-/// cache line.
-#[derive(Clone, Debug)]
+/// Laid out (and aligned) so that what a frame with root motion reads, the mask, the root's
+/// last sample and wraps and whether there is a mask plan, is one cache line.
+#[derive(Clone, Debug, Default)]
 #[repr(C, align(64))]
 pub(super) struct LayerExtras {
     pub(super) mask: Option<Arc<Mask>>,
     pub(super) root: Option<LayerRoot>,
-    /// Not moved yet since it started (events: a marker at the start time is reported).
-    pub(super) fresh: bool,
-    /// Loop boundaries passed since it started (counted only while recording events).
-    pub(super) loops: u32,
     /// How `mask` applies to this clip under the player's binding; worked out on the first
     /// update that needs it, dropped when the mask or the binding changes.
     pub(super) mask_plan: Option<MaskPlan>,
     /// Where the root's own clip was last sampled (see `RootMotionShared::sample`), for a
     /// clip whose root is not the pose's.
     pub(super) root_cursor: SamplingCursor,
-}
-
-impl Default for LayerExtras {
-    fn default() -> Self {
-        Self {
-            mask: None,
-            root: None,
-            mask_plan: None,
-            fresh: true,
-            loops: 0,
-            root_cursor: SamplingCursor::default(),
-        }
-    }
 }
 
 /// What a playing clip keeps for root motion.
@@ -105,6 +92,8 @@ impl PlayingClip {
             fade_duration: 0.0,
             cursor: runtime.cursor(),
             quiet: NO_BOUND,
+            fresh: true,
+            loops: 0,
             extras: None,
         }
     }
@@ -181,7 +170,7 @@ impl PlayingClip {
     /// Loop boundaries passed since the clip started (counted while the player records
     /// events, see [`AnimationEvent::Looped`]).
     pub fn loop_count(&self) -> u32 {
-        self.extras.as_ref().map_or(0, |x| x.loops)
+        self.loops
     }
 
     /// Index of the clip in the instance's `animations`.
@@ -436,11 +425,11 @@ impl PlayingClip {
             self.duration,
             from,
             to,
-            self.extras.as_ref().is_none_or(|x| x.fresh),
+            self.fresh,
             crossings,
         );
         if to != from {
-            self.extras_mut().fresh = false;
+            self.fresh = false;
         }
         let clip = self.clip();
         for &c in crossings.iter() {
@@ -452,11 +441,10 @@ impl PlayingClip {
                     time: markers[i].time,
                 },
                 Crossing::Loop => {
-                    let x = self.extras_mut();
-                    x.loops = x.loops.saturating_add(1);
+                    self.loops = self.loops.saturating_add(1);
                     AnimationEvent::Looped {
                         clip,
-                        count: x.loops,
+                        count: self.loops,
                     }
                 }
                 Crossing::Finished => AnimationEvent::Finished { clip },

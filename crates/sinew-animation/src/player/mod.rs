@@ -298,9 +298,7 @@ impl AnimationPlayer {
                 // is not reported until they pass it.
                 let playing = self.layers.iter_mut();
                 for l in playing.chain(self.additive.iter_mut().map(|a| &mut a.playing)) {
-                    let fresh = l.extras.as_ref().is_none_or(|x| x.fresh);
-                    let (time, paused) = (l.time, l.paused);
-                    l.extras_mut().fresh = fresh && time == 0.0 && !paused;
+                    l.fresh = l.fresh && l.time == 0.0 && !l.paused;
                     l.quiet = layer::NO_BOUND;
                 }
                 self.extras.get_or_insert_with(Box::default).events = Some(Vec::new());

@@ -712,20 +712,31 @@ fn root_motion_yaw_is_extracted_and_removed_from_the_pose() {
 }
 
 #[test]
-fn what_a_root_motion_or_events_frame_reads_of_a_clips_extras_is_one_cache_line() {
+fn a_playing_clip_holds_its_event_state_within_96_bytes() {
+    // One more word (104 bytes) made the plain path slower in time; the event state (quiet
+    // bound, fresh, loops) lives here so that a clip with events needs no `extras`.
+    assert!(std::mem::size_of::<PlayingClip>() <= 96);
+    let (mut world, inst, [a, ..]) = setup();
+    let mut p = player_at(&inst, &mut world, a);
+    p.record_events(true);
+    p.play(0).unwrap().set_loop_mode(LoopMode::Repeat);
+    for _ in 0..200 {
+        p.update(0.1);
+    }
+    assert!(p.playing()[0].loop_count() > 5);
+    assert!(p.playing()[0].extras.is_none());
+}
+
+#[test]
+fn what_a_root_motion_frame_reads_of_a_clips_extras_is_one_cache_line() {
     use super::layer::LayerExtras;
     use std::mem::{align_of, offset_of};
     assert_eq!(align_of::<LayerExtras>(), 64);
-    // The mask, the root's last sample and wraps, the event state, and the first word of the
-    // mask plan (its `None` or not).
+    // The mask, the root's last sample and wraps, and the first word of the mask plan (its
+    // `None` or not).
     let hot = offset_of!(LayerExtras, mask_plan) + 8;
     assert!(hot <= 64, "{hot} bytes");
-    for field in [
-        offset_of!(LayerExtras, mask),
-        offset_of!(LayerExtras, root),
-        offset_of!(LayerExtras, fresh),
-        offset_of!(LayerExtras, loops),
-    ] {
+    for field in [offset_of!(LayerExtras, mask), offset_of!(LayerExtras, root)] {
         assert!(field < hot, "{field} >= {hot}");
     }
 }

@@ -166,8 +166,10 @@ struct QuadKey {
 /// of searching; a jump falls back to a binary search.
 #[derive(Clone, Debug, Default)]
 pub struct SamplingCursor {
-    keys: Vec<u32>,
-    segments: Vec<Segment>,
+    // Boxed slices, not `Vec`s (their length never changes): two words each, which keeps
+    // `PlayingClip` small enough to hold its event state beside its play head.
+    keys: Box<[u32]>,
+    segments: Box<[Segment]>,
 }
 
 impl SamplingCursor {
@@ -246,8 +248,8 @@ impl RuntimeClip {
     /// A fresh cursor for sampling this clip.
     pub fn cursor(&self) -> SamplingCursor {
         SamplingCursor {
-            keys: vec![0; self.times.len()],
-            segments: vec![Segment::default(); self.times.len()],
+            keys: vec![0; self.times.len()].into_boxed_slice(),
+            segments: vec![Segment::default(); self.times.len()].into_boxed_slice(),
         }
     }
 
