@@ -243,37 +243,39 @@ pub fn marker_crossings(
     }
 }
 
-/// How far the play head `head` (as [`crate::PlayingClip`] keeps it, see
-/// [`marker_crossings`]) can move without passing a position [`marker_crossings`] reports
-/// (a marker, a loop boundary, the end of a Once clip): the nearest such position above the
-/// head (below it, `backward`), exclusive. A frame moving the head on from anywhere between
-/// `head` and the bound, in that direction, to a point short of the bound, crosses nothing,
-/// so the player need not run the job.
+/// The widest interval `(after, before)` around the play head `head` (as
+/// [`crate::PlayingClip`] keeps it, see [`marker_crossings`]) that holds no position
+/// [`marker_crossings`] reports: no marker, no loop boundary, no end of a Once clip. A frame
+/// moving the head from `from` to `to` with `after <= from <= before` and
+/// `after < to < before` crosses nothing (the interval it passes lies inside), so the player
+/// need not run the job. The interval depends only on the markers, the mode and the
+/// duration, not on where the head is inside it: a seek within it keeps it valid.
 ///
-/// Positions are computed with the same arithmetic as [`marker_crossings`]'s within the
-/// head's own period, so the comparisons agree with it exactly. A Once head has nothing
-/// beyond its ends: the bound there is the largest finite value (`f32::MAX`, `f32::MIN`), so
-/// that a head that overflows is still left to the job. NaN (no frame is inside) for a
-/// non-finite head, a duration of 0, and a Repeat or PingPong head on an end moving out of
-/// its period (the positions beyond are the next period's, which the job computes with
-/// another base).
-pub(crate) fn quiet_bound(
+/// `backward`: where `head` is exactly on such a position, the interval below it rather than
+/// the one above (the side the head is moving to). Positions are computed with the same
+/// arithmetic as [`marker_crossings`]'s within the head's own period, so the comparisons
+/// agree with it exactly. A Once head has nothing beyond its ends: the interval there reaches
+/// the largest finite value (`f32::MIN`, `f32::MAX`), so that a head that overflows is still
+/// left to the job. `(NaN, NaN)`, which no frame is inside, for a non-finite head, a
+/// duration of 0, and a Repeat or PingPong head on an end moving out of its period (the
+/// positions beyond are the next period's, which the job computes with another base).
+pub(crate) fn quiet_interval(
     markers: &[Marker],
     mode: LoopMode,
     duration: f32,
     head: f32,
     backward: bool,
-) -> f32 {
+) -> (f32, f32) {
     let d = duration;
     if !head.is_finite() || d.is_nan() || d <= 0.0 {
-        return f32::NAN;
+        return (f32::NAN, f32::NAN);
     }
-    let mut bound = if backward { f32::MIN } else { f32::MAX };
+    let (mut after, mut before) = (f32::MIN, f32::MAX);
     let mut note = |x: f32| {
-        if backward && x < head {
-            bound = bound.max(x);
-        } else if !backward && x > head {
-            bound = bound.min(x);
+        if x < head || (x == head && !backward) {
+            after = after.max(x);
+        } else {
+            before = before.min(x);
         }
     };
     // The ends: Loop boundaries (Repeat: 0 and d; PingPong: 0, d and 2d), Finished (Once:
@@ -289,30 +291,10 @@ pub(crate) fn quiet_bound(
             note(0.0 + 2.0 * d - m.time);
         }
     }
-    if mode != LoopMode::Once && (bound == f32::MIN || bound == f32::MAX) {
-        return f32::NAN;
+    if mode != LoopMode::Once && (after == f32::MIN || before == f32::MAX) {
+        return (f32::NAN, f32::NAN);
     }
-    bound
-}
-
-/// `bound` in 16 bits (the upper half of its `f32`, as bfloat16), rounded towards the play
-/// head, i.e. down for an upper bound and up for a lower one (`backward`): a bound closer
-/// to the head is still a bound. Read back with [`widen_bound`]. NaN stays NaN.
-pub(crate) fn narrow_bound(bound: f32, backward: bool) -> u16 {
-    // Truncation rounds towards 0: down for a positive value, up for a negative one. The
-    // other way is one step away from 0.
-    let bits = (bound.to_bits() >> 16) as u16;
-    if widen_bound(bits) != bound && (bound > 0.0) == backward {
-        bits + 1
-    } else {
-        bits
-    }
-}
-
-/// The `f32` that [`narrow_bound`] stored.
-#[inline]
-pub(crate) fn widen_bound(bits: u16) -> f32 {
-    f32::from_bits(u32::from(bits) << 16)
+    (after, before)
 }
 
 /// The interval one frame's play head passes: `(from, to]` forwards, `[to, from)`
@@ -508,10 +490,11 @@ mod tests {
     }
 
     #[test]
-    fn nothing_is_crossed_short_of_the_quiet_bound() {
-        // For heads on markers, on ends and between, both directions: every frame that moves
-        // on from between the head and its bound (as narrowed to 16 bits) to a point short of
-        // it crosses nothing in the job, and one just past the exact bound crosses something.
+    fn nothing_is_crossed_inside_a_quiet_interval() {
+        // For heads on markers, on ends and between, in both directions: every frame that
+        // stays inside the interval (the player's test) crosses nothing in the job, and the
+        // interval reaches the items around the head (a frame just past either end crosses
+        // one).
         let sets = [
             markers(&[0.13, 0.61, 0.9]),
             markers(&[0.0, 0.5, 1.0]),
@@ -530,74 +513,49 @@ mod tests {
                 let mut heads: Vec<f32> = m.iter().map(|m| m.time).collect();
                 heads.extend([0.0, 1.0, 2.0 - 0.61, 0.2, 0.7, 1.3, 1.95]);
                 for head in heads {
-                    let once = mode == LoopMode::Once;
-                    if once && !(0.0..=1.0).contains(&head)
-                        || !once && !(0.0..period).contains(&head)
+                    if !(0.0..=1.0).contains(&head) && mode != LoopMode::PingPong
+                        || !(0.0..period).contains(&head) && mode != LoopMode::Once
                     {
                         continue;
                     }
                     for backward in [false, true] {
-                        let exact = quiet_bound(m, mode, 1.0, head, backward);
-                        if exact.is_nan() {
-                            assert!(!once && head == 0.0 && backward, "{mode:?} {head}");
+                        let (after, before) = quiet_interval(m, mode, 1.0, head, backward);
+                        if after.is_nan() {
+                            assert!(mode != LoopMode::Once && (head == 0.0) && backward);
                             continue;
                         }
-                        let bound = widen_bound(narrow_bound(exact, backward));
-                        assert!(if backward {
-                            bound >= exact
-                        } else {
-                            bound <= exact
-                        });
-                        let (lo, hi) = if backward {
-                            (bound, head)
-                        } else {
-                            (head, bound)
-                        };
-                        let (lo, hi) = (lo.max(-3.0), hi.min(5.0));
+                        assert!(
+                            after <= head && head <= before,
+                            "{head} in {after}..{before}"
+                        );
                         for _ in 0..200 {
-                            let (a, b) = (lo + (hi - lo) * next(), lo + (hi - lo) * next());
-                            let (from, to) = if backward {
-                                (a.max(b), a.min(b))
-                            } else {
-                                (a.min(b), a.max(b))
-                            };
-                            let short = if backward { bound < to } else { to < bound };
-                            if from != to && short {
+                            let lo = after.max(-3.0);
+                            let hi = before.min(5.0);
+                            let from = lo + (hi - lo) * next();
+                            let to = lo + (hi - lo) * next();
+                            if after < to && to < before && after <= from && from <= before {
                                 inside += 1;
                                 let out = run(m, mode, from, to, false);
-                                assert_eq!(out, [], "{mode:?} {from} → {to}, bound {bound}");
+                                assert_eq!(out, [], "{mode:?} {from} → {to} in {after}..{before}");
                             }
                         }
-                        if exact.abs() < 10.0 {
-                            let beyond = exact + if backward { -1e-3 } else { 1e-3 };
-                            assert_ne!(
-                                run(m, mode, head, beyond, false),
-                                [],
-                                "{mode:?} {head} → {beyond}"
-                            );
+                        // Just past the ends (but a Once head's beyond its own): something is
+                        // there.
+                        for (end, outward) in [(after, -1.0f32), (before, 1.0)] {
+                            if end.abs() < 1e30 {
+                                let beyond = end + outward * 1e-3;
+                                let from = head.clamp(after, before);
+                                if from != beyond && end != from {
+                                    let out = run(m, mode, from, beyond, false);
+                                    assert_ne!(out, [], "{mode:?} {from} → {beyond}");
+                                }
+                            }
                         }
                     }
                 }
             }
         }
         assert!(inside > 10_000, "{inside}");
-    }
-
-    #[test]
-    fn narrowed_bounds_are_rounded_towards_the_head() {
-        for x in [0.7f32, -0.7, 1.0, 0.0, 123.456, -1e-30, f32::MAX, f32::MIN] {
-            let down = widen_bound(narrow_bound(x, false));
-            let up = widen_bound(narrow_bound(x, true));
-            assert!(down <= x && up >= x, "{x}: {down} {up}");
-            // Within one bfloat16 step (8 bits of mantissa), but where rounding away from 0
-            // overflows to an infinity (a bound no frame is short of: the job runs).
-            if x.abs() < 1e38 {
-                let step = x.abs() / 128.0;
-                assert!(x - down <= step && up - x <= step, "{x}: {down} {up}");
-            }
-        }
-        assert!(widen_bound(narrow_bound(f32::NAN, false)).is_nan());
-        assert!(widen_bound(narrow_bound(f32::NAN, true)).is_nan());
     }
 
     #[test]

@@ -6,15 +6,15 @@ use sinew_scene::Marker;
 
 use super::mask_plan::MaskPlan;
 use super::LoopMode;
-use crate::events::{marker_crossings, narrow_bound, quiet_bound, widen_bound, Crossing};
+use crate::events::{marker_crossings, quiet_interval, Crossing};
 use crate::root_motion::{RootMotionState, RootSample};
 use crate::{AnimationEvent, Mask, RuntimeClip, SamplingCursor};
 
 /// One clip being played by an [`AnimationPlayer`](super::AnimationPlayer).
 #[derive(Clone, Debug)]
 pub struct PlayingClip {
-    /// Index in `animations` (u32: keeps the struct within 96 bytes, with `extras` and the
-    /// event state; 104 made the plain path slower).
+    /// Index in `animations` (u32: keeps the struct at 96 bytes, with `extras` and the event
+    /// state; at 88 and at 104 bytes the plain path ran slower, see `quiet`).
     pub(super) clip: u32,
     pub(super) duration: f32,
     /// Play head; in `[0, d]` (Once, Repeat) or `[0, 2d)` (PingPong).
@@ -28,14 +28,15 @@ pub struct PlayingClip {
     pub(super) fade_elapsed: f32,
     pub(super) fade_duration: f32,
     pub(super) cursor: SamplingCursor,
-    /// While recording events: the nearest marker or loop boundary ahead of the play head
-    /// in the direction of `speed` (see `events::quiet_bound`), found when the head last
-    /// crossed one, in 16 bits (`events::narrow_bound`, beside `mode` and `paused`). A
-    /// frame that moves the head on, short of it, reports nothing, and is advanced without
-    /// the event job or the clip's `extras`. NaN until found, and again when the play head
-    /// is moved (seek, loop mode) or recording restarts. A bound found for the other
-    /// direction (the speed turned since) cannot be passed that way: the job runs.
-    pub(super) quiet: u16,
+    /// While recording events: the play head positions between the nearest markers or loop
+    /// boundaries around the head (see `events::quiet_interval`), found when the head last
+    /// crossed one. A frame that stays inside reports nothing, and is advanced without the
+    /// event job, the clip's markers or the player's queue. `(NaN, NaN)` (nothing is inside)
+    /// until found, and again when the loop mode changes or recording restarts. (Its two
+    /// `f32`s, with `fresh` and `loops`, bring the struct to 96 bytes, with the cursor's boxed
+    /// slices: 104 and 88 bytes both made the plain path 4–10 % slower in time, through where
+    /// the players' allocations land.)
+    pub(super) quiet: (f32, f32),
     /// Not moved yet since it started (events: a marker at the start time is reported).
     /// Here rather than in `extras`, as `loops`, so that a clip with events and no mask or
     /// root motion has no `extras`, which the frame would read.
@@ -47,8 +48,8 @@ pub struct PlayingClip {
     pub(super) extras: Option<Box<LayerExtras>>,
 }
 
-/// `PlayingClip::quiet` before a bound is found: NaN, which no frame is short of.
-pub(super) const NO_BOUND: u16 = 0x7fc0;
+/// `PlayingClip::quiet` before an interval is found: no frame is inside.
+pub(super) const NO_INTERVAL: (f32, f32) = (f32::NAN, f32::NAN);
 
 /// The state of a [`PlayingClip`] only its optional features use.
 ///
@@ -91,7 +92,7 @@ impl PlayingClip {
             fade_elapsed: 0.0,
             fade_duration: 0.0,
             cursor: runtime.cursor(),
-            quiet: NO_BOUND,
+            quiet: NO_INTERVAL,
             fresh: true,
             loops: 0,
             extras: None,
@@ -190,7 +191,6 @@ impl PlayingClip {
     /// Moves the play head to `time` seconds (wrapped for Repeat / PingPong, clamped for Once).
     pub fn seek(&mut self, time: f32) {
         self.time = self.wrap(time);
-        self.quiet = NO_BOUND;
         if let Some(root) = self.extras.as_mut().and_then(|x| x.root.as_mut()) {
             root.prev = None;
         }
@@ -225,7 +225,7 @@ impl PlayingClip {
         let t = self.sample_time();
         self.mode = mode;
         self.time = self.wrap(t);
-        self.quiet = NO_BOUND;
+        self.quiet = NO_INTERVAL;
         if let Some(root) = self.extras.as_mut().and_then(|x| x.root.as_mut()) {
             root.prev = None;
         }
@@ -365,7 +365,7 @@ impl PlayingClip {
     }
 
     /// [`Self::advance`] when the frame, recording events, has nothing to report: the play
-    /// head moves on short of `quiet` (or does not move) and no fade-in completes. Returns
+    /// head stays inside `quiet` (or does not move) and no fade-in completes. Returns
     /// whether it advanced; when not, [`Self::advance_recording`] must. Reads nothing
     /// outside the struct: most frames of a clip with events take this path.
     #[inline]
@@ -376,24 +376,17 @@ impl PlayingClip {
         } else {
             from + dt * self.speed
         };
-        // The test `events::quiet_bound` documents: the head has moved only towards the
-        // bound since it was found (a seek forgets it; a frame the other way, whether the
-        // speed turned or `dt` is negative, takes the job). A head that does not move
-        // reports nothing (the job's own first test), and stays fresh.
-        let bound = widen_bound(self.quiet);
+        // The test `events::quiet_interval` documents. A head that does not move reports
+        // nothing (the job's own first test), and stays fresh.
+        let (after, before) = self.quiet;
         let moved = to != from;
-        let inside = !moved
-            || if self.speed > 0.0 {
-                from < to && to < bound
-            } else {
-                bound < to && to < from
-            };
+        let inside = !moved || (after <= from && from <= before && after < to && to < before);
         if !inside || (self.fade_to == 1.0 && self.is_fading()) {
             return false;
         }
-        // `advance` without its wrap: a head that moved short of its bound is its own wrap
-        // but for Once's clamp (for Repeat and PingPong it stays in `[0, period)`, and a
-        // bound exists only for a duration above 0); one that did not move already is.
+        // `advance` without its wrap: a head that moved inside its interval is its own wrap
+        // but for Once's clamp (for Repeat and PingPong the interval lies in `[0, period)`,
+        // and there is one only for a duration above 0); one that did not move already is.
         self.fade_elapsed += dt.abs();
         self.time = if moved && self.mode == LoopMode::Once {
             to.clamp(0.0, self.duration)
@@ -452,12 +445,11 @@ impl PlayingClip {
         }
         self.advance(dt);
         if to != from {
-            // Not fresh any more (a fresh clip keeps no bound, so that its first move reports
-            // a marker at its start). The bound is the speed's way, whichever way this frame
-            // went (a negative `dt` turns it).
+            // Not fresh any more (a fresh clip keeps no interval, so that its first move
+            // reports a marker at its start). On a marker or an end, the side the speed
+            // heads to.
             let backward = self.speed <= 0.0; // `set_speed` keeps it finite
-            let bound = quiet_bound(markers, self.mode, self.duration, self.time, backward);
-            self.quiet = narrow_bound(bound, backward);
+            self.quiet = quiet_interval(markers, self.mode, self.duration, self.time, backward);
         }
         if fading_in && !self.is_fading() {
             events.push(AnimationEvent::CrossfadeCompleted { clip });

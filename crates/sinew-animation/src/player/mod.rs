@@ -299,7 +299,7 @@ impl AnimationPlayer {
                 let playing = self.layers.iter_mut();
                 for l in playing.chain(self.additive.iter_mut().map(|a| &mut a.playing)) {
                     l.fresh = l.fresh && l.time == 0.0 && !l.paused;
-                    l.quiet = layer::NO_BOUND;
+                    l.quiet = layer::NO_INTERVAL;
                 }
                 self.extras.get_or_insert_with(Box::default).events = Some(Vec::new());
                 self.recording_events = true;

@@ -713,9 +713,10 @@ fn root_motion_yaw_is_extracted_and_removed_from_the_pose() {
 
 #[test]
 fn a_playing_clip_holds_its_event_state_within_96_bytes() {
-    // One more word (104 bytes) made the plain path slower in time; the event state (quiet
-    // bound, fresh, loops) lives here so that a clip with events needs no `extras`.
-    assert!(std::mem::size_of::<PlayingClip>() <= 96);
+    // 88 and 104 bytes both made the plain path slower in time (see `PlayingClip::quiet`);
+    // the event state (quiet interval, fresh, loops) lives here so that a clip with events
+    // needs no `extras`.
+    assert_eq!(std::mem::size_of::<PlayingClip>(), 96);
     let (mut world, inst, [a, ..]) = setup();
     let mut p = player_at(&inst, &mut world, a);
     p.record_events(true);
@@ -743,7 +744,7 @@ fn what_a_root_motion_frame_reads_of_a_clips_extras_is_one_cache_line() {
 
 #[test]
 fn frames_that_cross_nothing_skip_the_event_job_and_report_the_same() {
-    // Two players driven alike; the reference forgets its clips' quiet bounds before
+    // Two players driven alike; the reference forgets its clips' quiet intervals before
     // every frame, so that each of its frames runs the event job. Frames land exactly on
     // markers and ends (dyadic steps), in both directions, over several loops in one step,
     // in every loop mode, paused, seeking, crossfading; events are read every few frames.
@@ -760,8 +761,19 @@ fn frames_that_cross_nothing_skip_the_event_job_and_report_the_same() {
     let (mut skipped, mut fast_events, mut slow_events) = (0, Vec::new(), Vec::new());
     for p in [&mut fast, &mut slow] {
         p.record_events(true);
-        p.play(0).unwrap().set_loop_mode(LoopMode::Repeat);
+        p.play(2).unwrap().set_loop_mode(LoopMode::Repeat);
+        // Faded in while paused (a frame that runs the job without moving): still fresh
+        // after it, so the marker at 0 is reported when it moves.
+        p.crossfade(0, 0.25).unwrap().pause();
+        p.update(0.25);
+        p.playing_mut(0).unwrap().resume();
+        p.update(0.25);
     }
+    assert_eq!(
+        summary(fast.events()),
+        ["start 2", "start 0", "m0 2", "faded 0", "m0 0"],
+        "the first move reports the marker at the start"
+    );
     for frame in 0..4000 {
         let action = next() % 64;
         let value = next();
@@ -787,10 +799,10 @@ fn frames_that_cross_nothing_skip_the_event_job_and_report_the_same() {
         skipped += fast
             .playing()
             .iter()
-            .filter(|l| l.quiet != layer::NO_BOUND)
+            .filter(|l| !l.quiet.0.is_nan())
             .count();
         for l in &mut slow.layers {
-            l.quiet = layer::NO_BOUND;
+            l.quiet = layer::NO_INTERVAL;
         }
         fast.update(dt);
         slow.update(dt);
