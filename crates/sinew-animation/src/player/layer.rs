@@ -11,41 +11,43 @@ use crate::root_motion::{RootMotionState, RootSample};
 use crate::{AnimationEvent, Mask, RuntimeClip, SamplingCursor};
 
 /// One clip being played by an [`AnimationPlayer`](super::AnimationPlayer).
+///
+/// Laid out by hand (96 bytes): the fields the plain path reads sit where they sat before
+/// the event state was added (the timed runs are sensitive to it: at 88 and at 104 bytes
+/// the plain path ran 4–10 % slower with the same instructions, through where the players'
+/// allocations land).
 #[derive(Clone, Debug)]
+#[repr(C)]
 pub struct PlayingClip {
-    /// Index in `animations` (u32: keeps the struct at 96 bytes, with `extras` and the event
-    /// state; at 88 and at 104 bytes the plain path ran slower, see `quiet`).
+    pub(super) cursor: SamplingCursor,
+    /// While recording events: the play head positions between the nearest markers or loop
+    /// boundaries around the head (see `events::quiet_interval`), found when the head last
+    /// crossed one. A frame that stays inside reports nothing, and is advanced without the
+    /// event job, the clip's markers or the player's queue. `(NaN, NaN)` (nothing is inside)
+    /// until found, and again when the loop mode changes or recording restarts.
+    pub(super) quiet: (f32, f32),
+    /// Loop boundaries passed since it started (counted only while recording events). Here
+    /// rather than in `extras`, as `fresh`, so that a clip with events and no mask or root
+    /// motion has no `extras`, which the frame would read.
+    pub(super) loops: u32,
+    /// Mask and root-motion state; `None` (a clip without either) keeps the struct as small
+    /// as before these features, and its frame from reading another cache line.
+    pub(super) extras: Option<Box<LayerExtras>>,
+    /// Index in `animations` (u32: keeps the struct at 96 bytes).
     pub(super) clip: u32,
     pub(super) duration: f32,
     /// Play head; in `[0, d]` (Once, Repeat) or `[0, 2d)` (PingPong).
     pub(super) time: f32,
     pub(super) speed: f32,
     pub(super) weight: f32,
-    pub(super) mode: LoopMode,
-    pub(super) paused: bool,
     pub(super) fade_from: f32,
     pub(super) fade_to: f32,
     pub(super) fade_elapsed: f32,
     pub(super) fade_duration: f32,
-    pub(super) cursor: SamplingCursor,
-    /// While recording events: the play head positions between the nearest markers or loop
-    /// boundaries around the head (see `events::quiet_interval`), found when the head last
-    /// crossed one. A frame that stays inside reports nothing, and is advanced without the
-    /// event job, the clip's markers or the player's queue. `(NaN, NaN)` (nothing is inside)
-    /// until found, and again when the loop mode changes or recording restarts. (Its two
-    /// `f32`s, with `fresh` and `loops`, bring the struct to 96 bytes, with the cursor's boxed
-    /// slices: 104 and 88 bytes both made the plain path 4–10 % slower in time, through where
-    /// the players' allocations land.)
-    pub(super) quiet: (f32, f32),
+    pub(super) paused: bool,
+    pub(super) mode: LoopMode,
     /// Not moved yet since it started (events: a marker at the start time is reported).
-    /// Here rather than in `extras`, as `loops`, so that a clip with events and no mask or
-    /// root motion has no `extras`, which the frame would read.
     pub(super) fresh: bool,
-    /// Loop boundaries passed since it started (counted only while recording events).
-    pub(super) loops: u32,
-    /// Mask and root-motion state; `None` (a clip without either) keeps the struct as small
-    /// as before these features, and its frame from reading another cache line.
-    pub(super) extras: Option<Box<LayerExtras>>,
 }
 
 /// `PlayingClip::quiet` before an interval is found: no frame is inside.

@@ -713,7 +713,7 @@ fn root_motion_yaw_is_extracted_and_removed_from_the_pose() {
 
 #[test]
 fn a_playing_clip_holds_its_event_state_within_96_bytes() {
-    // 88 and 104 bytes both made the plain path slower in time (see `PlayingClip::quiet`);
+    // 88 and 104 bytes both made the plain path slower in time (see `PlayingClip`);
     // the event state (quiet interval, fresh, loops) lives here so that a clip with events
     // needs no `extras`.
     assert_eq!(std::mem::size_of::<PlayingClip>(), 96);
