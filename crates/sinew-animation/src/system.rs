@@ -337,7 +337,7 @@ fn write_located(
             .get_mut(k as usize)
             .and_then(Option::as_mut)
             .and_then(|(first, rows)| rows.get_mut(row.checked_sub(*first)? as usize));
-        match (holds, slot, player.pose.get(node)) {
+        match (holds, slot, player.pose.get(node as usize)) {
             (true, Some(slot), Some(pose)) => *slot = *pose,
             _ => return false,
         }
@@ -371,7 +371,7 @@ fn write_sequentially(
     };
     let mut stale = false;
     for (j, &(node, entity)) in binding.transform_targets.iter().enumerate() {
-        let written = match (transforms.get_mut(entity), pose.get(node)) {
+        let written = match (transforms.get_mut(entity), pose.get(node as usize)) {
             (Some(t), Some(pose)) => {
                 *t = *pose;
                 true
@@ -443,7 +443,7 @@ mod tests {
         for p in world.query::<&AnimationPlayer>().iter() {
             for &(node, e) in &p.binding.as_ref().unwrap().transform_targets {
                 expected.retain(|(x, _)| *x != e);
-                expected.push((e, p.pose()[node]));
+                expected.push((e, p.pose()[node as usize]));
             }
         }
         for (e, t) in expected {

@@ -14,8 +14,10 @@ const S: u8 = 4;
 /// Everything resolved once, when the player is bound to its instance's entities.
 #[derive(Clone, Debug)]
 pub(crate) struct Binding {
-    /// Node index → entity (only nodes some clip animates and the instance spawned).
-    pub(crate) transform_targets: Vec<(usize, Entity)>,
+    /// Node index → entity (only nodes some clip animates and the instance spawned). The
+    /// index as a `u32` (the runtime clips hold them so): 12 bytes a target, which the
+    /// write-back reads every frame for every target.
+    pub(crate) transform_targets: Vec<(u32, Entity)>,
     /// (entity, start, len) into the pose weights.
     pub(crate) weight_targets: Vec<(Entity, usize, usize)>,
     pub(crate) rest: Vec<Transform>,
@@ -96,8 +98,9 @@ impl AnimationPlayer {
             if let Ok(t) = world.get::<&Transform>(e) {
                 *r = *t;
             }
-            if mask[i] != 0 {
-                transform_targets.push((i, e));
+            // Animated nodes' indices are `u32`s in the runtime clips: the conversion holds.
+            if let (true, Ok(node)) = (mask[i] != 0, u32::try_from(i)) {
+                transform_targets.push((node, e));
             }
         }
         let mut rest_weights = Vec::new();
