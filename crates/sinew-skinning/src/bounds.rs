@@ -1,7 +1,7 @@
 //! Per-frame bounding boxes of skinned meshes, for culling: [`JointBounds`] (prepared once per
 //! mesh and skin) and the [`SkinnedBounds`] component both skinning systems write.
 
-use glam::{Mat4, Vec3};
+use glam::{Mat4, Vec3, Vec3A};
 use sinew_scene::Mesh;
 
 use crate::influences::vertex_influences;
@@ -59,18 +59,26 @@ impl SkinnedBounds {
             max: self.max.max(other.max),
         }
     }
+}
 
-    /// The box around this box transformed by the affine `m`: centre moved by `m`, half
-    /// extents through `|M3|` (the absolute values of the upper 3×3).
-    fn transformed(&self, m: &Mat4) -> Self {
-        let centre = m.transform_point3(0.5 * (self.min + self.max));
-        let half = 0.5 * (self.max - self.min);
-        let extent = m.x_axis.truncate().abs() * half.x
-            + m.y_axis.truncate().abs() * half.y
-            + m.z_axis.truncate().abs() * half.z;
+/// One joint's box of [`JointBounds`]: the rest positions' box as centre and half extent
+/// (what each frame's transform needs), and as min and max (what morph targets widen).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct JointBox {
+    centre: Vec3A,
+    half: Vec3A,
+    min: Vec3A,
+    max: Vec3A,
+}
+
+impl JointBox {
+    fn new(b: SkinnedBounds) -> Self {
+        let (min, max) = (Vec3A::from(b.min), Vec3A::from(b.max));
         Self {
-            min: centre - extent,
-            max: centre + extent,
+            centre: 0.5 * (min + max),
+            half: 0.5 * (max - min),
+            min,
+            max,
         }
     }
 }
@@ -85,12 +93,41 @@ impl SkinnedBounds {
 /// rigid bodies. Morph targets (§3.7.2.2) widen each joint's box by `Σ_k w_k · [min Δ_k, max
 /// Δ_k]` over the vertices it influences, per axis, with this frame's weights. A mesh without
 /// a skin has one box, moved by the identity.
+///
+/// A box moves as centre and half extent: `centre' = M · c` and `half' = |M₃| · h`, with
+/// `|M₃|` the absolute values of the matrix's upper 3×3 (the box around the eight moved
+/// corners, from two matrix-vector products instead of eight), in SIMD registers (`Vec3A`).
+/// Joints that influence no vertex have no box.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct JointBounds {
     /// Per joint, then one entry for vertices no joint moves (a mesh without a skin, or a
-    /// primitive without JOINTS_n): the box of the rest positions, and per morph target the
-    /// box of those vertices' POSITION deltas. `None`: no such vertex.
-    joints: Vec<Option<(SkinnedBounds, Vec<SkinnedBounds>)>>,
+    /// primitive without JOINTS_n): the index of its box in `boxes`, [`NO_BOX`] when no
+    /// vertex is there.
+    slots: Vec<u32>,
+    boxes: Vec<JointBox>,
+    /// Morph targets of the mesh.
+    targets: usize,
+    /// Per box, per morph target (box-major): the box `[min, max]` of the POSITION deltas of
+    /// the box's vertices.
+    deltas: Vec<[Vec3A; 2]>,
+}
+
+/// A slot of [`JointBounds`] without vertices.
+const NO_BOX: u32 = u32::MAX;
+
+/// A box being built as the union of moved joint boxes (see [`JointBounds::add_joint`]).
+#[derive(Clone, Copy, Debug)]
+struct BoundsAccumulator {
+    min: Vec3A,
+    max: Vec3A,
+}
+
+impl BoundsAccumulator {
+    /// No box yet.
+    const EMPTY: Self = Self {
+        min: Vec3A::INFINITY,
+        max: Vec3A::NEG_INFINITY,
+    };
 }
 
 impl JointBounds {
@@ -148,7 +185,27 @@ impl JointBounds {
                 }
             }
         }
-        Self { joints }
+        let mut out = Self {
+            slots: Vec::with_capacity(slots),
+            boxes: Vec::new(),
+            targets,
+            deltas: Vec::new(),
+        };
+        for slot in joints {
+            match slot {
+                None => out.slots.push(NO_BOX),
+                Some((rest, deltas)) => {
+                    out.slots.push(out.boxes.len() as u32);
+                    out.boxes.push(JointBox::new(rest));
+                    out.deltas.extend(
+                        deltas
+                            .iter()
+                            .map(|d| [Vec3A::from(d.min), Vec3A::from(d.max)]),
+                    );
+                }
+            }
+        }
+        out
     }
 
     /// The box of the rest pose with the mesh's default morph `weights` (what a node gets
@@ -160,25 +217,58 @@ impl JointBounds {
     /// This frame's box in the mesh node's space, from the skin's `joint_matrices` (one per
     /// joint, `inverse(mesh node global) · joint global · inverseBindMatrix`; empty without a
     /// skin) and the morph `weights`; `None` when the mesh has no positions. Vertices that
-    /// are only morphed stay where they are (identity).
+    /// are only morphed stay where they are (identity), and so do those of joints past the
+    /// end of `joint_matrices`.
     pub fn bounds(&self, joint_matrices: &[Mat4], weights: &[f32]) -> Option<SkinnedBounds> {
-        let mut out: Option<SkinnedBounds> = None;
-        for (j, entry) in self.joints.iter().enumerate() {
-            let Some((rest, deltas)) = entry else {
-                continue;
-            };
-            let mut b = *rest;
-            for (d, &w) in deltas.iter().zip(weights) {
-                // w · [lo, hi] per axis, whatever the sign of w.
-                let (lo, hi) = (d.min * w, d.max * w);
-                b.min += lo.min(hi);
-                b.max += lo.max(hi);
-            }
-            let m = joint_matrices.get(j).copied().unwrap_or(Mat4::IDENTITY);
-            let moved = b.transformed(&m);
-            out = Some(out.map_or(moved, |o| o.union(moved)));
+        let mut acc = BoundsAccumulator::EMPTY;
+        let joints = self.slots.len().saturating_sub(1);
+        for (j, m) in joint_matrices.iter().enumerate().take(joints) {
+            self.add_joint(j, m, weights, &mut acc);
         }
-        out
+        for j in joint_matrices.len().min(joints)..self.slots.len() {
+            self.add_joint(j, &Mat4::IDENTITY, weights, &mut acc);
+        }
+        self.finish(acc)
+    }
+
+    /// Adds to `acc` the box of the vertices joint `joint` influences (or, for `joint` = the
+    /// skin's joint count, of the vertices no joint moves), widened by morph `weights` and
+    /// moved by `m`. Nothing for a joint without vertices or out of range.
+    #[inline]
+    fn add_joint(&self, joint: usize, m: &Mat4, weights: &[f32], acc: &mut BoundsAccumulator) {
+        let Some(&slot) = self.slots.get(joint) else {
+            return;
+        };
+        let Some(b) = self.boxes.get(slot as usize) else {
+            return;
+        };
+        let (centre, half) = if self.targets == 0 {
+            (b.centre, b.half)
+        } else {
+            let deltas = &self.deltas[slot as usize * self.targets..][..self.targets];
+            let (mut min, mut max) = (b.min, b.max);
+            for (&[lo, hi], &w) in deltas.iter().zip(weights) {
+                // w · [lo, hi] per axis, whatever the sign of w.
+                let (lo, hi) = (lo * w, hi * w);
+                min += lo.min(hi);
+                max += lo.max(hi);
+            }
+            (0.5 * (min + max), 0.5 * (max - min))
+        };
+        let centre = m.transform_point3a(centre);
+        let half = Vec3A::from_vec4(m.x_axis).abs() * half.x
+            + Vec3A::from_vec4(m.y_axis).abs() * half.y
+            + Vec3A::from_vec4(m.z_axis).abs() * half.z;
+        acc.min = acc.min.min(centre - half);
+        acc.max = acc.max.max(centre + half);
+    }
+
+    /// The box `acc` holds; `None` when the mesh has no positions.
+    fn finish(&self, acc: BoundsAccumulator) -> Option<SkinnedBounds> {
+        (!self.boxes.is_empty()).then(|| SkinnedBounds {
+            min: acc.min.into(),
+            max: acc.max.into(),
+        })
     }
 }
 
@@ -232,6 +322,20 @@ mod tests {
         let r = Mat4::from_quat(Quat::from_rotation_z(std::f32::consts::FRAC_PI_2));
         let got = b.bounds(&[Mat4::IDENTITY, r], &[0.0]).unwrap();
         assert!((got.max.y - 2.0).abs() < 1e-6, "{got:?}");
+    }
+
+    #[test]
+    fn joints_without_vertices_add_nothing() {
+        // Joint 2 of a three-joint skin influences no vertex: moving it far away changes
+        // nothing, and joint matrices past the slice's end count as identity.
+        let b = JointBounds::new(&two_joint_bar(), 3);
+        let far = Mat4::from_translation(Vec3::splat(100.0));
+        let got = b
+            .bounds(&[Mat4::IDENTITY, Mat4::IDENTITY, far], &[0.0])
+            .unwrap();
+        assert_eq!((got.min, got.max), (Vec3::ZERO, Vec3::new(2.0, 0.0, 0.0)));
+        assert_eq!(b.bounds(&[Mat4::IDENTITY], &[0.0]), Some(got));
+        assert_eq!(JointBounds::new(&Mesh::default(), 2).bounds(&[], &[]), None);
     }
 
     #[test]
