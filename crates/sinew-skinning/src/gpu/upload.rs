@@ -164,6 +164,35 @@ impl Sendable<'_> {
         }
     }
 
+    /// Whether it is mapped memory, which [`write_joint_matrices`](Self::write_joint_matrices)
+    /// writes in place.
+    pub(crate) fn is_mapped(&self) -> bool {
+        matches!(self, Self::Mapped(_))
+    }
+
+    /// Writes `matrices` at its front as [`write_joint_matrix`] lays them out and moves past
+    /// them: each joint's three rows stored straight from registers, three 16-byte stores,
+    /// in memory order (no scratch copy in between). Nothing for staged memory, which
+    /// [`write_front`](Self::write_front) takes instead.
+    ///
+    /// # Panics
+    /// If `matrices` take more room than it has.
+    pub(crate) fn write_joint_matrices(&mut self, matrices: &[Mat4]) {
+        match self {
+            Self::Mapped(b) => {
+                let (front, rest) =
+                    std::mem::take(b).split_at_mut(matrices.len() * JOINT_MATRIX_BYTES);
+                for (out, m) in front.chunks_exact_mut(JOINT_MATRIX_BYTES).zip(matrices) {
+                    let t = m.transpose();
+                    out.copy_from_slice(bytemuck::bytes_of(&[t.x_axis, t.y_axis, t.z_axis]));
+                }
+                *b = rest;
+            }
+            #[cfg(feature = "wgpu")]
+            _ => {}
+        }
+    }
+
     /// Writes `bytes` (whole units) at its front and moves past them.
     ///
     /// # Panics
@@ -231,5 +260,38 @@ impl PoseMemory<'_> {
         }
         self.morph_weights
             .write_front(bytemuck::cast_slice(morph_weights));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::{Quat, Vec3};
+
+    #[test]
+    fn matrices_written_in_place_are_laid_out_as_write_joint_matrix() {
+        let matrices = [
+            Mat4::from_scale_rotation_translation(
+                Vec3::new(1.0, 2.0, 0.5),
+                Quat::from_rotation_y(0.3),
+                Vec3::new(4.0, -1.0, 2.0),
+            ),
+            Mat4::from_translation(Vec3::new(1.0, 2.0, 3.0)),
+        ];
+        let mut expected = Vec::new();
+        for m in &matrices {
+            let mut rows = [0.0; JOINT_MATRIX_BYTES / 4];
+            write_joint_matrix(m, &mut rows);
+            expected.extend_from_slice(bytemuck::cast_slice::<f32, u8>(&rows));
+        }
+        // One byte more than the matrices take: it stays, and the rest is what is left.
+        let mut memory = vec![7u8; 2 * JOINT_MATRIX_BYTES + 1];
+        let mut sendable = Sendable::Mapped(&mut memory);
+        sendable.write_joint_matrices(&matrices);
+        assert!(!sendable.is_empty(), "the last byte is left");
+        let rest = sendable.take_front(1);
+        assert!(sendable.is_empty() && !rest.is_empty());
+        assert_eq!(&memory[..2 * JOINT_MATRIX_BYTES], &expected[..]);
+        assert_eq!(memory[2 * JOINT_MATRIX_BYTES], 7);
     }
 }

@@ -268,9 +268,12 @@ impl PoseContext<'_, '_> {
         let mut failed = Vec::new();
         let Chunk {
             slots,
-            memory,
+            mut memory,
             bounds,
         } = chunk;
+        // Mapped memory (Vulkan) takes each instance's joint matrices in place; staged memory
+        // (wgpu) takes them in one copy a chunk, through `rows`.
+        let in_place = memory.iter().all(|(j, _)| j.is_mapped());
         let Scratch {
             matrices,
             weights,
@@ -321,19 +324,25 @@ impl PoseContext<'_, '_> {
                     .bounds(matrices, weights)
                     .unwrap_or(SkinnedBounds::ZERO);
             }
-            rows.extend(matrices.iter().map(|m| {
-                let mut w = [0.0; JOINT_MATRIX_BYTES / 4];
-                write_joint_matrix(m, &mut w);
-                w
-            }));
+            if in_place {
+                for (j, _) in memory.iter_mut().filter(|(j, _)| !j.is_empty()) {
+                    j.write_joint_matrices(matrices);
+                }
+            } else {
+                rows.extend(matrices.iter().map(|m| {
+                    let mut w = [0.0; JOINT_MATRIX_BYTES / 4];
+                    write_joint_matrix(m, &mut w);
+                    w
+                }));
+            }
             chunk_weights.extend_from_slice(weights);
         }
-        // One copy a chunk and primitive (tens of kilobytes): large copies into memory last
-        // touched frames ago are much cheaper than one small copy per instance.
+        // Staged memory: one copy a chunk and primitive (tens of kilobytes), much cheaper than
+        // one small copy per instance into memory last touched frames ago.
         let joint_bytes: &[u8] = bytemuck::cast_slice(rows);
         let weight_bytes: &[u8] = bytemuck::cast_slice(chunk_weights);
         for (mut j, mut w) in memory {
-            if !j.is_empty() {
+            if !in_place && !j.is_empty() {
                 j.write_front(joint_bytes);
             }
             if !w.is_empty() {
