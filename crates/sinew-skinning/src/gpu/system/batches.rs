@@ -43,8 +43,9 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
         let mut changed = false;
         let mut i = 0;
         let mut current = Vec::new();
+        let mut keys = DeformedKeys::default();
         for (entity, binding, skin) in query.iter() {
-            let Some(key) = deformed_key(binding, skin) else {
+            let Some(key) = keys.key(binding, skin) else {
                 continue;
             };
             let item = (entity, key.0, key.1);
@@ -276,16 +277,115 @@ pub(super) fn max_instances(format: &OutputFormat, packed: &PackedMesh, max_bind
 
 /// The `(mesh address, joint count)` a mesh node is batched by, `None` when its mesh is not
 /// deformed (the rule of [`Mesh::is_deformed`], as the CPU system's).
-pub(super) fn deformed_key(
-    binding: &MeshBinding,
-    skin: Option<&SkinBinding>,
-) -> Option<(usize, usize)> {
-    let mesh = &binding.mesh;
-    if !mesh.is_deformed(skin.is_some()) {
-        return None;
+///
+/// What the mesh itself decides (whether it is deformed, whether any primitive is skinnable)
+/// is kept for the last mesh seen: a crowd's nodes share one mesh, so one scan looks at each
+/// mesh's primitives about once instead of once per node. Kept for one scan only, while every
+/// node's `MeshBinding` holds its mesh alive, so an address cannot be reused in between.
+#[derive(Default)]
+struct DeformedKeys {
+    /// `(mesh address, whether the node has a skin)` → `(deformed, any primitive skinnable)`.
+    last: Option<((usize, bool), (bool, bool))>,
+}
+
+impl DeformedKeys {
+    fn key(&mut self, binding: &MeshBinding, skin: Option<&SkinBinding>) -> Option<(usize, usize)> {
+        let mesh = &binding.mesh;
+        let id = (Arc::as_ptr(mesh) as usize, skin.is_some());
+        let (deformed, skinnable) = match self.last {
+            Some((last, answer)) if last == id => answer,
+            _ => {
+                let answer = (
+                    mesh.is_deformed(skin.is_some()),
+                    mesh.primitives.iter().any(|p| p.is_skinnable()),
+                );
+                self.last = Some((id, answer));
+                answer
+            }
+        };
+        if !deformed {
+            return None;
+        }
+        let joints = skin.filter(|_| skinnable).map_or(0, |s| s.joints.len());
+        Some((id.0, joints))
     }
-    let joints = skin
-        .filter(|_| mesh.primitives.iter().any(|p| p.is_skinnable()))
-        .map_or(0, |s| s.joints.len());
-    Some((Arc::as_ptr(mesh) as usize, joints))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sinew_scene::{Mesh, MorphTarget, Primitive, Skin};
+
+    /// The key by the rule itself, looking at the mesh every time.
+    fn plain_key(binding: &MeshBinding, skin: Option<&SkinBinding>) -> Option<(usize, usize)> {
+        let mesh = &binding.mesh;
+        if !mesh.is_deformed(skin.is_some()) {
+            return None;
+        }
+        let skinnable = mesh.primitives.iter().any(|p| p.is_skinnable());
+        let joints = skin.filter(|_| skinnable).map_or(0, |s| s.joints.len());
+        Some((Arc::as_ptr(mesh) as usize, joints))
+    }
+
+    #[test]
+    fn remembered_mesh_answers_match_the_rule_whatever_the_order() {
+        let binding = |primitive: Primitive| MeshBinding {
+            mesh: Arc::new(Mesh {
+                primitives: vec![primitive],
+                ..Default::default()
+            }),
+            mesh_index: 0,
+            materials: vec![None],
+        };
+        let skinnable = binding(Primitive {
+            positions: vec![[0.0; 3]],
+            joints: vec![vec![[0; 4]]],
+            weights: vec![vec![[1.0, 0.0, 0.0, 0.0]]],
+            ..Default::default()
+        });
+        let morphed = binding(Primitive {
+            positions: vec![[0.0; 3]],
+            targets: vec![MorphTarget::default()],
+            ..Default::default()
+        });
+        let rigid = binding(Primitive {
+            positions: vec![[0.0; 3]],
+            ..Default::default()
+        });
+        let skin = SkinBinding {
+            skin: Arc::new(Skin {
+                name: None,
+                joints: vec![0, 1],
+                inverse_bind_matrices: Vec::new(),
+                skeleton: None,
+            }),
+            skin_index: 0,
+            joints: vec![Entity::DANGLING; 2],
+            skeleton: None,
+        };
+        // The same mesh with and without a skin, meshes alternating, a mesh that is not
+        // deformed between two that are.
+        let nodes = [
+            (&skinnable, Some(&skin)),
+            (&skinnable, Some(&skin)),
+            (&skinnable, None),
+            (&morphed, Some(&skin)),
+            (&skinnable, Some(&skin)),
+            (&rigid, Some(&skin)),
+            (&rigid, None),
+            (&morphed, None),
+            (&skinnable, Some(&skin)),
+        ];
+        let mut keys = DeformedKeys::default();
+        for (i, &(binding, skin)) in nodes.iter().enumerate() {
+            assert_eq!(
+                keys.key(binding, skin),
+                plain_key(binding, skin),
+                "node {i}"
+            );
+        }
+        assert_eq!(keys.key(&skinnable, Some(&skin)).map(|k| k.1), Some(2));
+        assert_eq!(keys.key(&skinnable, None), None);
+        assert_eq!(keys.key(&morphed, Some(&skin)).map(|k| k.1), Some(0));
+    }
 }
