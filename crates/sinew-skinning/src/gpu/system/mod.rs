@@ -344,7 +344,7 @@ impl<B: GpuSkinningBackend> GpuSkinningSystem<B> {
         self
     }
 
-    /// Whether to write [`SkinnedBounds`] (default `true`): about a fifth of the CPU's
+    /// Whether to write [`SkinnedBounds`] (default `true`): about a sixth of the CPU's
     /// per-instance cost for a 24-joint character, for engines that do not cull by it.
     pub fn with_bounds(mut self, write: bool) -> Self {
         self.write_bounds = write;
