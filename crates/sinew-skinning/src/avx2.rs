@@ -5,9 +5,9 @@
 //! for four influences), transforms in 128-bit columns with FMA. Normals and tangents are
 //! normalized afterwards in a pass of their own over each block, eight side by side, with
 //! `rsqrt` refined by one Newton–Raphson step (relative error about 1e-7, far inside the 1e-3
-//! the oracle asks of normals), so the divider never limits. Positions-only jobs on skins of
-//! at most 256 joints read their joint matrices from a per-thread copy indexed by the joint's
-//! byte, so that no influence is bounds-checked (see BENCHMARKS.md, "Where a Fox vertex's
+//! the oracle asks of normals), so the divider never limits. Jobs on skins of at most 256
+//! joints read their joint matrices from a per-thread copy indexed by the joint's byte, so
+//! that no influence is bounds-checked (see BENCHMARKS.md, "Where a Fox vertex's
 //! instructions go").
 //!
 //! Safe Rust throughout: the `pulp` crate detects the CPU features once and hands out a
@@ -39,17 +39,13 @@ pub(crate) fn try_run_range(src: &Src<'_>, start: usize, dst: &mut Dst<'_>) -> b
             table,
         })
     };
-    // Positions alone only: with normals (`mesh100k`, four influences) the table measured
-    // 3–8 % slower for 6 % fewer instructions. Copying a matrix costs about as much as the
-    // bounds checks of a few vertices.
-    let positions_only = dst.normals.is_empty() && dst.tangents.is_empty();
+    // Only for ranges of at least 4 vertices a joint: copying a matrix costs about as much as
+    // the bounds checks of a few vertices.
     match src.influences.map(|i| i.joint_count().min(src.mats.len())) {
-        Some(n) if positions_only && n <= 256 && dst.len() >= 4 * n => {
-            JOINT_TABLE.with_borrow_mut(|table| {
-                table[..n].copy_from_slice(&src.mats[..n]);
-                run(dst, Some(table))
-            })
-        }
+        Some(n) if n <= 256 && dst.len() >= 4 * n => JOINT_TABLE.with_borrow_mut(|table| {
+            table[..n].copy_from_slice(&src.mats[..n]);
+            run(dst, Some(table))
+        }),
         _ => run(dst, None),
     }
     true
@@ -68,8 +64,7 @@ struct Run<'a, 'b, 'c, 'd, 'e> {
     src: &'a Src<'b>,
     start: usize,
     dst: &'c mut Dst<'d>,
-    /// The joint matrices copied into a table, when the skin fits one and only positions are
-    /// skinned.
+    /// The joint matrices copied into a table, when the skin fits one.
     table: Option<&'e [Mat4; 256]>,
 }
 
@@ -81,9 +76,11 @@ impl pulp::NullaryFnOnce for Run<'_, '_, '_, '_, '_> {
         let n = !self.dst.normals.is_empty();
         let t = !self.dst.tangents.is_empty();
         let (s, src, start, dst) = (self.simd, self.src, self.start, self.dst);
-        // The table is only given for positions alone (`try_run_range`).
-        match (self.table.filter(|_| !n && !t), n, t) {
-            (Some(m), _, _) => blocks::<_, false, false>(s, src, start, dst, m),
+        match (self.table, n, t) {
+            (Some(m), false, false) => blocks::<_, false, false>(s, src, start, dst, m),
+            (Some(m), true, false) => blocks::<_, true, false>(s, src, start, dst, m),
+            (Some(m), false, true) => blocks::<_, false, true>(s, src, start, dst, m),
+            (Some(m), true, true) => blocks::<_, true, true>(s, src, start, dst, m),
             (None, false, false) => blocks::<_, false, false>(s, src, start, dst, src.mats),
             (None, true, false) => blocks::<_, true, false>(s, src, start, dst, src.mats),
             (None, false, true) => blocks::<_, false, true>(s, src, start, dst, src.mats),

@@ -494,6 +494,109 @@ fn normals_and_tangents_alone_and_every_tail_length_match_the_reference() {
     }
 }
 
+/// A primitive whose vertex `v` has exactly `counts[v]` non-zero influences (1 to 8; one set
+/// when none has more than 4).
+fn primitive_with_counts(rng: &mut Rng, counts: &[usize], joints: usize) -> Primitive {
+    let vertices = counts.len();
+    let mut p = random_primitive(rng, vertices, joints, 0, 0);
+    let sets = if counts.iter().all(|&c| c <= 4) { 1 } else { 2 };
+    for set in 0..sets {
+        p.joints.push(
+            (0..vertices)
+                .map(|_| [0; 4].map(|_: u16| rng.below(joints) as u16))
+                .collect(),
+        );
+        p.weights.push(
+            counts
+                .iter()
+                .map(|&c| {
+                    let mut w = [0.0; 4];
+                    for (k, w) in w.iter_mut().enumerate() {
+                        if 4 * set + k < c {
+                            *w = 0.05 + rng.f();
+                        }
+                    }
+                    w
+                })
+                .collect(),
+        );
+    }
+    p
+}
+
+/// Each influence count's body against the reference: every count from 1 to 8, runs of odd
+/// and even length, blocks in vertex order (every vertex with the same count) and sorted by
+/// count (mixed counts), positions alone and with each of normals and tangents, each with
+/// the AVX2 loop's joint table (ranges of at least 4 vertices a joint: 40 vertices and more
+/// here) and without it.
+#[test]
+fn every_influence_count_and_run_length_match_the_reference() {
+    let mut rng = Rng(41);
+    let joints = 10;
+    let mats: Vec<Mat4> = (0..joints).map(|_| rng.mat()).collect();
+    let mut cases: Vec<(String, Vec<usize>)> = Vec::new();
+    for count in 1..=8 {
+        for vertices in [1, 2, 3, 39, 40, 64, 65, 66, 127, 130] {
+            cases.push((
+                format!("{vertices} vertices of {count}"),
+                vec![count; vertices],
+            ));
+        }
+    }
+    // Mixed counts over 12 blocks: each block's runs, sorted by count, come out with odd and
+    // even lengths (checked below).
+    let mixed: Vec<usize> = (0..12 * 64 + 5).map(|_| 1 + rng.below(8)).collect();
+    let few: Vec<usize> = (0..12 * 64 + 5).map(|_| 1 + rng.below(4)).collect();
+    for counts in [&mixed, &few] {
+        for parity in [0, 1] {
+            for count in 1..=4 {
+                let odd_and_even = counts
+                    .chunks(64)
+                    .any(|block| block.iter().filter(|&&c| c == count).count() % 2 == parity);
+                assert!(
+                    odd_and_even,
+                    "no block with a run of {count} of parity {parity}"
+                );
+            }
+        }
+        cases.push(("mixed counts".to_string(), counts.clone()));
+    }
+    for (what, counts) in &cases {
+        let prim = primitive_with_counts(&mut rng, counts, joints);
+        let vertices = counts.len();
+        let inf = Influences::new(&prim.joints, &prim.weights, joints).unwrap();
+        for (normals, tangents) in [(false, false), (true, false), (false, true), (true, true)] {
+            let r = reference::deform(
+                &ReferenceInput {
+                    positions: &prim.positions,
+                    normals: prim.normals.as_deref().filter(|_| normals),
+                    tangents: prim.tangents.as_deref().filter(|_| tangents),
+                    joints: &prim.joints,
+                    weights: &prim.weights,
+                    targets: &[],
+                    morph_weights: &[],
+                },
+                &mats,
+            );
+            let mut p = vec![[9.0; 3]; vertices];
+            let mut n = vec![[9.0; 3]; if normals { vertices } else { 0 }];
+            let mut t = vec![[9.0; 4]; if tangents { vertices } else { 0 }];
+            let mut job = SkinningJob::new(&prim.positions, &mut p).skin(&mats, &inf);
+            if normals {
+                job = job.normals(prim.normals.as_ref().unwrap(), &mut n);
+            }
+            if tangents {
+                job = job.tangents(prim.tangents.as_ref().unwrap(), &mut t);
+            }
+            job.run().unwrap();
+            let what = format!("{what}, normals {normals}, tangents {tangents}");
+            assert_close(&p, &r.positions, 1e-5, &format!("positions, {what}"));
+            assert_close(&n, &r.normals, 1e-5, &format!("normals, {what}"));
+            assert_close(&t, &r.tangents, 1e-5, &format!("tangents, {what}"));
+        }
+    }
+}
+
 #[test]
 fn chunked_and_parallel_are_bit_identical() {
     let mut rng = Rng(17);
