@@ -4,7 +4,7 @@
 //! matches the CPU vertices within the oracle's tolerances; instances spawned and despawned
 //! between frames keep their own vertices, in crowds larger than the pose pass's pieces too; a
 //! node that lost a joint is skinned in its bind pose; an engine's buffer is written only where
-//! the layout says.
+//! the layout says; batches of two layout shapes in one frame use one pipeline each, made once.
 //!
 //! Skips without a GPU adapter unless `SINEW_REQUIRE_GPU=1`; skips without the shared data
 //! unless `SINEW_REQUIRE_SHARED=1`.
@@ -327,6 +327,50 @@ fn a_node_without_its_joints_is_in_its_bind_pose<B: GpuSkinningBackend>(
     }
 }
 
+/// Two batches whose output layouts differ in shape (the demo character writes positions and
+/// normals, 8 words a vertex; SimpleSkin has no NORMAL, so positions alone, 4 words) are
+/// skinned in the same frame by the same system with two specialized pipelines, both matching
+/// the CPU; later frames with the same layouts make no new pipeline.
+fn two_layouts_in_one_frame<B: GpuSkinningBackend>(
+    make: fn() -> Result<B, GpuError>,
+    name: &str,
+    pipeline_count: fn(&B) -> usize,
+) {
+    let Some(assets) = common::assets_dir() else {
+        return;
+    };
+    let Some(backend) = available(make) else {
+        return;
+    };
+    let simple = GltfAsset::from_path(assets.join("khronos/SimpleSkin/glTF/SimpleSkin.gltf"))
+        .expect("SimpleSkin");
+    let mut world = World::new();
+    for asset in [GltfAsset::demo(), simple] {
+        let instance = asset.spawn(&mut world).unwrap();
+        let mut player = AnimationPlayer::new(&instance).unwrap();
+        player.play(0).unwrap().set_loop_mode(LoopMode::Repeat);
+        world.insert_one(instance.roots[0], player).unwrap();
+    }
+    let mut propagation = TransformPropagation::new();
+    let mut cpu = SkinningSystem::new();
+    let mut gpu = GpuSkinningSystem::new(backend).with_frames_in_flight(1);
+    let mut pipelines = Vec::new();
+    for frame in 0..3 {
+        animate(&mut world, 0.4);
+        propagation.run(&mut world).unwrap();
+        let expected = cpu_vertices(&mut world, &mut cpu);
+        let label = format!("{name}: two layouts, frame {frame}");
+        compare(&mut gpu, &mut world, &expected, 2e-4, &label);
+        let strides: std::collections::BTreeSet<_> = gpu
+            .batches()
+            .map(|b| (b.layout.position.stride, b.layout.normal.is_some()))
+            .collect();
+        assert_eq!(strides.len(), 2, "{label}: {strides:?}");
+        pipelines.push(pipeline_count(gpu.backend()));
+    }
+    assert_eq!(pipelines, [2, 2, 2], "{name}: pipelines after each frame");
+}
+
 #[cfg(feature = "wgpu")]
 #[path = "gpu_system/picture.rs"]
 mod picture;
@@ -358,6 +402,11 @@ mod wgpu_back_end {
     #[test]
     fn a_node_without_its_joints_is_in_its_bind_pose() {
         super::a_node_without_its_joints_is_in_its_bind_pose(WgpuSkinner::standalone, "wgpu");
+    }
+
+    #[test]
+    fn two_layouts_in_one_frame() {
+        super::two_layouts_in_one_frame(WgpuSkinner::standalone, "wgpu", |s| s.pipeline_count());
     }
 
     /// An engine's buffer: sinew writes the layout's streams at the engine's offset and no
@@ -748,5 +797,12 @@ mod vulkan_back_end {
     #[test]
     fn a_node_without_its_joints_is_in_its_bind_pose() {
         super::a_node_without_its_joints_is_in_its_bind_pose(VulkanSkinner::standalone, "vulkan");
+    }
+
+    #[test]
+    fn two_layouts_in_one_frame() {
+        super::two_layouts_in_one_frame(VulkanSkinner::standalone, "vulkan", |s| {
+            s.pipeline_count()
+        });
     }
 }

@@ -5,7 +5,13 @@
 //
 // Where the output goes is the engine's choice (`OutputLayout`): each stream of instance i,
 // vertex v starts at word out_base + i * out_instance_stride + offset + v * stride and holds
-// `components` (3 or 4) floats; 0 components = that stream is not written.
+// `components` (3 or 4) floats; 0 components = that stream is not written. How the layout
+// reaches the shader: each stream's `stride` and `components` are pipeline-overridable
+// constants (`override` below; WGSL "Override Declarations"), one compute
+// pipeline per distinct set of values, created once by each back end and cached; `out_base`,
+// `out_instance_stride` and the stream offsets vary per batch (and per mesh), so they are
+// uniforms. With constant widths and strides each store is three or four unconditional
+// word writes at a constant stride, not a branch on a uniform.
 //
 // Semantics (glTF 2.0 §3.7.2.2 "Morph Targets", §3.7.3 "Skins"):
 //   morphed = base + Σ_k w_k · Δ_k                    (POSITION, NORMAL, TANGENT.xyz)
@@ -27,21 +33,23 @@ struct Params {
     attr_stride: u32,
     // bit 0: normals present, bit 1: tangents present.
     flags: u32,
-    // The output layout, in 4-byte words.
+    // Where this batch's output starts, in 4-byte words (strides and widths: the overrides).
     out_base: u32,
     out_instance_stride: u32,
     position_offset: u32,
-    position_stride: u32,
-    position_components: u32,
     normal_offset: u32,
-    normal_stride: u32,
-    normal_components: u32,
     tangent_offset: u32,
-    tangent_stride: u32,
-    tangent_components: u32,
-    _pad0: u32,
-    _pad1: u32,
 }
+
+// The output layout's shape, in 4-byte words (`ShaderLayout` in `src/gpu/layout.rs`). The
+// defaults are `OutputFormat::default()` for a primitive with every stream: interleaved
+// `vec4`s, 12 words a vertex.
+override position_stride: u32 = 12u;
+override position_components: u32 = 4u;
+override normal_stride: u32 = 12u;
+override normal_components: u32 = 4u;
+override tangent_stride: u32 = 12u;
+override tangent_components: u32 = 4u;
 
 @group(0) @binding(0) var<uniform> params: Params;
 // Per vertex: position (xyz, 1), [normal (xyz, 0)], [tangent (xyz, w)].
@@ -57,10 +65,12 @@ struct Params {
 @group(0) @binding(4) var<storage, read> joint_matrices: array<mat3x4<f32>>;
 // Instance i, target k at i * target_count + k.
 @group(0) @binding(5) var<storage, read> morph_weights: array<f32>;
-// Laid out as the `out_*`, `position_*`, `normal_*` and `tangent_*` parameters say.
+// Laid out as the `out_*` and `*_offset` parameters and the `*_stride` and `*_components`
+// overrides say.
 @group(0) @binding(6) var<storage, read_write> skinned: array<f32>;
 
-// Writes the first `components` (3 or 4) floats of `value` from word `at`.
+// Writes the first `components` (3 or 4) floats of `value` from word `at`; `components` is
+// an override, so the branch is resolved when the pipeline is created.
 fn store(at: u32, components: u32, value: vec4<f32>) {
     skinned[at] = value.x;
     skinned[at + 1u] = value.y;
@@ -151,14 +161,14 @@ fn main(
     }
 
     let o = params.out_base + instance * params.out_instance_stride;
-    store(o + params.position_offset + v * params.position_stride, params.position_components,
+    store(o + params.position_offset + v * position_stride, position_components,
           vec4<f32>(p, 1.0));
-    if has_normals && params.normal_components != 0u {
-        store(o + params.normal_offset + v * params.normal_stride, params.normal_components,
+    if has_normals && normal_components != 0u {
+        store(o + params.normal_offset + v * normal_stride, normal_components,
               vec4<f32>(safe_normalize(n), 0.0));
     }
-    if has_tangents && params.tangent_components != 0u {
-        store(o + params.tangent_offset + v * params.tangent_stride, params.tangent_components,
+    if has_tangents && tangent_components != 0u {
+        store(o + params.tangent_offset + v * tangent_stride, tangent_components,
               vec4<f32>(safe_normalize(t.xyz), t.w));
     }
 }

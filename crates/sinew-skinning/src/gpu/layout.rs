@@ -255,30 +255,35 @@ impl OutputLayout {
         Ok(())
     }
 
-    /// The shader's view of this layout (word offsets; 0 components = not written).
-    pub(crate) fn shader_params(&self) -> [u32; 11] {
+    /// The per-batch part of the shader's view of this layout, in 4-byte words: base offset,
+    /// instance stride and the offset of the position, normal and tangent streams (0 for a
+    /// stream not written). These vary with the mesh (a separate stream's offset is a
+    /// multiple of the vertex count), so they are uniforms, not pipeline constants.
+    pub(crate) fn shader_offsets(&self) -> [u32; 5] {
         let words = |b: u64| (b / 4) as u32;
-        let stream = |s: Option<StreamPlacement>| {
-            s.map_or([0; 3], |s| {
-                [words(s.offset), words(s.stride), s.format.components()]
-            })
-        };
-        let [p0, p1, p2] = stream(Some(self.position));
-        let [n0, n1, n2] = stream(self.normal);
-        let [t0, t1, t2] = stream(self.tangent);
+        let offset = |s: Option<StreamPlacement>| s.map_or(0, |s| words(s.offset));
         [
             words(self.base_offset),
             words(self.instance_stride),
-            p0,
-            p1,
-            p2,
-            n0,
-            n1,
-            n2,
-            t0,
-            t1,
-            t2,
+            offset(Some(self.position)),
+            offset(self.normal),
+            offset(self.tangent),
         ]
+    }
+
+    /// The part of this layout the shader is specialized for (its pipeline-overridable
+    /// constants): each stream's stride and component count. It depends only on the
+    /// [`OutputFormat`] and which streams the primitive has, so an engine's meshes share a
+    /// handful of pipelines.
+    pub(crate) fn shader_layout(&self) -> ShaderLayout {
+        let stream = |s: Option<StreamPlacement>| {
+            s.map_or((0, 0), |s| ((s.stride / 4) as u32, s.format.components()))
+        };
+        let [p, n, t] = [Some(self.position), self.normal, self.tangent].map(stream);
+        ShaderLayout {
+            strides: [p.0, n.0, t.0],
+            components: [p.1, n.1, t.1],
+        }
     }
 
     /// Unpacks the bytes of the whole buffer (at least [`end`](Self::end) long) into streams.
@@ -334,6 +339,34 @@ impl OutputLayout {
             normals,
             tangents,
         })
+    }
+}
+
+/// The values of the shader's pipeline-overridable constants for one [`OutputLayout`]: the
+/// stride (in 4-byte words) and component count (3 or 4; 0 = not written) of the position,
+/// normal and tangent streams. Each back end creates one compute pipeline per distinct value
+/// and caches it, so the shader's stores see constant strides and widths.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub(crate) struct ShaderLayout {
+    pub strides: [u32; 3],
+    pub components: [u32; 3],
+}
+
+impl ShaderLayout {
+    /// The `override` declarations of [`SKINNING_WGSL`](super::SKINNING_WGSL) and their
+    /// values, as wgpu's `PipelineCompilationOptions::constants` and naga's
+    /// `process_overrides` take them.
+    pub(crate) fn constants(&self) -> [(&'static str, f64); 6] {
+        let [ps, ns, ts] = self.strides.map(f64::from);
+        let [pc, nc, tc] = self.components.map(f64::from);
+        [
+            ("position_stride", ps),
+            ("position_components", pc),
+            ("normal_stride", ns),
+            ("normal_components", nc),
+            ("tangent_stride", ts),
+            ("tangent_components", tc),
+        ]
     }
 }
 
@@ -421,7 +454,29 @@ mod tests {
         assert_eq!(l.instance_stride, 72);
         assert_eq!(l.end(), 144);
         assert_eq!(l.instance(1).base_offset, 72);
-        assert_eq!(l.shader_params(), [0, 18, 0, 3, 3, 9, 3, 3, 0, 0, 0]);
+        // Offsets (per batch, uniforms) in words; strides and widths (pipeline constants).
+        assert_eq!(l.instance(1).shader_offsets(), [18, 18, 0, 9, 0]);
+        assert_eq!(
+            l.shader_layout(),
+            ShaderLayout {
+                strides: [3, 3, 0],
+                components: [3, 3, 0]
+            }
+        );
+    }
+
+    /// The shader's `override` defaults are the default format's constants for a primitive
+    /// with every stream, and every constant a layout gives is declared in the shader.
+    #[test]
+    fn shader_override_defaults_are_the_default_layout() {
+        let layout = OutputFormat::default().layout(&mesh(true, true), 1);
+        for (name, value) in layout.shader_layout().constants() {
+            let declaration = format!("override {name}: u32 = {value}u;");
+            assert!(
+                crate::gpu::SKINNING_WGSL.contains(&declaration),
+                "the shader lacks `{declaration}`"
+            );
+        }
     }
 
     #[test]

@@ -51,9 +51,16 @@
 //! bytes (stream `s` of instance `i`, vertex `v` starts at byte
 //! `base_offset + i · instance_stride + s.offset + v · s.stride`), so the output can be exactly
 //! the engine's vertex format, and UVs and colours stay in the engine's static buffers. The
-//! engine may also hand in its own buffer (and a base offset in it) for a batch's output. The
-//! layout is a uniform of the one shader, not a shader variant, so one pipeline serves every
-//! layout.
+//! engine may also hand in its own buffer (and a base offset in it) for a batch's output. How the
+//! layout reaches the shader: the one WGSL source declares each stream's stride and
+//! component count as pipeline-overridable constants (`override`), and each back end creates
+//! one compute pipeline per distinct set of values among its batches (wgpu through
+//! `PipelineCompilationOptions::constants`, Vulkan by having naga substitute them before
+//! writing that pipeline's SPIR-V), on the batch's creation, cached for the skinner's
+//! lifetime. These values depend only on the [`OutputFormat`] and on which streams a
+//! primitive has, so an engine uses a handful of pipelines. What varies with the mesh or the
+//! batch (the base offset, the instance stride, each stream's offset) stays in the batch's
+//! uniform block; a frame binds a pipeline only where it changes from one batch to the next.
 //!
 //! # Drawing the output in place
 //! The skinned streams never need to leave the GPU: the engine's draw reads the batch's
@@ -126,6 +133,7 @@ pub mod vulkan;
 #[cfg(feature = "wgpu")]
 pub mod wgpu_backend;
 
+pub(crate) use layout::ShaderLayout;
 pub use layout::{
     Arrangement, OutputFormat, OutputLayout, ReadBack, StreamPlacement, VertexFormat,
 };
@@ -178,8 +186,9 @@ pub enum GpuError {
 /// Shorthand for results of the GPU back ends.
 pub type Result<T, E = GpuError> = std::result::Result<T, E>;
 
-/// The uniform block of [`SKINNING_WGSL`] (binding 0), 80 bytes: the primitive's counts and
-/// flags, then where the output goes ([`OutputLayout::shader_params`], in 4-byte words).
+/// The uniform block of [`SKINNING_WGSL`] (binding 0), 48 bytes: the primitive's counts and
+/// flags, then where the batch's output starts ([`OutputLayout::shader_offsets`], in 4-byte
+/// words). Strides and component counts are pipeline constants ([`ShaderLayout`]).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
 pub(crate) struct Params {
@@ -190,10 +199,9 @@ pub(crate) struct Params {
     pub set_count: u32,
     pub attr_stride: u32,
     pub flags: u32,
-    /// Output: base offset, instance stride, then (offset, stride, components) for position,
-    /// normal and tangent; 0 components = not written.
-    pub output: [u32; 11],
-    pub _pad: [u32; 2],
+    /// Output: base offset, instance stride, then the offsets of position, normal and
+    /// tangent.
+    pub output: [u32; 5],
 }
 
 /// A primitive's static streams packed for the GPU, built once per primitive on the CPU and
@@ -283,8 +291,7 @@ impl PackedMesh {
             set_count: self.set_count,
             attr_stride: self.attr_stride(),
             flags: self.has_normals as u32 | (self.has_tangents as u32) << 1,
-            output: layout.shader_params(),
-            _pad: [0; 2],
+            output: layout.shader_offsets(),
         }
     }
 

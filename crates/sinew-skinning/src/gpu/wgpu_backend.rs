@@ -39,7 +39,7 @@ use glam::Mat4;
 
 use super::{
     dispatch_size, GpuError, GpuSkinnedMesh, GpuSkinningBackend, OutputFormat, OutputLayout,
-    PackedMesh, PoseBytes, PoseMemory, ReadBack, Result, JOINT_MATRIX_BYTES,
+    PackedMesh, PoseBytes, PoseMemory, ReadBack, Result, ShaderLayout, JOINT_MATRIX_BYTES,
 };
 
 /// The component [`GpuSkinningSystem`](super::GpuSkinningSystem) writes with this back end.
@@ -50,7 +50,11 @@ pub struct WgpuSkinner {
     device: wgpu::Device,
     queue: wgpu::Queue,
     layout: wgpu::BindGroupLayout,
-    pipeline: wgpu::ComputePipeline,
+    module: wgpu::ShaderModule,
+    pipeline_layout: wgpu::PipelineLayout,
+    /// One compute pipeline per [`ShaderLayout`] in use (the shader's override values),
+    /// created by the first batch that needs it; an engine uses a handful, so a short list.
+    pipelines: Mutex<Vec<(ShaderLayout, wgpu::ComputePipeline)>>,
     max_binding: u64,
     /// Set by the device-lost callback / uncaptured-error handler of a standalone device.
     lost: Arc<Mutex<Option<GpuError>>>,
@@ -89,6 +93,9 @@ pub struct WgpuBatch {
     weights: wgpu::Buffer,
     output: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
+    /// The pipeline specialized for `layout`, and its index in the skinner's cache (to bind
+    /// it only when it changes from one batch to the next).
+    pipeline: (usize, wgpu::ComputePipeline),
     /// This frame's staging views of `joints` and `weights`, between `begin_pose` and
     /// `finish_pose` (`None` for no bytes).
     staged: (
@@ -175,7 +182,9 @@ fn map_error(e: wgpu::Error) -> GpuError {
 }
 
 impl WgpuSkinner {
-    /// Creates the skinning pipeline on an engine's device and queue.
+    /// Creates the skinning shader module and pipeline layout on an engine's device and
+    /// queue; the compute pipelines, one per output layout shape (see the [`gpu`](super)
+    /// module docs), are made by the first batch that needs each.
     ///
     /// # Errors
     /// [`GpuError::MissingFeature`] when the device's limits are below what the shader needs
@@ -236,14 +245,6 @@ impl WgpuSkinner {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("sinew skinning"),
-            layout: Some(&pipeline_layout),
-            module: &module,
-            entry_point: Some("main"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(map_error(e));
         }
@@ -251,7 +252,9 @@ impl WgpuSkinner {
             device: device.clone(),
             queue: queue.clone(),
             layout,
-            pipeline,
+            module,
+            pipeline_layout,
+            pipelines: Mutex::new(Vec::new()),
             max_binding: limits.max_storage_buffer_binding_size,
             lost,
         })
@@ -317,6 +320,42 @@ impl WgpuSkinner {
     pub fn adapter_name(&self) -> String {
         let info = self.device.adapter_info();
         format!("{} ({:?})", info.name, info.backend)
+    }
+
+    /// The compute pipeline specialized for `key` (its override values), created on first
+    /// use and cached, and its index in the cache.
+    fn pipeline(&self, key: ShaderLayout) -> Result<(usize, wgpu::ComputePipeline)> {
+        let mut pipelines = self.pipelines.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(i) = pipelines.iter().position(|(k, _)| *k == key) {
+            return Ok((i, pipelines[i].1.clone()));
+        }
+        let constants = key.constants();
+        let pipeline = self.scoped(|| {
+            self.device
+                .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                    label: Some("sinew skinning"),
+                    layout: Some(&self.pipeline_layout),
+                    module: &self.module,
+                    entry_point: Some("main"),
+                    compilation_options: wgpu::PipelineCompilationOptions {
+                        constants: &constants,
+                        ..Default::default()
+                    },
+                    cache: None,
+                })
+        })?;
+        pipelines.push((key, pipeline.clone()));
+        Ok((pipelines.len() - 1, pipeline))
+    }
+
+    /// How many compute pipelines the skinner has made: one per distinct output layout
+    /// shape (strides and widths) of its batches.
+    #[doc(hidden)]
+    pub fn pipeline_count(&self) -> usize {
+        self.pipelines
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .len()
     }
 
     fn check_lost(&self) -> Result<()> {
@@ -411,7 +450,8 @@ impl WgpuSkinner {
     /// # Errors
     /// [`GpuError::InvalidInput`] when the layout does not suit the mesh or the buffer (see
     /// [`OutputLayout::validate`]), the engine's buffer lacks `STORAGE`, or a buffer would
-    /// exceed the device's storage binding limit.
+    /// exceed the device's storage binding limit; [`GpuError::Backend`] if the layout's
+    /// pipeline, made on its first use, fails to compile.
     pub fn create_batch_with(
         &self,
         mesh: &WgpuMesh,
@@ -433,6 +473,7 @@ impl WgpuSkinner {
         packed.check_batch(&layout, size, self.max_binding)?;
         let instance_count = layout.instance_count;
         let params = packed.params(&layout);
+        let pipeline = self.pipeline(layout.shader_layout())?;
         self.scoped(|| {
             let params_buf = self.buffer(
                 "sinew skinning params",
@@ -490,6 +531,7 @@ impl WgpuSkinner {
                 weights,
                 output,
                 bind_group,
+                pipeline,
                 staged: (None, None),
             }
         })
@@ -596,10 +638,14 @@ impl WgpuSkinner {
             label: Some("sinew skinning"),
             timestamp_writes: None,
         });
-        pass.set_pipeline(&self.pipeline);
+        let mut bound = None;
         for batch in batches {
             if batch.active == 0 {
                 continue;
+            }
+            if bound != Some(batch.pipeline.0) {
+                pass.set_pipeline(&batch.pipeline.1);
+                bound = Some(batch.pipeline.0);
             }
             let (x, y) =
                 dispatch_size(batch.mesh.packed().vertex_count as u64 * batch.active as u64);

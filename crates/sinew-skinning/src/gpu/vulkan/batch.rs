@@ -51,6 +51,8 @@ pub struct VulkanBatch {
     pub(super) current: usize,
     /// The counts and layout, with `instance_count` the batch's capacity.
     pub(super) params: crate::gpu::Params,
+    /// The skinner's pipeline specialized for `layout` (owned by the skinner).
+    pub(super) pipeline: vk::Pipeline,
     pub(super) output: Output,
 }
 
@@ -213,7 +215,8 @@ impl VulkanSkinner {
     ///
     /// # Errors
     /// [`GpuError::InvalidInput`] when the layout does not suit the mesh or the buffer (see
-    /// [`OutputLayout::validate`]) or a buffer would exceed the device's storage buffer range.
+    /// [`OutputLayout::validate`]) or a buffer would exceed the device's storage buffer range;
+    /// [`GpuError::Backend`] if the layout's pipeline, made on its first use, fails.
     pub fn create_batch_with(
         &mut self,
         mesh: &VulkanMesh,
@@ -226,6 +229,7 @@ impl VulkanSkinner {
         packed.check_batch(&layout, size, self.max_binding)?;
         let instance_count = layout.instance_count;
         let params = packed.params(&layout);
+        let pipeline = self.pipeline(layout.shader_layout())?;
         let inputs = self.pose_inputs(packed, &params, instance_count as u64)?;
         let output = match output {
             Some(engine) => Output::Engine(engine),
@@ -269,6 +273,7 @@ impl VulkanSkinner {
             poses,
             current: 0,
             params,
+            pipeline,
             output,
         })
     }

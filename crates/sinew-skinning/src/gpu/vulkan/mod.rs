@@ -1,7 +1,9 @@
 //! GPU skinning on raw Vulkan through ash 0.38 (feature `vulkan`).
 //!
-//! The compute shader is [`SKINNING_WGSL`](super::SKINNING_WGSL), translated to SPIR-V by naga
-//! once per process ([`spirv`]); there is no second shader and no external compiler. Memory
+//! The compute shader is [`SKINNING_WGSL`](super::SKINNING_WGSL), parsed by naga once per
+//! process and translated to SPIR-V once per output layout shape, with the shader's
+//! `override` constants substituted (one pipeline each, cached by the skinner; [`spirv`] is the
+//! default one); there is no second shader and no external compiler. Memory
 //! comes from gpu-allocator (sub-allocated blocks, not one `vkAllocateMemory` per buffer).
 //!
 //! # Embedding
@@ -12,8 +14,8 @@
 //! and the layout [`OutputLayout`].
 //!
 //! Two ways to run a frame:
-//! * [`VulkanSkinner::record`] records into the engine's command buffer (one pipeline bind,
-//!   one dispatch per batch). Before drawing the output, the engine needs a barrier from the
+//! * [`VulkanSkinner::record`] records into the engine's command buffer (a pipeline bind
+//!   where the layout shape changes, one dispatch per batch). Before drawing the output, the engine needs a barrier from the
 //!   compute shader's writes to the vertex input's reads:
 //!   `srcStage = COMPUTE_SHADER, srcAccess = SHADER_WRITE → dstStage = VERTEX_INPUT,
 //!   dstAccess = VERTEX_ATTRIBUTE_READ` — [`VulkanSkinner::record_vertex_barrier`] records
@@ -54,7 +56,7 @@ use gpu_allocator::vulkan::Allocator;
 
 use super::{
     GpuError, GpuSkinnedMesh, GpuSkinningBackend, OutputLayout, PackedMesh, PoseMemory, ReadBack,
-    Result,
+    Result, ShaderLayout,
 };
 pub use batch::{VulkanBatch, VulkanMesh};
 use memory::GpuBuffer;
@@ -109,15 +111,39 @@ const FENCE_TIMEOUT_NS: u64 = 120_000_000_000;
 /// that may be on the GPU while the CPU writes the next one.
 pub const FRAMES_IN_FLIGHT: usize = 3;
 
-/// The SPIR-V of [`SKINNING_WGSL`](super::SKINNING_WGSL), translated by naga on first use
-/// (bounds checks: out-of-range indices are clamped, so a bad input can never read or write
-/// outside a buffer).
+/// The SPIR-V of [`SKINNING_WGSL`](super::SKINNING_WGSL) with its pipeline-overridable
+/// constants at their defaults (the layout of `OutputFormat::default()` for a primitive with
+/// every stream), translated by naga on first use (bounds checks: out-of-range indices are
+/// clamped, so a bad input can never read or write outside a buffer). The skinner itself
+/// translates one module per output layout shape (see the [`gpu`](super) module docs).
 ///
 /// # Errors
 /// [`GpuError::Backend`] if naga rejects the shader (a build defect, reported not panicked).
 pub fn spirv() -> Result<&'static [u32]> {
     static SPIRV: OnceLock<std::result::Result<Vec<u32>, String>> = OnceLock::new();
     SPIRV
+        .get_or_init(|| translate(&[]))
+        .as_deref()
+        .map_err(|e| GpuError::Backend(format!("WGSL → SPIR-V translation failed: {e}")))
+}
+
+/// The SPIR-V of the shader specialized for `layout`: naga substitutes the `override`
+/// constants (`process_overrides`, what wgpu does for its own back ends) before writing
+/// SPIR-V, so the driver compiles constant strides and widths.
+///
+/// # Errors
+/// As [`spirv`].
+pub(crate) fn specialized_spirv(layout: ShaderLayout) -> Result<Vec<u32>> {
+    translate(&layout.constants())
+        .map_err(|e| GpuError::Backend(format!("WGSL → SPIR-V translation failed: {e}")))
+}
+
+/// Parses and validates the WGSL once per process, then substitutes `constants` and writes
+/// SPIR-V.
+fn translate(constants: &[(&str, f64)]) -> std::result::Result<Vec<u32>, String> {
+    static MODULE: OnceLock<std::result::Result<(naga::Module, naga::valid::ModuleInfo), String>> =
+        OnceLock::new();
+    let (module, info) = MODULE
         .get_or_init(|| {
             let module = naga::front::wgsl::parse_str(super::SKINNING_WGSL)
                 .map_err(|e| e.emit_to_string(super::SKINNING_WGSL))?;
@@ -127,26 +153,37 @@ pub fn spirv() -> Result<&'static [u32]> {
             )
             .validate(&module)
             .map_err(|e| format!("{e:?}"))?;
-            let restrict = naga::proc::BoundsCheckPolicy::Restrict;
-            let options = naga::back::spv::Options {
-                lang_version: (1, 0),
-                flags: naga::back::spv::WriterFlags::empty(),
-                bounds_check_policies: naga::proc::BoundsCheckPolicies {
-                    index: restrict,
-                    buffer: restrict,
-                    ..Default::default()
-                },
-                ..Default::default()
-            };
-            let pipeline = naga::back::spv::PipelineOptions {
-                shader_stage: naga::ShaderStage::Compute,
-                entry_point: "main".into(),
-            };
-            naga::back::spv::write_vec(&module, &info, &options, Some(&pipeline))
-                .map_err(|e| e.to_string())
+            Ok((module, info))
         })
-        .as_deref()
-        .map_err(|e| GpuError::Backend(format!("WGSL → SPIR-V translation failed: {e}")))
+        .as_ref()
+        .map_err(Clone::clone)?;
+    let constants: naga::back::PipelineConstants = constants
+        .iter()
+        .map(|&(name, value)| (name.to_owned(), value))
+        .collect();
+    let (module, info) = naga::back::pipeline_constants::process_overrides(
+        module,
+        info,
+        Some((naga::ShaderStage::Compute, "main")),
+        &constants,
+    )
+    .map_err(|e| e.to_string())?;
+    let restrict = naga::proc::BoundsCheckPolicy::Restrict;
+    let options = naga::back::spv::Options {
+        lang_version: (1, 0),
+        flags: naga::back::spv::WriterFlags::empty(),
+        bounds_check_policies: naga::proc::BoundsCheckPolicies {
+            index: restrict,
+            buffer: restrict,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let pipeline = naga::back::spv::PipelineOptions {
+        shader_stage: naga::ShaderStage::Compute,
+        entry_point: "main".into(),
+    };
+    naga::back::spv::write_vec(&module, &info, &options, Some(&pipeline)).map_err(|e| e.to_string())
 }
 
 fn vk_err(what: &str, r: vk::Result) -> GpuError {
@@ -207,7 +244,9 @@ pub struct VulkanSkinner {
     queue: vk::Queue,
     set_layout: vk::DescriptorSetLayout,
     pipeline_layout: vk::PipelineLayout,
-    pipeline: vk::Pipeline,
+    /// One compute pipeline per [`ShaderLayout`] in use (the shader's override values),
+    /// created by the first batch that needs it; an engine uses a handful, so a short list.
+    pipelines: Vec<(ShaderLayout, vk::Pipeline)>,
     command_pool: vk::CommandPool,
     /// For uploads and read-backs, which wait.
     command_buffer: vk::CommandBuffer,
@@ -236,7 +275,9 @@ impl Drop for VulkanSkinner {
                 d.destroy_fence(f.fence, None);
             }
             d.destroy_command_pool(self.command_pool, None);
-            d.destroy_pipeline(self.pipeline, None);
+            for &(_, pipeline) in &self.pipelines {
+                d.destroy_pipeline(pipeline, None);
+            }
             d.destroy_pipeline_layout(self.pipeline_layout, None);
             d.destroy_descriptor_set_layout(self.set_layout, None);
         }
@@ -244,6 +285,13 @@ impl Drop for VulkanSkinner {
 }
 
 impl VulkanSkinner {
+    /// How many compute pipelines the skinner has made: one per distinct output layout
+    /// shape (strides and widths) of its batches.
+    #[doc(hidden)]
+    pub fn pipeline_count(&self) -> usize {
+        self.pipelines.len()
+    }
+
     /// The physical device's name, e.g. `"llvmpipe (LLVM 15.0.6, 256 bits)"`.
     pub fn device_name(&self) -> &str {
         &self.device_name

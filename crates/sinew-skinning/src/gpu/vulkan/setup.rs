@@ -6,9 +6,9 @@ use std::sync::{Arc, Mutex};
 use ash::vk;
 use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
 
-use crate::gpu::{GpuError, Result};
+use crate::gpu::{GpuError, Result, ShaderLayout};
 
-use super::{spirv, vk_err, FrameSlot, Shared, VulkanSkinner, FRAMES_IN_FLIGHT};
+use super::{specialized_spirv, spirv, vk_err, FrameSlot, Shared, VulkanSkinner, FRAMES_IN_FLIGHT};
 
 impl VulkanSkinner {
     /// Creates the skinning pipeline on an engine's Vulkan device.
@@ -184,7 +184,9 @@ impl VulkanSkinner {
             .device_name_as_c_str()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let code = spirv()?;
+        // Translating the default specialization checks the shader before any batch needs
+        // a pipeline.
+        spirv()?;
 
         // Objects are created one by one; on an error the ones made so far are destroyed.
         let mut skinner = Self {
@@ -192,7 +194,7 @@ impl VulkanSkinner {
             queue,
             set_layout: vk::DescriptorSetLayout::null(),
             pipeline_layout: vk::PipelineLayout::null(),
-            pipeline: vk::Pipeline::null(),
+            pipelines: Vec::new(),
             command_pool: vk::CommandPool::null(),
             command_buffer: vk::CommandBuffer::null(),
             fence: vk::Fence::null(),
@@ -203,15 +205,14 @@ impl VulkanSkinner {
             physical_device,
             lost: None,
         };
-        skinner.create_pipeline(code)?;
+        skinner.create_pipeline_layout()?;
         skinner.create_commands(queue_family_index)?;
         Ok(skinner)
     }
 
-    /// The descriptor set layout (bindings 0–6 of [`PackedMesh`](crate::gpu::PackedMesh)),
-    /// the pipeline layout and the compute pipeline of the SPIR-V `code`. On an error, what
-    /// was made is destroyed with the skinner.
-    fn create_pipeline(&mut self, code: &[u32]) -> Result<()> {
+    /// The descriptor set layout (bindings 0–6 of [`PackedMesh`](crate::gpu::PackedMesh))
+    /// and the pipeline layout. On an error, what was made is destroyed with the skinner.
+    fn create_pipeline_layout(&mut self) -> Result<()> {
         let shared = self.shared.clone();
         let d = &shared.device;
         let bindings: Vec<_> = (0..7)
@@ -236,7 +237,19 @@ impl VulkanSkinner {
         // SAFETY: as above.
         self.pipeline_layout = unsafe { d.create_pipeline_layout(&info, None) }
             .map_err(|e| vk_err("vkCreatePipelineLayout", e))?;
-        let info = vk::ShaderModuleCreateInfo::default().code(code);
+        Ok(())
+    }
+
+    /// The compute pipeline specialized for `key` (its override values), created from its
+    /// own SPIR-V on first use and cached, destroyed with the skinner.
+    pub(super) fn pipeline(&mut self, key: ShaderLayout) -> Result<vk::Pipeline> {
+        let shared = self.shared.clone();
+        if let Some(&(_, pipeline)) = self.pipelines.iter().find(|(k, _)| *k == key) {
+            return Ok(pipeline);
+        }
+        let code = specialized_spirv(key)?;
+        let d = &shared.device;
+        let info = vk::ShaderModuleCreateInfo::default().code(&code);
         // SAFETY: `code` is SPIR-V produced and validated by naga.
         let module = unsafe { d.create_shader_module(&info, None) }
             .map_err(|e| vk_err("vkCreateShaderModule", e))?;
@@ -253,8 +266,9 @@ impl VulkanSkinner {
             d.destroy_shader_module(module, None);
             r
         };
-        self.pipeline = pipelines.map_err(|(_, e)| vk_err("vkCreateComputePipelines", e))?[0];
-        Ok(())
+        let pipeline = pipelines.map_err(|(_, e)| vk_err("vkCreateComputePipelines", e))?[0];
+        self.pipelines.push((key, pipeline));
+        Ok(pipeline)
     }
 
     /// The command pool, the one-shot command buffer and fence, and one command buffer and

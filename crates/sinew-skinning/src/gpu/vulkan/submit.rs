@@ -43,9 +43,9 @@ impl VulkanSkinner {
         self.wait_fences(&[fence])
     }
 
-    /// Records the skinning of every batch into `cmd`: binds the pipeline (and its descriptor
-    /// sets; the engine's compute bindings must be re-bound afterwards), one dispatch per
-    /// batch. Follow it with [`record_vertex_barrier`](Self::record_vertex_barrier) (or an
+    /// Records the skinning of every batch into `cmd`: binds each batch's pipeline (one per
+    /// output layout shape, bound when it changes) and descriptor set (the engine's compute
+    /// bindings must be re-bound afterwards), one dispatch per batch. Follow it with [`record_vertex_barrier`](Self::record_vertex_barrier) (or an
     /// equivalent barrier) before drawing the outputs.
     ///
     /// # Safety
@@ -57,10 +57,15 @@ impl VulkanSkinner {
         // SAFETY: the caller guarantees `cmd` is recording on this device; pipeline, layout and
         // sets are ours and alive.
         unsafe {
-            d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, self.pipeline);
+            let mut bound = vk::Pipeline::null();
             for batch in batches {
                 if batch.active == 0 {
                     continue;
+                }
+                // One pipeline per output layout shape; bound only when it changes.
+                if batch.pipeline != bound {
+                    d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, batch.pipeline);
+                    bound = batch.pipeline;
                 }
                 let (x, y) =
                     dispatch_size(batch.mesh.packed().vertex_count as u64 * batch.active as u64);
