@@ -330,7 +330,8 @@ fn a_node_without_its_joints_is_in_its_bind_pose<B: GpuSkinningBackend>(
 /// Two batches whose output layouts differ in shape (the demo character writes positions and
 /// normals, 8 words a vertex; SimpleSkin has no NORMAL, so positions alone, 4 words) are
 /// skinned in the same frame by the same system with two specialized pipelines, both matching
-/// the CPU; later frames with the same layouts make no new pipeline.
+/// the CPU; later frames with the same layout shapes make no new pipeline, even where a batch
+/// is recreated larger because instances were spawned.
 fn two_layouts_in_one_frame<B: GpuSkinningBackend>(
     make: fn() -> Result<B, GpuError>,
     name: &str,
@@ -344,30 +345,45 @@ fn two_layouts_in_one_frame<B: GpuSkinningBackend>(
     };
     let simple = GltfAsset::from_path(assets.join("khronos/SimpleSkin/glTF/SimpleSkin.gltf"))
         .expect("SimpleSkin");
+    let models = [GltfAsset::demo(), simple];
+    let spawn_each = |world: &mut World| {
+        for asset in &models {
+            let instance = asset.spawn(world).unwrap();
+            let mut player = AnimationPlayer::new(&instance).unwrap();
+            player.play(0).unwrap().set_loop_mode(LoopMode::Repeat);
+            world.insert_one(instance.roots[0], player).unwrap();
+        }
+    };
     let mut world = World::new();
-    for asset in [GltfAsset::demo(), simple] {
-        let instance = asset.spawn(&mut world).unwrap();
-        let mut player = AnimationPlayer::new(&instance).unwrap();
-        player.play(0).unwrap().set_loop_mode(LoopMode::Repeat);
-        world.insert_one(instance.roots[0], player).unwrap();
-    }
+    spawn_each(&mut world);
     let mut propagation = TransformPropagation::new();
     let mut cpu = SkinningSystem::new();
     let mut gpu = GpuSkinningSystem::new(backend).with_frames_in_flight(1);
     let mut pipelines = Vec::new();
+    let mut capacities = Vec::new();
     for frame in 0..3 {
+        if frame == 1 {
+            // A second instance of each: both batches are recreated with room for two.
+            spawn_each(&mut world);
+        }
         animate(&mut world, 0.4);
         propagation.run(&mut world).unwrap();
         let expected = cpu_vertices(&mut world, &mut cpu);
         let label = format!("{name}: two layouts, frame {frame}");
         compare(&mut gpu, &mut world, &expected, 2e-4, &label);
-        let strides: std::collections::BTreeSet<_> = gpu
+        let shapes: std::collections::BTreeSet<_> = gpu
             .batches()
             .map(|b| (b.layout.position.stride, b.layout.normal.is_some()))
             .collect();
-        assert_eq!(strides.len(), 2, "{label}: {strides:?}");
+        assert_eq!(shapes.len(), 2, "{label}: {shapes:?}");
+        capacities.push(gpu.batches().map(|b| b.layout.instance_count).min());
         pipelines.push(pipeline_count(gpu.backend()));
     }
+    assert_eq!(
+        capacities,
+        [Some(1), Some(2), Some(2)],
+        "{name}: batch capacities"
+    );
     assert_eq!(pipelines, [2, 2, 2], "{name}: pipelines after each frame");
 }
 
