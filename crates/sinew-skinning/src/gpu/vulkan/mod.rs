@@ -382,3 +382,24 @@ impl GpuSkinningBackend for VulkanSkinner {
         VulkanSkinner::read_back(self, batch)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shader's defaults are the default layout shape, and another shape is a different
+    /// translation (naga substituted the values rather than ignoring them).
+    #[test]
+    fn each_layout_shape_is_its_own_translation() {
+        let default = ShaderLayout {
+            strides: [12; 3],
+            components: [4; 3],
+        };
+        let packed = ShaderLayout {
+            strides: [3, 3, 0],
+            components: [3, 3, 0],
+        };
+        assert_eq!(specialized_spirv(default).unwrap(), spirv().unwrap());
+        assert_ne!(specialized_spirv(packed).unwrap(), spirv().unwrap());
+    }
+}
