@@ -458,32 +458,8 @@ fn normals_and_tangents_alone_and_every_tail_length_match_the_reference() {
         prim.tangents.as_mut().unwrap()[last / 2] = [0.0, 0.0, 0.0, -1.0];
         let inf = Influences::new(&prim.joints, &prim.weights, mats.len()).unwrap();
         for (normals, tangents) in [(true, false), (false, true), (true, true)] {
-            let r = reference::deform(
-                &ReferenceInput {
-                    positions: &prim.positions,
-                    normals: prim.normals.as_deref().filter(|_| normals),
-                    tangents: prim.tangents.as_deref().filter(|_| tangents),
-                    joints: &prim.joints,
-                    weights: &prim.weights,
-                    targets: &[],
-                    morph_weights: &[],
-                },
-                &mats,
-            );
-            let mut p = vec![[0.0; 3]; vertices];
-            let mut n = vec![[9.0; 3]; if normals { vertices } else { 0 }];
-            let mut t = vec![[9.0; 4]; if tangents { vertices } else { 0 }];
-            let mut job = SkinningJob::new(&prim.positions, &mut p).skin(&mats, &inf);
-            if normals {
-                job = job.normals(prim.normals.as_ref().unwrap(), &mut n);
-            }
-            if tangents {
-                job = job.tangents(prim.tangents.as_ref().unwrap(), &mut t);
-            }
-            job.run().unwrap();
-            assert_close(&p, &r.positions, 1e-5, "positions");
-            assert_close(&n, &r.normals, 1e-5, "normals");
-            assert_close(&t, &r.tangents, 1e-5, "tangents");
+            let what = format!("{vertices} vertices");
+            let (_, n, t) = skin_and_compare(&prim, &mats, &inf, normals, tangents, &what);
             if normals {
                 assert_eq!(n[last], [0.0; 3], "{vertices} vertices: zero normal");
             }
@@ -492,6 +468,51 @@ fn normals_and_tangents_alone_and_every_tail_length_match_the_reference() {
             }
         }
     }
+}
+
+/// Skinned positions, normals and tangents.
+type SkinnedStreams = (Vec<[f32; 3]>, Vec<[f32; 3]>, Vec<[f32; 4]>);
+
+/// Skins `prim` (positions, and its normals and tangents where asked) with `mats`, compares
+/// every stream with the scalar reference and returns the job's outputs. Outputs start at 9,
+/// so that a vertex the job does not write fails the comparison.
+fn skin_and_compare(
+    prim: &Primitive,
+    mats: &[Mat4],
+    inf: &Influences,
+    normals: bool,
+    tangents: bool,
+    what: &str,
+) -> SkinnedStreams {
+    let vertices = prim.positions.len();
+    let r = reference::deform(
+        &ReferenceInput {
+            positions: &prim.positions,
+            normals: prim.normals.as_deref().filter(|_| normals),
+            tangents: prim.tangents.as_deref().filter(|_| tangents),
+            joints: &prim.joints,
+            weights: &prim.weights,
+            targets: &[],
+            morph_weights: &[],
+        },
+        mats,
+    );
+    let mut p = vec![[9.0; 3]; vertices];
+    let mut n = vec![[9.0; 3]; if normals { vertices } else { 0 }];
+    let mut t = vec![[9.0; 4]; if tangents { vertices } else { 0 }];
+    let mut job = SkinningJob::new(&prim.positions, &mut p).skin(mats, inf);
+    if normals {
+        job = job.normals(prim.normals.as_ref().unwrap(), &mut n);
+    }
+    if tangents {
+        job = job.tangents(prim.tangents.as_ref().unwrap(), &mut t);
+    }
+    job.run().unwrap();
+    let what = format!("{what}, normals {normals}, tangents {tangents}");
+    assert_close(&p, &r.positions, 1e-5, &format!("positions, {what}"));
+    assert_close(&n, &r.normals, 1e-5, &format!("normals, {what}"));
+    assert_close(&t, &r.tangents, 1e-5, &format!("tangents, {what}"));
+    (p, n, t)
 }
 
 /// A primitive whose vertex `v` has exactly `counts[v]` non-zero influences (1 to 8; one set
@@ -563,36 +584,9 @@ fn every_influence_count_and_run_length_match_the_reference() {
     }
     for (what, counts) in &cases {
         let prim = primitive_with_counts(&mut rng, counts, joints);
-        let vertices = counts.len();
         let inf = Influences::new(&prim.joints, &prim.weights, joints).unwrap();
         for (normals, tangents) in [(false, false), (true, false), (false, true), (true, true)] {
-            let r = reference::deform(
-                &ReferenceInput {
-                    positions: &prim.positions,
-                    normals: prim.normals.as_deref().filter(|_| normals),
-                    tangents: prim.tangents.as_deref().filter(|_| tangents),
-                    joints: &prim.joints,
-                    weights: &prim.weights,
-                    targets: &[],
-                    morph_weights: &[],
-                },
-                &mats,
-            );
-            let mut p = vec![[9.0; 3]; vertices];
-            let mut n = vec![[9.0; 3]; if normals { vertices } else { 0 }];
-            let mut t = vec![[9.0; 4]; if tangents { vertices } else { 0 }];
-            let mut job = SkinningJob::new(&prim.positions, &mut p).skin(&mats, &inf);
-            if normals {
-                job = job.normals(prim.normals.as_ref().unwrap(), &mut n);
-            }
-            if tangents {
-                job = job.tangents(prim.tangents.as_ref().unwrap(), &mut t);
-            }
-            job.run().unwrap();
-            let what = format!("{what}, normals {normals}, tangents {tangents}");
-            assert_close(&p, &r.positions, 1e-5, &format!("positions, {what}"));
-            assert_close(&n, &r.normals, 1e-5, &format!("normals, {what}"));
-            assert_close(&t, &r.tangents, 1e-5, &format!("tangents, {what}"));
+            skin_and_compare(&prim, &mats, &inf, normals, tangents, what);
         }
     }
 }
