@@ -43,8 +43,8 @@ pub(crate) fn try_run_range(src: &Src<'_>, start: usize, dst: &mut Dst<'_>) -> b
     // the bounds checks of a few vertices.
     match src.influences.map(|i| i.joint_count().min(src.mats.len())) {
         Some(n) if n <= 256 && dst.len() >= 4 * n => JOINT_TABLE.with_borrow_mut(|table| {
-            table[..n].copy_from_slice(&src.mats[..n]);
-            run(dst, Some(table))
+            table.0[..n].copy_from_slice(&src.mats[..n]);
+            run(dst, Some(&table.0))
         }),
         _ => run(dst, None),
     }
@@ -56,8 +56,14 @@ thread_local! {
     /// joints). Per thread rather than on the stack: nothing to clear per job (entries past
     /// the skin's joint count are never read), and 16 KiB less stack for a loop that a
     /// debug build runs in deep frames.
-    static JOINT_TABLE: RefCell<[Mat4; 256]> = const { RefCell::new([Mat4::ZERO; 256]) };
+    static JOINT_TABLE: RefCell<Table> = const { RefCell::new(Table([Mat4::ZERO; 256])) };
 }
+
+/// The joint table, aligned to a cache line: the loop loads each matrix as two 32-byte
+/// halves, and at `Mat4`'s own alignment (16) half of those loads can straddle two 64-byte
+/// lines, each costing two cache accesses.
+#[repr(C, align(64))]
+struct Table([Mat4; 256]);
 
 struct Run<'a, 'b, 'c, 'd, 'e> {
     simd: V3,
@@ -724,5 +730,15 @@ fn unskinned<const N: bool, const T: bool>(s: V3, io: Io<'_>) {
         for (o, x) in to.iter_mut().zip(t) {
             *o = with_w(s, normalize(s, load3(s, [x[0], x[1], x[2]])), x[3]);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The joint table starts on a cache line: at `Mat4`'s alignment of 16 half of the loop's
+    /// 32-byte matrix loads straddled two lines (8 % of `mesh100k` PN's time).
+    #[test]
+    fn joint_table_is_cache_line_aligned() {
+        super::JOINT_TABLE.with_borrow(|table| assert_eq!(table.0.as_ptr() as usize % 64, 0));
     }
 }
