@@ -309,15 +309,10 @@ fn blend_head<E: Blend, M: JointTable, const K: usize>(
     decoded: &E::Decoded,
     i: usize,
 ) -> [__m256; 2] {
-    let zero = s.avx._mm256_setzero_ps();
-    let [mut lo, mut hi] = [zero, zero];
-    for k in 0..K {
-        let m = mats.matrix(head.joint(k));
+    weighted_sum::<K>(s, |k| {
         let wk = s.avx._mm256_set1_ps(head.weight(decoded, i, k));
-        lo = s.fma._mm256_fmadd_ps(m[0], wk, lo);
-        hi = s.fma._mm256_fmadd_ps(m[1], wk, hi);
-    }
-    [lo, hi]
+        (mats.matrix(head.joint(k)), wk)
+    })
 }
 
 /// Σ_{k<K} w_k · M_{j_k} (glTF 2.0 §3.7.3, `1 <= K <= 4`), as two halves: columns (x, y),
@@ -329,15 +324,48 @@ fn blend<M: JointTable, const K: usize>(
     joints: [usize; 4],
     w: &[f32; 4],
 ) -> [__m256; 2] {
-    let zero = s.avx._mm256_setzero_ps();
-    let [mut lo, mut hi] = [zero, zero];
-    for k in 0..K {
-        let m = mats.matrix(joints[k]);
-        let wk = s.avx._mm256_set1_ps(w[k]);
-        lo = s.fma._mm256_fmadd_ps(m[0], wk, lo);
-        hi = s.fma._mm256_fmadd_ps(m[1], wk, hi);
+    weighted_sum::<K>(s, |k| (mats.matrix(joints[k]), s.avx._mm256_set1_ps(w[k])))
+}
+
+/// Σ_{k<K} w_k · M_k (`1 <= K <= 4`) for `term(k) = (M_k, w_k broadcast)`, in two
+/// independent chains (even and odd k) added at the end.
+///
+/// The blend starts each vertex's chain of dependent instructions (joint byte → matrix loads
+/// → blend → position transform). One chain of four fused multiply-adds (4 cycles each on
+/// Zen 3) makes the blend 16 cycles of it; two chains of a multiply and a multiply-add each,
+/// summed by one add, make it 3 + 4 + 3 = 10, for one more instruction a half (about 2 %
+/// faster with four influences, see BENCHMARKS.md, "What limits it"). Two influences start
+/// with a multiply rather than a multiply-add onto zero (3 cycles instead of 4, same count).
+#[inline(always)]
+fn weighted_sum<const K: usize>(
+    s: V3,
+    mut term: impl FnMut(usize) -> ([__m256; 2], __m256),
+) -> [__m256; 2] {
+    let mul = |(m, w): ([__m256; 2], __m256)| {
+        [s.avx._mm256_mul_ps(m[0], w), s.avx._mm256_mul_ps(m[1], w)]
+    };
+    let fma = |(m, w): ([__m256; 2], __m256), acc: [__m256; 2]| {
+        [
+            s.fma._mm256_fmadd_ps(m[0], w, acc[0]),
+            s.fma._mm256_fmadd_ps(m[1], w, acc[1]),
+        ]
+    };
+    let mut even = mul(term(0));
+    if K == 2 {
+        return fma(term(1), even);
     }
-    [lo, hi]
+    if K < 2 {
+        return even;
+    }
+    let mut odd = mul(term(1));
+    even = fma(term(2), even);
+    if K > 3 {
+        odd = fma(term(3), odd);
+    }
+    [
+        s.avx._mm256_add_ps(even[0], odd[0]),
+        s.avx._mm256_add_ps(even[1], odd[1]),
+    ]
 }
 
 /// The four 128-bit columns of a blended matrix.
