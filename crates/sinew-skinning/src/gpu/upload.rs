@@ -1,7 +1,7 @@
 //! The per-frame pose memory of a batch: where this frame's joint matrices and morph weights
 //! are written for the GPU, and the joint matrices' layout there.
 
-use glam::Mat4;
+use glam::{Mat4, Vec4};
 
 /// Bytes of one joint matrix in the shader's joint-matrix buffer (binding 4 of
 /// [`SKINNING_WGSL`](super::SKINNING_WGSL)), as [`write_joint_matrix`] lays it out: 48, three
@@ -23,10 +23,15 @@ pub const JOINT_MATRIX_BYTES: usize = 48;
 /// ```
 #[inline(always)]
 pub fn write_joint_matrix(m: &Mat4, out: &mut [f32; JOINT_MATRIX_BYTES / 4]) {
+    *out = bytemuck::cast(joint_matrix_rows(m));
+}
+
+/// The first three rows of `m`, as [`write_joint_matrix`] lays them out; kept in registers
+/// by the in-place writes of mapped memory.
+#[inline(always)]
+fn joint_matrix_rows(m: &Mat4) -> [Vec4; 3] {
     let t = m.transpose();
-    out[0..4].copy_from_slice(&t.x_axis.to_array());
-    out[4..8].copy_from_slice(&t.y_axis.to_array());
-    out[8..12].copy_from_slice(&t.z_axis.to_array());
+    [t.x_axis, t.y_axis, t.z_axis]
 }
 
 /// A run of a batch's per-frame input memory that the GPU reads: the back end's mapped pose
@@ -183,8 +188,7 @@ impl Sendable<'_> {
                 let (front, rest) =
                     std::mem::take(b).split_at_mut(matrices.len() * JOINT_MATRIX_BYTES);
                 for (out, m) in front.chunks_exact_mut(JOINT_MATRIX_BYTES).zip(matrices) {
-                    let t = m.transpose();
-                    out.copy_from_slice(bytemuck::bytes_of(&[t.x_axis, t.y_axis, t.z_axis]));
+                    out.copy_from_slice(bytemuck::bytes_of(&joint_matrix_rows(m)));
                 }
                 *b = rest;
             }
