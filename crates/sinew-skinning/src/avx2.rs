@@ -82,16 +82,29 @@ impl pulp::NullaryFnOnce for Run<'_, '_, '_, '_, '_> {
         let n = !self.dst.normals.is_empty();
         let t = !self.dst.tangents.is_empty();
         let (s, src, start, dst) = (self.simd, self.src, self.start, self.dst);
-        match (self.table, n, t) {
-            (Some(m), false, false) => blocks::<_, false, false>(s, src, start, dst, m),
-            (Some(m), true, false) => blocks::<_, true, false>(s, src, start, dst, m),
-            (Some(m), false, true) => blocks::<_, false, true>(s, src, start, dst, m),
-            (Some(m), true, true) => blocks::<_, true, true>(s, src, start, dst, m),
-            (None, false, false) => blocks::<_, false, false>(s, src, start, dst, src.mats),
-            (None, true, false) => blocks::<_, true, false>(s, src, start, dst, src.mats),
-            (None, false, true) => blocks::<_, false, true>(s, src, start, dst, src.mats),
-            (None, true, true) => blocks::<_, true, true>(s, src, start, dst, src.mats),
+        match self.table {
+            Some(table) => by_streams(s, src, start, dst, table, n, t),
+            None => by_streams(s, src, start, dst, src.mats, n, t),
         }
+    }
+}
+
+/// [`blocks`] for the job's streams: normals (`n`) and tangents (`t`) chosen at compile time.
+#[inline(always)]
+fn by_streams<M: JointTable>(
+    s: V3,
+    src: &Src<'_>,
+    start: usize,
+    dst: &mut Dst<'_>,
+    mats: M,
+    n: bool,
+    t: bool,
+) {
+    match (n, t) {
+        (false, false) => blocks::<_, false, false>(s, src, start, dst, mats),
+        (true, false) => blocks::<_, true, false>(s, src, start, dst, mats),
+        (false, true) => blocks::<_, false, true>(s, src, start, dst, mats),
+        (true, true) => blocks::<_, true, true>(s, src, start, dst, mats),
     }
 }
 
