@@ -12,10 +12,9 @@ use crate::{AnimationEvent, Mask, RuntimeClip, SamplingCursor};
 
 /// One clip being played by an [`AnimationPlayer`](super::AnimationPlayer).
 ///
-/// Laid out by hand (96 bytes): the fields the plain path reads sit where they sat before
-/// the event state was added (the timed runs are sensitive to it: at 88 and at 104 bytes
-/// the plain path ran 4–10 % slower with the same instructions, through where the players'
-/// allocations land).
+/// Laid out by hand (96 bytes, the plain path's fields first): the timed runs are sensitive
+/// to its size and offsets (at 88 and at 104 bytes the plain path ran 4–10 % slower with the
+/// same instructions, through where the players' allocations land).
 #[derive(Clone, Debug)]
 #[repr(C)]
 pub struct PlayingClip {
@@ -30,8 +29,8 @@ pub struct PlayingClip {
     /// rather than in `extras`, as `fresh`, so that a clip with events and no mask or root
     /// motion has no `extras`, which the frame would read.
     pub(super) loops: u32,
-    /// Mask and root-motion state; `None` (a clip without either) keeps the struct as small
-    /// as before these features, and its frame from reading another cache line.
+    /// Mask and root-motion state; `None` (a clip without either) keeps the struct small and
+    /// its frame from reading another cache line.
     pub(super) extras: Option<Box<LayerExtras>>,
     /// Index in `animations` (u32: keeps the struct at 96 bytes).
     pub(super) clip: u32,
