@@ -11,7 +11,8 @@
 //!   the assets folder, a synthetic mesh of the same size with positions + normals.
 //!   `simd-*`: the default influences (each block of 64 vertices sorted by influence count);
 //!   `unsorted-*`: each block run with its busiest vertex's count; `compact-*`: sorted, with
-//!   `InfluenceEncoding::Compact`.
+//!   `InfluenceEncoding::Compact`; `together-*`: the default influences, four instances at a
+//!   time through `SkinningJob::run_all` (each vertex read once for four instances).
 //!
 //! `cargo bench -p sinew-skinning --bench skinning -- --warm-up-time 1 --measurement-time 3`
 
@@ -19,7 +20,9 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use glam::{Mat4, Quat, Vec3};
 use rayon::prelude::*;
 use sinew_skinning::reference::{self, ReferenceInput, ReferenceOutput};
-use sinew_skinning::{InfluenceEncoding, InfluenceOptions, Influences, SkinningJob};
+use sinew_skinning::{
+    InfluenceEncoding, InfluenceOptions, Influences, SkinningJob, INSTANCES_AT_ONCE,
+};
 use std::time::{Duration, Instant};
 
 struct Rng(u64);
@@ -138,6 +141,21 @@ fn skin_influences(
     tangents: bool,
     chunk: Option<usize>,
 ) {
+    let mut job = job(m, influences, mats, out, normals, tangents);
+    match chunk {
+        Some(c) => job.run_parallel(c).unwrap(),
+        None => job.run().unwrap(),
+    }
+}
+
+fn job<'a>(
+    m: &'a Mesh,
+    influences: &'a Influences,
+    mats: &'a [Mat4],
+    out: &'a mut Buffers,
+    normals: bool,
+    tangents: bool,
+) -> SkinningJob<'a> {
     let mut job = SkinningJob::new(&m.positions, &mut out.p).skin(mats, influences);
     if normals {
         job = job.normals(&m.normals, &mut out.n);
@@ -145,10 +163,7 @@ fn skin_influences(
     if tangents {
         job = job.tangents(&m.tangents, &mut out.t);
     }
-    match chunk {
-        Some(c) => job.run_parallel(c).unwrap(),
-        None => job.run().unwrap(),
-    }
+    job
 }
 
 fn scalar(m: &Mesh, mats: &[Mat4], out: &mut ReferenceOutput, tangents: bool) {
@@ -343,6 +358,28 @@ fn fox1000(c: &mut Criterion) {
                 })
             });
         }
+    }
+    // The default influences, four instances at a time through `SkinningJob::run_all`.
+    for (pool_label, pool) in [
+        ("together-1thread".to_string(), &one),
+        (format!("together-{threads}threads"), &all),
+    ] {
+        g.bench_function(BenchmarkId::new(label, pool_label), |b| {
+            b.iter_custom(|iters| {
+                timed(pool, iters, || {
+                    outs.par_chunks_mut(INSTANCES_AT_ONCE)
+                        .zip(poses.par_chunks(INSTANCES_AT_ONCE))
+                        .for_each(|(outs, poses)| {
+                            let mut jobs: Vec<SkinningJob> = outs
+                                .iter_mut()
+                                .zip(poses)
+                                .map(|(o, p)| job(&m, &m.influences, p, o, normals, false))
+                                .collect();
+                            SkinningJob::run_all(&mut jobs).unwrap();
+                        })
+                })
+            })
+        });
     }
     let mut refs: Vec<ReferenceOutput> = (0..I).map(|_| ReferenceOutput::default()).collect();
     g.bench_function(BenchmarkId::new(label, "scalar-1thread"), |b| {

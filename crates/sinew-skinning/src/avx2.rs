@@ -25,6 +25,10 @@ use crate::influences::{BlockPlan, Compact4, Packed, UNORM16};
 use crate::morph::active_mask;
 use crate::Influence4;
 
+mod instances;
+pub(crate) use instances::try_run_instances;
+use instances::{INSTANCE_STRIDE, MAX_INSTANCES};
+
 /// Runs the AVX2+FMA loop if this CPU has it; `false` (nothing done) otherwise.
 pub(crate) fn try_run_range(src: &Src<'_>, start: usize, dst: &mut Dst<'_>) -> bool {
     let Some(simd) = V3::try_new() else {
@@ -44,7 +48,7 @@ pub(crate) fn try_run_range(src: &Src<'_>, start: usize, dst: &mut Dst<'_>) -> b
     match src.influences.map(|i| i.joint_count().min(src.mats.len())) {
         Some(n) if n <= 256 && dst.len() >= 4 * n => JOINT_TABLE.with_borrow_mut(|table| {
             table.0[..n].copy_from_slice(&src.mats[..n]);
-            run(dst, Some(&table.0))
+            run(dst, Some(table.0[..256].try_into().unwrap()))
         }),
         _ => run(dst, None),
     }
@@ -53,17 +57,22 @@ pub(crate) fn try_run_range(src: &Src<'_>, start: usize, dst: &mut Dst<'_>) -> b
 
 thread_local! {
     /// Each thread's [`JointTable`] copy of a job's joint matrices (skins of at most 256
-    /// joints). Per thread rather than on the stack: nothing to clear per job (entries past
-    /// the skin's joint count are never read), and 16 KiB less stack for a loop that a
-    /// debug build runs in deep frames.
-    static JOINT_TABLE: RefCell<Table> = const { RefCell::new(Table([Mat4::ZERO; 256])) };
+    /// joints), or of several instances' matrices side by side (`instances`). Per thread
+    /// rather than on the stack: nothing to clear per job (entries past the skin's joint
+    /// count are never read), and 28 KiB less stack for a loop that a debug build runs in
+    /// deep frames.
+    static JOINT_TABLE: RefCell<Table> = const { RefCell::new(Table([Mat4::ZERO; TABLE_LEN])) };
 }
 
 /// The joint table, aligned to a cache line: the loop loads each matrix as two 32-byte
 /// halves, and at `Mat4`'s own alignment (16) half of those loads can straddle two 64-byte
 /// lines, each costing two cache accesses.
 #[repr(C, align(64))]
-struct Table([Mat4; 256]);
+struct Table([Mat4; TABLE_LEN]);
+
+/// 256 matrices, and room for each instance after the first to index a window of 256 from
+/// its first matrix.
+const TABLE_LEN: usize = 256 + (MAX_INSTANCES - 1) * INSTANCE_STRIDE;
 
 struct Run<'a, 'b, 'c, 'd, 'e> {
     simd: V3,

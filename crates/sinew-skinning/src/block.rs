@@ -27,6 +27,38 @@ pub(crate) struct Src<'a> {
     pub tangents: &'a [[f32; 4]],
 }
 
+impl Src<'_> {
+    /// Whether `other` deforms the same vertices the same way, its joint matrices aside:
+    /// the same input slices (by address), the same influences and morph blocks, and the
+    /// same morph targets with the same weights.
+    pub fn same_mesh(&self, other: &Src<'_>) -> bool {
+        fn same<T>(a: &[T], b: &[T]) -> bool {
+            core::ptr::eq(a, b)
+        }
+        let influences = match (self.influences, other.influences) {
+            (Some(a), Some(b)) => core::ptr::eq(a, b),
+            (None, None) => true,
+            _ => false,
+        };
+        let morph = match (self.morph, other.morph) {
+            (Some((ta, wa)), Some((tb, wb))) => same(ta, tb) && wa == wb,
+            (None, None) => true,
+            _ => false,
+        };
+        let blocks = match (self.morph_blocks, other.morph_blocks) {
+            (Some(a), Some(b)) => core::ptr::eq(a, b),
+            (None, None) => true,
+            _ => false,
+        };
+        influences
+            && morph
+            && blocks
+            && same(self.positions, other.positions)
+            && same(self.normals, other.normals)
+            && same(self.tangents, other.tangents)
+    }
+}
+
 /// Outputs of one range of vertices; absent streams are empty slices.
 pub(crate) struct Dst<'a> {
     pub positions: &'a mut [[f32; 3]],

@@ -143,23 +143,30 @@ impl<'a> SkinningJob<'a> {
         )
     }
 
-    fn split(&mut self) -> (Src<'_>, Dst<'_>) {
+    fn split(&mut self) -> (Src<'a>, Dst<'_>) {
+        (self.source(), self.destination())
+    }
+
+    /// The kernel's view of the inputs (borrowing the caller's slices, not the job).
+    fn source(&self) -> Src<'a> {
         let want_n = self.out_normals.is_some();
         let want_t = self.out_tangents.is_some();
-        let src = source(
+        source(
             self.skin,
             self.morph,
             self.morph_blocks,
             self.positions,
             self.normals.filter(|_| want_n),
             self.tangents.filter(|_| want_t),
-        );
-        let dst = Dst {
+        )
+    }
+
+    fn destination(&mut self) -> Dst<'_> {
+        Dst {
             positions: &mut *self.out_positions,
             normals: self.out_normals.as_deref_mut().unwrap_or(&mut []),
             tangents: self.out_tangents.as_deref_mut().unwrap_or(&mut []),
-        };
-        (src, dst)
+        }
     }
 
     /// Validates, then deforms every vertex on the calling thread.
@@ -184,6 +191,90 @@ impl<'a> SkinningJob<'a> {
         let (src, dst) = self.split();
         split_run(&src, 0, dst, chunk);
         Ok(())
+    }
+
+    /// Runs every job of `jobs` on the calling thread: the same vertices, to the bit, as
+    /// [`run`](Self::run) on each. Where [`INSTANCES_AT_ONCE`] jobs in a row deform the same
+    /// mesh — the same input slices, influences and morph input, only their joint matrices
+    /// and outputs differ, as for a crowd of one character — they are skinned together: each
+    /// vertex's inputs and influences are read and decoded once for all of them, which
+    /// leaves each instance little more than its blend, transform and stores (see
+    /// BENCHMARKS.md, "Instances skinned together"). That needs the AVX2+FMA loop and skins
+    /// of at most 64 joints; other jobs run one by one.
+    ///
+    /// Every job is validated first: on an error, it is returned and nothing is deformed.
+    ///
+    /// ```
+    /// use sinew_skinning::{Influences, SkinningJob};
+    /// use glam::{Mat4, Vec3};
+    ///
+    /// // One mesh of 64 vertices bound to its one joint.
+    /// let joints = vec![[0u16, 0, 0, 0]; 64];
+    /// let weights = vec![[1.0f32, 0.0, 0.0, 0.0]; 64];
+    /// let influences = Influences::new(&[joints], &[weights], 1)?;
+    /// let positions = vec![[1.0, 0.0, 0.0]; 64];
+    /// // Five instances, each turned by its own angle.
+    /// let poses: Vec<[Mat4; 1]> =
+    ///     (0..5).map(|i| [Mat4::from_rotation_z(i as f32 * 0.1)]).collect();
+    /// let mut outputs = vec![vec![[0.0; 3]; 64]; 5];
+    /// let mut jobs: Vec<SkinningJob> = outputs
+    ///     .iter_mut()
+    ///     .zip(&poses)
+    ///     .map(|(out, pose)| SkinningJob::new(&positions, out).skin(pose, &influences))
+    ///     .collect();
+    /// SkinningJob::run_all(&mut jobs)?;
+    /// drop(jobs);
+    /// for (out, pose) in outputs.iter().zip(&poses) {
+    ///     let expected = pose[0].transform_point3(Vec3::X);
+    ///     assert!(Vec3::from(out[63]).abs_diff_eq(expected, 1e-6));
+    /// }
+    /// # Ok::<(), sinew_skinning::SkinningError>(())
+    /// ```
+    pub fn run_all(jobs: &mut [SkinningJob<'_>]) -> Result<(), SkinningError> {
+        for job in jobs.iter() {
+            job.validate()?;
+        }
+        let mut rest = jobs;
+        while !rest.is_empty() {
+            let first = rest[0].source();
+            let together = rest
+                .iter()
+                .take(INSTANCES_AT_ONCE)
+                .take_while(|job| first.same_mesh(&job.source()))
+                .count();
+            let taken = if together == INSTANCES_AT_ONCE && !first.positions.is_empty() {
+                let group: &mut [SkinningJob<'_>; INSTANCES_AT_ONCE] =
+                    (&mut rest[..INSTANCES_AT_ONCE]).try_into().unwrap();
+                run_together(group);
+                INSTANCES_AT_ONCE
+            } else {
+                if !first.positions.is_empty() {
+                    let (src, mut dst) = rest[0].split();
+                    kernel::run_range(&src, 0, &mut dst);
+                }
+                1
+            };
+            rest = &mut rest[taken..];
+        }
+        Ok(())
+    }
+}
+
+/// How many instances of one mesh [`SkinningJob::run_all`] skins together.
+pub const INSTANCES_AT_ONCE: usize = 4;
+
+/// `I` validated jobs of one mesh (`Src::same_mesh`): together where the loop can, else one by
+/// one.
+fn run_together<const I: usize>(group: &mut [SkinningJob<'_>; I]) {
+    let src = group[0].source();
+    let mats = group.each_ref().map(|job| job.source().mats);
+    let mut dsts = group.each_mut().map(|job| job.destination());
+    if kernel::run_instances(&src, mats, 0, dsts.each_mut()) {
+        return;
+    }
+    for job in group {
+        let (src, mut dst) = job.split();
+        kernel::run_range(&src, 0, &mut dst);
     }
 }
 

@@ -49,6 +49,23 @@ pub(crate) fn run_range(src: &Src<'_>, start: usize, dst: &mut Dst<'_>) {
     portable(src, start, dst);
 }
 
+/// Skins `I` instances of one mesh (`src` with each instance's joint matrices `mats[i]`)
+/// into `dsts` together, where the AVX2+FMA loop can (`crate::avx2::try_run_instances`);
+/// `false` (nothing done) otherwise.
+pub(crate) fn run_instances<const I: usize>(
+    src: &Src<'_>,
+    mats: [&[Mat4]; I],
+    start: usize,
+    dsts: [&mut Dst<'_>; I],
+) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if !force_portable() {
+        return crate::avx2::try_run_instances(src, mats, start, dsts);
+    }
+    let _ = (src, mats, start, dsts);
+    false
+}
+
 /// The portable loop, written as array arithmetic for the compiler's vectorizer.
 fn portable(src: &Src<'_>, start: usize, dst: &mut Dst<'_>) {
     // Without hardware FMA `f32::mul_add` is a slow library call: plain multiply and add.

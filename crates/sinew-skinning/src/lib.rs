@@ -19,9 +19,11 @@
 //!   crate, in safe Rust) a hand-vectorized loop: four influences blended with eight 256-bit
 //!   fused multiply-adds, normals and tangents renormalized afterwards, eight at a time, in a
 //!   second pass over each block; elsewhere a portable loop. No allocation per frame; rayon splits large meshes into chunks with
-//!   bit-identical results. [`reference`](mod@reference) is the plain scalar version everything is checked
+//!   bit-identical results. [`SkinningJob::run_all`] skins a crowd of one mesh four
+//!   instances at a time, each vertex read once for the four, with the same bits. [`reference`](mod@reference) is the plain scalar version everything is checked
 //!   (and benchmarked) against.
-//! * [`SkinningSystem`]: the `hecs` system that runs all of it for every mesh node and writes
+//! * [`SkinningSystem`]: the `hecs` system that runs all of it for every mesh node (small
+//!   meshes shared by several nodes four at a time) and writes
 //!   [`SkinnedMesh`] and [`SkinnedBounds`] components, or ([`SkinningSystem::run_into`], with
 //!   [`StridedSkinningJob`]) the engine's own vertex memory in its format.
 //! * `gpu::GpuSkinningSystem` (features `wgpu`, `vulkan`): the same on the GPU, batched per
@@ -75,7 +77,7 @@ mod tests;
 pub use bounds::{JointBounds, SkinnedBounds};
 pub use error::SkinningError;
 pub use influences::{Influence4, InfluenceEncoding, InfluenceOptions, Influences};
-pub use job::{MorphInput, SkinningJob, DEFAULT_CHUNK_VERTICES};
+pub use job::{MorphInput, SkinningJob, DEFAULT_CHUNK_VERTICES, INSTANCES_AT_ONCE};
 pub use joints::compute_joint_matrices;
 pub use kernel::selected_target;
 pub use morph::MorphBlocks;

@@ -12,7 +12,7 @@ use sinew_scene::{GlobalTransform, Mesh, MeshBinding, MorphWeights, SkinBinding}
 use crate::joints::{check_lengths, joint_matrix};
 use crate::{
     compute_joint_matrices, Influences, JointBounds, MorphBlocks, SkinnedBounds, SkinningError,
-    SkinningJob, DEFAULT_CHUNK_VERTICES,
+    SkinningJob, DEFAULT_CHUNK_VERTICES, INSTANCES_AT_ONCE,
 };
 
 /// One primitive, prepared for deformation.
@@ -207,40 +207,60 @@ impl SkinnedMesh {
 
     /// Deforms every primitive with the current joint matrices and `weights`.
     fn deform(&mut self, weights: &[f32], chunk: usize) -> Result<(), SkinningError> {
-        let mesh = &self.prepared.mesh;
-        for ((prim, prep), out) in mesh
-            .primitives
-            .iter()
-            .zip(&self.prepared.primitives)
-            .zip(&mut self.primitives)
-        {
-            if prim.positions.is_empty() {
-                continue;
-            }
-            let mut job = SkinningJob::new(&prim.positions, &mut out.positions);
-            if let (Some(n), Some(o)) = (&prim.normals, &mut out.normals) {
-                job = job.normals(n, o);
-            }
-            if let (Some(t), Some(o)) = (&prim.tangents, &mut out.tangents) {
-                job = job.tangents(t, o);
-            }
-            if let Some(inf) = &prep.influences {
-                job = job.skin(&self.joint_matrices, inf);
-            }
-            if !prim.targets.is_empty() {
-                job = job.morph(&prim.targets, weights);
-            }
-            if let Some(blocks) = &prep.morph_blocks {
-                job = job.morph_blocks(blocks);
-            }
-            if job.vertex_count() > chunk {
-                job.run_parallel(chunk)?;
-            } else {
-                job.run()?;
+        for index in 0..self.primitives.len() {
+            if let Some(mut job) = self.job(index, weights) {
+                if job.vertex_count() > chunk {
+                    job.run_parallel(chunk)?;
+                } else {
+                    job.run()?;
+                }
             }
         }
         Ok(())
     }
+
+    /// The job that deforms primitive `index` into its output with the current joint
+    /// matrices and `weights` (`None` for a primitive without positions).
+    fn job<'a>(&'a mut self, index: usize, weights: &'a [f32]) -> Option<SkinningJob<'a>> {
+        let prim = &self.prepared.mesh.primitives[index];
+        let prep = &self.prepared.primitives[index];
+        let out = &mut self.primitives[index];
+        if prim.positions.is_empty() {
+            return None;
+        }
+        let mut job = SkinningJob::new(&prim.positions, &mut out.positions);
+        if let (Some(n), Some(o)) = (&prim.normals, &mut out.normals) {
+            job = job.normals(n, o);
+        }
+        if let (Some(t), Some(o)) = (&prim.tangents, &mut out.tangents) {
+            job = job.tangents(t, o);
+        }
+        if let Some(inf) = &prep.influences {
+            job = job.skin(&self.joint_matrices, inf);
+        }
+        if !prim.targets.is_empty() {
+            job = job.morph(&prim.targets, weights);
+        }
+        if let Some(blocks) = &prep.morph_blocks {
+            job = job.morph_blocks(blocks);
+        }
+        Some(job)
+    }
+}
+
+/// Deforms a few instances of one prepared mesh whose joint matrices are up to date, each
+/// primitive's jobs together ([`SkinningJob::run_all`]); `Err` when one of the jobs is
+/// invalid, and then nothing of that primitive is deformed.
+fn deform_instances(instances: &mut [(&mut SkinnedMesh, &[f32])]) -> Result<(), SkinningError> {
+    let primitives = instances.first().map_or(0, |(out, _)| out.primitives.len());
+    for index in 0..primitives {
+        let mut jobs: Vec<SkinningJob<'_>> = instances
+            .iter_mut()
+            .filter_map(|(out, weights)| out.job(index, weights))
+            .collect();
+        SkinningJob::run_all(&mut jobs)?;
+    }
+    Ok(())
 }
 
 /// One destination of [`SkinningSystem::run_into`]: primitive `primitive` of mesh node
@@ -277,8 +297,10 @@ pub struct SkinningReport {
 ///   [`SkinnedBounds`] on the same nodes: the frame's box in that space (from per-joint boxes,
 ///   or around the vertices with [`with_exact_bounds`](Self::with_exact_bounds)).
 ///
-/// Nodes are deformed in parallel with rayon, large primitives in chunks; the result does not
-/// depend on the thread count. A node whose input is invalid (bad joint indices, a despawned
+/// Nodes are deformed in parallel with rayon, large primitives in chunks; nodes sharing a
+/// small mesh (a crowd) four at a time, each vertex read once for the four
+/// ([`SkinningJob::run_all`]). The result does not depend on the thread count or on how nodes
+/// were grouped. A node whose input is invalid (bad joint indices, a despawned
 /// joint) is skipped and listed in the returned [`SkinningReport`].
 ///
 /// ```
@@ -362,13 +384,20 @@ impl SkinningSystem {
             &mut SkinnedMesh,
             Option<&mut SkinnedBounds>,
         )>();
-        let work: Vec<_> = query
+        let mut work: Vec<_> = query
             .iter()
             .map(|(entity, binding, skin, weights, global, out, bounds)| {
                 let weights = weights.map_or(&binding.mesh.weights[..], |w| &w.0[..]);
                 (entity, skin, global, out, weights, bounds)
             })
             .collect();
+        // Instances of one prepared mesh side by side, so that those of small meshes can be
+        // skinned a few at a time (each vertex read once for all of them). Spawned crowds
+        // usually come in that order already.
+        let mesh_of = |item: &Work<'_>| Arc::as_ptr(&item.3.prepared) as usize;
+        if !work.is_sorted_by_key(mesh_of) {
+            work.sort_by_key(mesh_of);
+        }
         // One view for every task: looking joints up through it touches no shared counter,
         // where each `World::get` would count a borrow of the column on a shared atomic.
         let joint_globals = world.view::<&GlobalTransform>();
@@ -379,20 +408,20 @@ impl SkinningSystem {
         // they took ~20 of the ~85 ms of skinning 10,000 Foxes and kept the other threads
         // waiting (BENCHMARKS.md, "Whole pipeline").
         let failed: Vec<(Entity, SkinningError)> = work
-            .into_par_iter()
-            .filter_map(|(entity, skin, global, out, weights, bounds)| {
-                let skinned = match skin.filter(|_| out.prepared.joint_count > 0) {
-                    Some(skin) => update_joint_matrices(&joint_globals, skin, global, out),
-                    None => Ok(()),
-                };
-                let result = skinned.and_then(|()| out.deform(weights, chunk));
-                if let (Ok(()), Some(bounds), Some(b)) =
-                    (&result, bounds, out.bounds(weights, exact))
-                {
-                    *bounds = b;
-                }
-                result.err().map(|e| (entity, e))
+            .par_chunk_by_mut(|a, b| mesh_of(a) == mesh_of(b))
+            .flat_map(|same| {
+                // Small meshes a few instances at a time; large ones one by one, each in
+                // parallel chunks.
+                let small = same[0]
+                    .3
+                    .prepared
+                    .mesh
+                    .primitives
+                    .iter()
+                    .all(|p| p.positions.len() <= chunk);
+                same.par_chunks_mut(if small { INSTANCES_AT_ONCE } else { 1 })
             })
+            .flat_map_iter(|group| deform_group(group, &joint_globals, chunk, exact))
             .collect();
         report.deformed = deformed - failed.len();
         report.errors.extend(failed);
@@ -567,6 +596,67 @@ impl SkinningSystem {
             let _ = world.insert(entity, (skinned, bounds));
         }
     }
+}
+
+/// One mesh node's part of [`SkinningSystem::run`]: its entity, skin, global transform,
+/// output, morph weights and bounds.
+type Work<'a> = (
+    Entity,
+    Option<&'a SkinBinding>,
+    &'a GlobalTransform,
+    &'a mut SkinnedMesh,
+    &'a [f32],
+    Option<&'a mut SkinnedBounds>,
+);
+
+/// Updates the joint matrices of `group` (nodes of one prepared mesh), deforms them (one
+/// alone in chunks of `chunk` vertices, several together), and writes their bounds; returns
+/// the nodes that failed, and why.
+fn deform_group(
+    group: &mut [Work<'_>],
+    joint_globals: &hecs::ViewBorrow<&GlobalTransform>,
+    chunk: usize,
+    exact: bool,
+) -> Vec<(Entity, SkinningError)> {
+    let mut failed = Vec::new();
+    let mut ready: Vec<(&mut SkinnedMesh, &[f32])> = Vec::with_capacity(group.len());
+    let mut bounds_of = Vec::with_capacity(group.len());
+    for (entity, skin, global, out, weights, bounds) in group.iter_mut() {
+        let skinned = match skin.filter(|_| out.prepared.joint_count > 0) {
+            Some(skin) => update_joint_matrices(joint_globals, skin, global, out),
+            None => Ok(()),
+        };
+        match skinned {
+            Ok(()) => {
+                ready.push((&mut **out, *weights));
+                bounds_of.push((*entity, bounds.as_deref_mut()));
+            }
+            Err(e) => failed.push((*entity, e)),
+        }
+    }
+    let result = match &mut ready[..] {
+        [] => Ok(()),
+        [(out, weights)] => out.deform(weights, chunk),
+        several => deform_instances(several),
+    };
+    if result.is_err() {
+        // Which of several failed: each alone (invalid input is rare, and the primitive whose
+        // jobs were invalid was not written).
+        for ((out, weights), (entity, _)) in ready.iter_mut().zip(&bounds_of) {
+            if let Err(e) = out.deform(weights, chunk) {
+                failed.push((*entity, e));
+            }
+        }
+    }
+    for ((out, weights), (entity, bounds)) in ready.iter().zip(bounds_of) {
+        if failed.iter().any(|(e, _)| *e == entity) {
+            continue;
+        }
+        if let (Some(bounds), Some(b)) = (bounds, out.bounds(weights, exact)) {
+            *bounds = b;
+        }
+    }
+    failed
 }
 
 fn update_joint_matrices(

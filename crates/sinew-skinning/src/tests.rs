@@ -968,3 +968,287 @@ fn morph_blocks_skip_unmoved_blocks_with_the_same_bits() {
         })
     ));
 }
+
+/// The bits of a job's outputs.
+fn bits(o: &Out) -> Vec<u32> {
+    o.p.iter()
+        .flatten()
+        .chain(o.n.iter().flatten())
+        .chain(o.t.iter().flatten())
+        .map(|x| x.to_bits())
+        .collect()
+}
+
+/// `SkinningJob::run_all` over several instances of one mesh gives each the bits of its own
+/// `run`: groups of four and the instances left over, every stream combination, each
+/// influence layout, one and two influence sets, a morph weight shared by all (the morphed
+/// block shared too) and zero, ranges with and without the joint table, skins that fit the
+/// instances' table side by side (24 joints) and skins that do not (80), and a job of another
+/// mesh in the middle of a crowd. Outputs start at 9, so an unwritten vertex fails.
+#[test]
+fn instances_together_match_one_by_one_to_the_bit() {
+    let mut rng = Rng(59);
+    let layouts = [
+        InfluenceOptions::default(),
+        InfluenceOptions {
+            encoding: InfluenceEncoding::Compact,
+            sort_by_count: true,
+        },
+        InfluenceOptions {
+            encoding: InfluenceEncoding::Wide,
+            sort_by_count: false,
+        },
+    ];
+    for (vertices, joints, sets) in [(300, 24, 1), (1000, 24, 2), (77, 24, 1), (700, 80, 1)] {
+        let prim = random_primitive(&mut rng, vertices, joints, sets, 1);
+        let other = random_primitive(&mut rng, vertices, joints, sets, 1);
+        for morph in [0.0, 0.7] {
+            let weights = [morph];
+            for options in layouts {
+                let inf =
+                    Influences::with_options(&prim.joints, &prim.weights, joints, options).unwrap();
+                let other_inf =
+                    Influences::with_options(&other.joints, &other.weights, joints, options)
+                        .unwrap();
+                for (normals, tangents) in
+                    [(false, false), (true, false), (false, true), (true, true)]
+                {
+                    for count in [1, 2, 4, 5, 9] {
+                        let poses: Vec<Vec<Mat4>> = (0..count)
+                            .map(|_| (0..joints).map(|_| rng.mat()).collect())
+                            .collect();
+                        // The odd one out: another mesh, at position 2 of the crowd.
+                        let odd = count > 4;
+                        let new_out = || Out {
+                            p: vec![[9.0; 3]; vertices],
+                            n: vec![[9.0; 3]; if normals { vertices } else { 0 }],
+                            t: vec![[9.0; 4]; if tangents { vertices } else { 0 }],
+                        };
+                        let pick = |i: usize| {
+                            if odd && i == 2 {
+                                (&other, &other_inf)
+                            } else {
+                                (&prim, &inf)
+                            }
+                        };
+                        let make_job = |i: usize, o| {
+                            let (m, f) = pick(i);
+                            crowd_job(m, f, &poses[i], &weights, o, normals, tangents)
+                        };
+                        let mut alone: Vec<Out> = (0..count).map(|_| new_out()).collect();
+                        for (i, o) in alone.iter_mut().enumerate() {
+                            make_job(i, o).run().unwrap();
+                        }
+                        let mut together: Vec<Out> = (0..count).map(|_| new_out()).collect();
+                        let mut jobs: Vec<SkinningJob> = together
+                            .iter_mut()
+                            .enumerate()
+                            .map(|(i, o)| make_job(i, o))
+                            .collect();
+                        SkinningJob::run_all(&mut jobs).unwrap();
+                        drop(jobs);
+                        for (i, (a, b)) in alone.iter().zip(&together).enumerate() {
+                            assert!(
+                                bits(a) == bits(b),
+                                "instance {i} of {count}: {vertices} vertices, {joints} \
+                                 joints, {sets} sets, morph {morph}, {options:?}, normals \
+                                 {normals}, tangents {tangents}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn crowd_job<'a>(
+    m: &'a Primitive,
+    inf: &'a Influences,
+    pose: &'a [Mat4],
+    weights: &'a [f32],
+    o: &'a mut Out,
+    normals: bool,
+    tangents: bool,
+) -> SkinningJob<'a> {
+    let mut job = SkinningJob::new(&m.positions, &mut o.p)
+        .skin(pose, inf)
+        .morph(&m.targets, weights);
+    if normals {
+        job = job.normals(m.normals.as_ref().unwrap(), &mut o.n);
+    }
+    if tangents {
+        job = job.tangents(m.tangents.as_ref().unwrap(), &mut o.t);
+    }
+    job
+}
+
+/// The instances' loop is taken where it should be (else the test above would compare the
+/// one-by-one loop with itself): skins of up to 64 joints, ranges of at least 4 vertices a
+/// joint, with AVX2.
+#[test]
+fn instances_loop_taken_for_small_skins() {
+    if kernel::selected_target() == "portable" {
+        return;
+    }
+    let mut rng = Rng(61);
+    for (joints, vertices, taken) in [
+        (24, 96, true),
+        (64, 256, true),
+        (24, 95, false),
+        (65, 300, false),
+    ] {
+        let prim = random_primitive(&mut rng, vertices, joints, 1, 0);
+        let inf = Influences::new(&prim.joints, &prim.weights, joints).unwrap();
+        let mats: Vec<Mat4> = (0..joints).map(|_| rng.mat()).collect();
+        let src = crate::job::source(Some((&mats, &inf)), None, None, &prim.positions, None, None);
+        let mut outs: Vec<Vec<[f32; 3]>> = (0..2).map(|_| vec![[0.0; 3]; vertices]).collect();
+        let [a, b] = &mut outs[..] else {
+            unreachable!()
+        };
+        let mut da = crate::block::Dst {
+            positions: a,
+            normals: &mut [],
+            tangents: &mut [],
+        };
+        let mut db = crate::block::Dst {
+            positions: b,
+            normals: &mut [],
+            tangents: &mut [],
+        };
+        let ran = kernel::run_instances(&src, [&mats[..], &mats[..]], 0, [&mut da, &mut db]);
+        assert_eq!(ran, taken, "{joints} joints, {vertices} vertices");
+    }
+}
+
+/// `run_all` validates every job before deforming any: one bad job leaves every output as it
+/// was.
+#[test]
+fn run_all_with_a_bad_job_writes_nothing() {
+    let mut rng = Rng(67);
+    let prim = random_primitive(&mut rng, 200, 10, 1, 0);
+    let inf = Influences::new(&prim.joints, &prim.weights, 10).unwrap();
+    let mats: Vec<Mat4> = (0..10).map(|_| rng.mat()).collect();
+    let short = &mats[..9];
+    let mut outs = vec![vec![[9.0f32; 3]; 200]; 6];
+    let mut jobs: Vec<SkinningJob> = outs
+        .iter_mut()
+        .enumerate()
+        .map(|(i, o)| {
+            SkinningJob::new(&prim.positions, o).skin(if i == 5 { short } else { &mats }, &inf)
+        })
+        .collect();
+    assert!(matches!(
+        SkinningJob::run_all(&mut jobs),
+        Err(SkinningError::LengthMismatch {
+            stream: "joint matrices",
+            ..
+        })
+    ));
+    drop(jobs);
+    assert!(outs.iter().flatten().all(|v| *v == [9.0; 3]));
+}
+
+/// A crowd of one mesh through the system, skinned a few at a time: each node gets the bits
+/// of its own job with its own joint matrices, and a node whose joint is gone (in the middle of
+/// a group) is reported alone while the others of its group are deformed.
+#[test]
+fn system_crowd_matches_each_node_alone() {
+    let mut rng = Rng(71);
+    let joints = 6;
+    let prim = random_primitive(&mut rng, 300, joints, 1, 0);
+    let mesh = Arc::new(Mesh {
+        name: None,
+        primitives: vec![prim.clone()],
+        weights: vec![],
+    });
+    let skin = Arc::new(Skin {
+        name: None,
+        joints: (1..=joints).collect(),
+        inverse_bind_matrices: (0..joints).map(|_| rng.mat().inverse()).collect(),
+        skeleton: None,
+    });
+    let mut world = hecs::World::new();
+    let mut nodes = Vec::new();
+    let mut lost = None;
+    for i in 0..11 {
+        let joint_entities: Vec<_> = (0..joints)
+            .map(|_| world.spawn((GlobalTransform::from_mat4(rng.mat()),)))
+            .collect();
+        if i == 5 {
+            lost = Some(joint_entities[3]);
+        }
+        nodes.push(world.spawn((
+            MeshBinding {
+                mesh: mesh.clone(),
+                mesh_index: 0,
+                materials: vec![None],
+            },
+            SkinBinding {
+                skin: skin.clone(),
+                skin_index: 0,
+                joints: joint_entities,
+                skeleton: None,
+            },
+            GlobalTransform::from_mat4(rng.mat()),
+        )));
+    }
+    let mut system = SkinningSystem::new();
+    assert!(system.run(&mut world).errors.is_empty());
+    world.despawn(lost.unwrap()).unwrap();
+    // Move every joint, so that every node's vertices change this frame.
+    for global in world.query_mut::<&mut GlobalTransform>() {
+        *global = GlobalTransform::from_mat4(global.0.to_mat4() * Mat4::from_rotation_y(0.3));
+    }
+    let report = system.run(&mut world);
+    assert!(
+        matches!(report.errors[..], [(e, SkinningError::MissingJointTransform(3))] if e == nodes[5]),
+        "{:?}",
+        report.errors
+    );
+    assert_eq!(report.deformed, 10);
+    let inf = Influences::new(&prim.joints, &prim.weights, joints).unwrap();
+    for (i, &node) in nodes.iter().enumerate() {
+        if i == 5 {
+            continue;
+        }
+        let skinned = world.get::<&SkinnedMesh>(node).unwrap();
+        let mut alone = Out {
+            p: vec![[0.0; 3]; 300],
+            n: vec![[0.0; 3]; 300],
+            t: vec![[0.0; 4]; 300],
+        };
+        let mats = skinned.joint_matrices();
+        SkinningJob::new(&prim.positions, &mut alone.p)
+            .normals(prim.normals.as_ref().unwrap(), &mut alone.n)
+            .tangents(prim.tangents.as_ref().unwrap(), &mut alone.t)
+            .skin(mats, &inf)
+            .run()
+            .unwrap();
+        let own = &skinned.primitives[0];
+        let got = Out {
+            p: own.positions.clone(),
+            n: own.normals.clone().unwrap(),
+            t: own.tangents.clone().unwrap(),
+        };
+        assert!(bits(&got) == bits(&alone), "node {i}");
+        // This frame's joint matrices, not last frame's.
+        let globals: Vec<Mat4> = world
+            .get::<&SkinBinding>(node)
+            .unwrap()
+            .joints
+            .iter()
+            .map(|&j| world.get::<&GlobalTransform>(j).unwrap().0.to_mat4())
+            .collect();
+        let mut expected = vec![Mat4::IDENTITY; joints];
+        let mesh_global = world.get::<&GlobalTransform>(node).unwrap().0.to_mat4();
+        compute_joint_matrices(
+            mesh_global,
+            &globals,
+            &skin.inverse_bind_matrices,
+            &mut expected,
+        )
+        .unwrap();
+        assert_eq!(mats, &expected[..], "node {i}");
+    }
+}

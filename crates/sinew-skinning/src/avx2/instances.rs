@@ -1,0 +1,471 @@
+//! Several instances of one mesh skinned in one pass (`SkinningJob::run_all`): each vertex's
+//! inputs are broadcast and its influences decoded once, then every instance blends its own
+//! joint matrices, transforms and stores. An instance's vertex gets the same instructions as
+//! in the one-instance loop of the parent module (the same blend, transform, normalization
+//! pass and stores), so the same bits; only what the instances share is done once.
+//!
+//! The one-instance loop keeps its own code: written generically over the instance count, it
+//! came out 3–5 % slower with one instance (the compiler placed the input broadcasts and
+//! spilled the stream pointers differently; BENCHMARKS.md, "Instances skinned together").
+
+use core::arch::x86_64::{__m128, __m256};
+
+use glam::Mat4;
+use pulp::x86::V3;
+
+use super::{
+    blend, columns, finish, store3, weighted_sum, with_w, Blend, JointTable, Scratch, Table,
+    JOINT_TABLE,
+};
+use crate::block::{morph_block, moved_targets, Dst, Src, BLOCK};
+use crate::influences::{BlockPlan, Packed};
+use crate::morph::active_mask;
+
+/// The most instances [`try_run_instances`] skins at once.
+pub(crate) const MAX_INSTANCES: usize = 4;
+
+/// Where each instance's matrices start in the joint table, in matrices: a constant, so that
+/// an instance's matrix is one load at a fixed displacement from the table (no register, and
+/// no reload, for each instance's matrices).
+pub(super) const INSTANCE_STRIDE: usize = 64;
+
+/// Skins `I` instances of one mesh at once: the vertices of `src` (whose own `mats` are not
+/// read) with instance `i`'s joint matrices `mats[i]` into `dsts[i]` (all of `dsts[0]`'s
+/// length, from vertex `start`). `false` (nothing done) where the CPU lacks AVX2+FMA, the
+/// mesh is not skinned, or the skin has more than [`INSTANCE_STRIDE`] joints or fewer than 4
+/// vertices a joint in the range (then the matrices cost more to copy than they save).
+pub(crate) fn try_run_instances<const I: usize>(
+    src: &Src<'_>,
+    mats: [&[Mat4]; I],
+    start: usize,
+    dsts: [&mut Dst<'_>; I],
+) -> bool {
+    const { assert!(I <= MAX_INSTANCES) };
+    let Some(simd) = V3::try_new() else {
+        return false;
+    };
+    let Some(n) = src.influences.map(|i| i.joint_count()) else {
+        return false;
+    };
+    if n > INSTANCE_STRIDE || dsts[0].len() < 4 * n || mats.iter().any(|m| m.len() < n) {
+        return false;
+    }
+    JOINT_TABLE.with_borrow_mut(|table| {
+        for (i, m) in mats.iter().enumerate() {
+            let first = i * INSTANCE_STRIDE;
+            table.0[first..first + n].copy_from_slice(&m[..n]);
+        }
+        simd.vectorize(Run {
+            simd,
+            src,
+            start,
+            dsts,
+            table,
+        })
+    });
+    true
+}
+
+/// Instance `i`'s matrices: the joint table from entry `i · INSTANCE_STRIDE`, indexed by the
+/// joint's byte (as the one-instance table is).
+#[derive(Clone, Copy)]
+struct Window<'a> {
+    table: &'a Table,
+    first: usize,
+}
+
+impl JointTable for Window<'_> {
+    #[inline(always)]
+    fn matrix(self, joint: usize) -> [__m256; 2] {
+        // `first` is a constant below `TABLE_LEN - 255` once the loop over instances is
+        // unrolled, and the joint's byte is the whole index (at most 64 joints, checked by
+        // `Influences`), so the index needs no check.
+        bytemuck::cast(self.table.0[self.first + usize::from(joint as u8)])
+    }
+}
+
+struct Run<'a, 'b, 'c, 'd, 'e, const I: usize> {
+    simd: V3,
+    src: &'a Src<'b>,
+    start: usize,
+    dsts: [&'c mut Dst<'d>; I],
+    table: &'e Table,
+}
+
+impl<const I: usize> pulp::NullaryFnOnce for Run<'_, '_, '_, '_, '_, I> {
+    type Output = ();
+
+    #[inline(always)]
+    fn call(self) {
+        let n = !self.dsts[0].normals.is_empty();
+        let t = !self.dsts[0].tangents.is_empty();
+        let (s, src, start, mut dsts, table) =
+            (self.simd, self.src, self.start, self.dsts, self.table);
+        match (n, t) {
+            (false, false) => blocks::<false, false, I>(s, src, start, &mut dsts, table),
+            (true, false) => blocks::<true, false, I>(s, src, start, &mut dsts, table),
+            (false, true) => blocks::<false, true, I>(s, src, start, &mut dsts, table),
+            (true, true) => blocks::<true, true, I>(s, src, start, &mut dsts, table),
+        }
+    }
+}
+
+/// One block's inputs: positions, normals, tangents (morphed, or the rest streams; absent
+/// streams empty).
+type In<'a> = (&'a [[f32; 3]], &'a [[f32; 3]], &'a [[f32; 4]]);
+
+/// The range's blocks, one by one, for the `I` instances (morphed once for all: they share
+/// the morph input). Not inlined in debug builds, for the stack (as the one-instance loop).
+#[cfg_attr(debug_assertions, inline(never))]
+#[cfg_attr(not(debug_assertions), inline(always))]
+fn blocks<const N: bool, const T: bool, const I: usize>(
+    s: V3,
+    src: &Src<'_>,
+    start: usize,
+    dsts: &mut [&mut Dst<'_>; I],
+    table: &Table,
+) {
+    let Some(influences) = src.influences else {
+        return;
+    };
+    let len = dsts[0].len();
+    let mut pb = [[0f32; 3]; BLOCK];
+    let mut nb = [[0f32; 3]; BLOCK];
+    let mut tb = [[0f32; 4]; BLOCK];
+    let mut scratch: [Scratch; I] = core::array::from_fn(|_| Scratch::default());
+    let active = src
+        .morph
+        .map_or(0, |(targets, weights)| active_mask(targets, weights));
+    let g = influences.groups();
+    let mut off = 0;
+    while off < len {
+        let l = BLOCK.min(len - off);
+        let v0 = start + off;
+        let moved = moved_targets(src, active, v0);
+        let ins: In<'_> = match src.morph.filter(|_| moved != 0) {
+            Some((targets, weights)) => {
+                morph_block::<true, N, T>(
+                    src, targets, weights, v0, l, &mut pb, &mut nb, &mut tb, moved,
+                );
+                (&pb[..l], &nb[..l], &tb[..l])
+            }
+            None => (
+                &src.positions[v0..v0 + l],
+                if N { &src.normals[v0..v0 + l] } else { &[] },
+                if T { &src.tangents[v0..v0 + l] } else { &[] },
+            ),
+        };
+        let block = Block {
+            table,
+            groups: g,
+            plan: influences.plan(v0 / BLOCK),
+            order: &influences.order()[v0..v0 + l],
+        };
+        let entries = v0 * g..(v0 + l) * g;
+        let mut outs: [Out<'_>; I] = core::array::from_fn(|_| Out::default());
+        for ((o, dst), scratch) in outs.iter_mut().zip(dsts.iter_mut()).zip(&mut scratch) {
+            let Scratch { normals, tangents } = scratch;
+            *o = Out {
+                positions: &mut dst.positions[off..off + l],
+                normals: if N { &mut normals[..l] } else { &mut [] },
+                tangents: if T { &mut tangents[..l] } else { &mut [] },
+            };
+        }
+        match influences.packed() {
+            Packed::Wide(d) => skin_block::<_, N, T, I>(s, &block, &d[entries], ins, &mut outs),
+            Packed::Compact(d) => skin_block::<_, N, T, I>(s, &block, &d[entries], ins, &mut outs),
+        }
+        for (dst, scratch) in dsts.iter_mut().zip(&scratch) {
+            let no = if N {
+                &mut dst.normals[off..off + l]
+            } else {
+                &mut []
+            };
+            let to = if T {
+                &mut dst.tangents[off..off + l]
+            } else {
+                &mut []
+            };
+            finish::<N, T>(s, &scratch.normals, &scratch.tangents, no, to);
+        }
+        off += l;
+    }
+}
+
+/// What the loop over one block needs besides its streams and stored influences.
+struct Block<'a> {
+    table: &'a Table,
+    groups: usize,
+    plan: &'a BlockPlan,
+    /// For each stored entry of the block, its vertex within the block.
+    order: &'a [u8],
+}
+
+/// One instance's outputs for a block: its positions, and its normals and tangents to its
+/// block `Scratch` (absent streams empty).
+#[derive(Default)]
+struct Out<'a> {
+    positions: &'a mut [[f32; 3]],
+    normals: &'a mut [[f32; 4]],
+    tangents: &'a mut [[f32; 4]],
+}
+
+impl Out<'_> {
+    /// The outputs of the block's vertices `r`, as local reborrows: held in registers, with
+    /// lengths the compiler knows.
+    #[inline(always)]
+    fn range<const N: bool, const T: bool>(&mut self, r: core::ops::Range<usize>) -> Out<'_> {
+        Out {
+            positions: &mut self.positions[r.clone()],
+            normals: if N {
+                &mut self.normals[r.clone()]
+            } else {
+                &mut []
+            },
+            tangents: if T { &mut self.tangents[r] } else { &mut [] },
+        }
+    }
+}
+
+/// Skins one block for every instance: each run of its plan (vertices with 1, 2, 3, 4
+/// influences, then those with more) in a loop made for that count.
+#[inline(always)]
+fn skin_block<E: Blend, const N: bool, const T: bool, const I: usize>(
+    s: V3,
+    b: &Block<'_>,
+    inf: &[E],
+    ins: In<'_>,
+    outs: &mut [Out<'_>; I],
+) {
+    let g = b.groups;
+    let mut first = 0;
+    for (class, &count) in b.plan.runs.iter().enumerate() {
+        let count = usize::from(count);
+        if count == 0 {
+            continue;
+        }
+        let run = RunOf {
+            table: b.table,
+            groups: g,
+            inf: &inf[first * g..(first + count) * g],
+            order: &b.order[first..first + count],
+            first,
+        };
+        macro_rules! go {
+            ($k:literal) => {
+                match (b.plan.sorted, g == 1) {
+                    (false, true) => run.go::<$k, false, true, N, T, I>(s, ins, outs),
+                    (false, false) => run.go::<$k, false, false, N, T, I>(s, ins, outs),
+                    (true, true) => run.go::<$k, true, true, N, T, I>(s, ins, outs),
+                    (true, false) => run.go::<$k, true, false, N, T, I>(s, ins, outs),
+                }
+            };
+        }
+        match class {
+            0 => go!(1),
+            1 => go!(2),
+            2 => go!(3),
+            3 => go!(4),
+            _ => go!(0),
+        }
+        first += count;
+    }
+}
+
+/// One run of a block's plan: `inf` holds its entries' groups, `order` their vertices.
+struct RunOf<'a, E> {
+    table: &'a Table,
+    groups: usize,
+    inf: &'a [E],
+    order: &'a [u8],
+    /// The run's first stored entry within the block.
+    first: usize,
+}
+
+/// A vertex's influences, read once for all instances: its joints' indices and (`K` of 2 to
+/// 4) its weights, broadcast.
+struct Head {
+    joints: [usize; 4],
+    weights: [__m256; 4],
+}
+
+impl<E: Blend> RunOf<'_, E> {
+    /// As the one-instance loop's `go` (`K` influences, 0: all groups; `SORTED`: entries out
+    /// of vertex order; `G1`: one group per vertex), for `I` instances.
+    #[inline(always)]
+    fn go<
+        const K: usize,
+        const SORTED: bool,
+        const G1: bool,
+        const N: bool,
+        const T: bool,
+        const I: usize,
+    >(
+        &self,
+        s: V3,
+        ins: In<'_>,
+        outs: &mut [Out<'_>; I],
+    ) {
+        let (p, n, t) = ins;
+        let count = self.order.len();
+        let inf = if G1 { &self.inf[..count] } else { self.inf };
+        let mut decoded = E::Decoded::default();
+        if K > 1 {
+            E::decode(s, self.inf.iter().step_by(self.groups), &mut decoded);
+        }
+        if SORTED {
+            let l = p.len();
+            let mut outs = outs.each_mut().map(|o| o.range::<N, T>(0..l));
+            for (i, &local) in self.order.iter().enumerate() {
+                let v = usize::from(local);
+                let head = self.head::<K, G1>(s, inf, &decoded, i);
+                let ins = Inputs::read::<N, T>(s, (p, n, t), v);
+                for (k, out) in outs.iter_mut().enumerate() {
+                    let m = self.matrix::<K, G1>(s, k, inf, &head, i);
+                    vertex::<true, N, T>(s, m, v, &ins, out);
+                }
+            }
+        } else {
+            let r = self.first..self.first + count;
+            let p = &p[r.clone()];
+            let n = if N { &n[r.clone()] } else { n };
+            let t = if T { &t[r.clone()] } else { t };
+            let mut outs = outs.each_mut().map(|o| o.range::<N, T>(r.clone()));
+            for i in 0..count {
+                let head = self.head::<K, G1>(s, inf, &decoded, i);
+                let ins = Inputs::read::<N, T>(s, (p, n, t), i);
+                for (k, out) in outs.iter_mut().enumerate() {
+                    let m = self.matrix::<K, G1>(s, k, inf, &head, i);
+                    vertex::<false, N, T>(s, m, i, &ins, out);
+                }
+            }
+        }
+    }
+
+    /// The joints and broadcast weights of the run's entry `i`.
+    #[inline(always)]
+    fn head<const K: usize, const G1: bool>(
+        &self,
+        s: V3,
+        inf: &[E],
+        decoded: &E::Decoded,
+        i: usize,
+    ) -> Head {
+        let head = if G1 { &inf[i] } else { &inf[i * self.groups] };
+        let mut joints = [0; 4];
+        let mut weights = [s.avx._mm256_setzero_ps(); 4];
+        if (1..=4).contains(&K) {
+            for (k, j) in joints.iter_mut().enumerate().take(K) {
+                *j = head.joint(k);
+            }
+        }
+        if (2..=4).contains(&K) {
+            for (k, w) in weights.iter_mut().enumerate().take(K) {
+                *w = s.avx._mm256_set1_ps(head.weight(decoded, i, k));
+            }
+        }
+        Head { joints, weights }
+    }
+
+    /// The blended matrix of the run's entry `i` for instance `instance`.
+    #[inline(always)]
+    fn matrix<const K: usize, const G1: bool>(
+        &self,
+        s: V3,
+        instance: usize,
+        inf: &[E],
+        head: &Head,
+        i: usize,
+    ) -> [__m256; 2] {
+        let mats = Window {
+            table: self.table,
+            first: instance * INSTANCE_STRIDE,
+        };
+        match K {
+            0 => {
+                let g = self.groups;
+                let mut m = [s.avx._mm256_setzero_ps(); 2];
+                for a in &inf[i * g..(i + 1) * g] {
+                    let b = blend::<_, 4>(
+                        s,
+                        mats,
+                        [a.joint(0), a.joint(1), a.joint(2), a.joint(3)],
+                        &a.weights(s),
+                    );
+                    m = [
+                        s.avx._mm256_add_ps(m[0], b[0]),
+                        s.avx._mm256_add_ps(m[1], b[1]),
+                    ];
+                }
+                m
+            }
+            1 => mats.matrix(head.joints[0]),
+            _ => weighted_sum::<K>(s, |k| (mats.matrix(head.joints[k]), head.weights[k])),
+        }
+    }
+}
+
+/// One vertex's inputs, each coordinate broadcast to the four lanes (from memory, once for
+/// all instances).
+struct Inputs {
+    position: [__m128; 3],
+    normal: [__m128; 3],
+    tangent: [__m128; 3],
+    /// The tangent's w (handedness), copied.
+    handedness: f32,
+}
+
+impl Inputs {
+    #[inline(always)]
+    fn read<const N: bool, const T: bool>(s: V3, ins: In<'_>, v: usize) -> Self {
+        let (p, n, t) = ins;
+        let zero = [s.sse._mm_setzero_ps(); 3];
+        let broadcast = |x: &[f32]| [0, 1, 2].map(|c| s.sse._mm_set1_ps(x[c]));
+        Inputs {
+            position: broadcast(&p[v]),
+            normal: if N { broadcast(&n[v]) } else { zero },
+            tangent: if T { broadcast(&t[v]) } else { zero },
+            handedness: if T { t[v][3] } else { 0.0 },
+        }
+    }
+}
+
+/// Transforms one vertex's inputs by the blended matrix `m` and stores them as vertex `v` of
+/// `out` (normals and tangents not yet normalized): the one-instance loop's `point` and
+/// `vector`, on inputs already broadcast.
+#[inline(always)]
+fn vertex<const SORTED: bool, const N: bool, const T: bool>(
+    s: V3,
+    m: [__m256; 2],
+    v: usize,
+    ins: &Inputs,
+    out: &mut Out<'_>,
+) {
+    let c = columns(s, m);
+    let point = |p: &[__m128; 3]| {
+        let o = s.fma._mm_fmadd_ps(c[2], p[2], c[3]);
+        let o = s.fma._mm_fmadd_ps(c[1], p[1], o);
+        s.fma._mm_fmadd_ps(c[0], p[0], o)
+    };
+    let vector = |x: &[__m128; 3]| {
+        let o = s.sse._mm_mul_ps(c[2], x[2]);
+        let o = s.fma._mm_fmadd_ps(c[1], x[1], o);
+        s.fma._mm_fmadd_ps(c[0], x[0], o)
+    };
+    let o: [f32; 4] = bytemuck::cast(point(&ins.position));
+    if SORTED {
+        out.positions[v] = [o[0], o[1], o[2]];
+    } else {
+        store3(
+            bytemuck::cast_slice_mut(out.positions),
+            v,
+            bytemuck::cast(o),
+        );
+    }
+    if N {
+        out.normals[v] = bytemuck::cast(vector(&ins.normal));
+    }
+    if T {
+        out.tangents[v] = with_w(s, vector(&ins.tangent), ins.handedness);
+    }
+}
