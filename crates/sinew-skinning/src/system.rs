@@ -4,6 +4,7 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
+use arrayvec::ArrayVec;
 use glam::Mat4;
 use hecs::{Entity, World};
 use rayon::prelude::*;
@@ -254,7 +255,7 @@ impl SkinnedMesh {
 fn deform_instances(instances: &mut [(&mut SkinnedMesh, &[f32])]) -> Result<(), SkinningError> {
     let primitives = instances.first().map_or(0, |(out, _)| out.primitives.len());
     for index in 0..primitives {
-        let mut jobs: Vec<SkinningJob<'_>> = instances
+        let mut jobs: ArrayVec<SkinningJob<'_>, INSTANCES_AT_ONCE> = instances
             .iter_mut()
             .filter_map(|(out, weights)| out.job(index, weights))
             .collect();
@@ -619,8 +620,8 @@ fn deform_group(
     exact: bool,
 ) -> Vec<(Entity, SkinningError)> {
     let mut failed = Vec::new();
-    let mut ready: Vec<(&mut SkinnedMesh, &[f32])> = Vec::with_capacity(group.len());
-    let mut bounds_of = Vec::with_capacity(group.len());
+    let mut ready: ArrayVec<(&mut SkinnedMesh, &[f32]), INSTANCES_AT_ONCE> = ArrayVec::new();
+    let mut bounds_of: ArrayVec<_, INSTANCES_AT_ONCE> = ArrayVec::new();
     for (entity, skin, global, out, weights, bounds) in group.iter_mut() {
         let skinned = match skin.filter(|_| out.prepared.joint_count > 0) {
             Some(skin) => update_joint_matrices(joint_globals, skin, global, out),
