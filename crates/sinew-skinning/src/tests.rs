@@ -96,6 +96,16 @@ struct Out {
     t: Vec<[f32; 4]>,
 }
 
+/// The bits of a job's outputs.
+fn bits(o: &Out) -> Vec<u32> {
+    o.p.iter()
+        .flatten()
+        .chain(o.n.iter().flatten())
+        .chain(o.t.iter().flatten())
+        .map(|x| x.to_bits())
+        .collect()
+}
+
 fn run_job(prim: &Primitive, mats: &[Mat4], weights: &[f32], parallel: Option<usize>) -> Out {
     run_job_with(prim, mats, weights, parallel, InfluenceOptions::default())
 }
@@ -605,14 +615,6 @@ fn chunked_and_parallel_are_bit_identical() {
         let serial = run_job(&prim, &mats, &weights, None);
         for chunk in [1, 100, 1000] {
             let par = pool.install(|| run_job(&prim, &mats, &weights, Some(chunk)));
-            let bits = |o: &Out| -> Vec<u32> {
-                o.p.iter()
-                    .flatten()
-                    .chain(o.n.iter().flatten())
-                    .chain(o.t.iter().flatten())
-                    .map(|x| x.to_bits())
-                    .collect()
-            };
             assert_eq!(bits(&par), bits(&serial), "chunk {chunk}");
         }
     }
@@ -967,16 +969,6 @@ fn morph_blocks_skip_unmoved_blocks_with_the_same_bits() {
             ..
         })
     ));
-}
-
-/// The bits of a job's outputs.
-fn bits(o: &Out) -> Vec<u32> {
-    o.p.iter()
-        .flatten()
-        .chain(o.n.iter().flatten())
-        .chain(o.t.iter().flatten())
-        .map(|x| x.to_bits())
-        .collect()
 }
 
 /// `SkinningJob::run_all` over several instances of one mesh gives each the bits of its own
