@@ -210,23 +210,6 @@ struct Out<'a> {
     tangents: &'a mut [[f32; 4]],
 }
 
-impl Out<'_> {
-    /// The outputs of the block's vertices `r`, as local reborrows: held in registers, with
-    /// lengths the compiler knows.
-    #[inline(always)]
-    fn range<const N: bool, const T: bool>(&mut self, r: core::ops::Range<usize>) -> Out<'_> {
-        Out {
-            positions: &mut self.positions[r.clone()],
-            normals: if N {
-                &mut self.normals[r.clone()]
-            } else {
-                &mut []
-            },
-            tangents: if T { &mut self.tangents[r] } else { &mut [] },
-        }
-    }
-}
-
 /// Skins one block for every instance: each run of its plan (vertices with 1, 2, 3, 4
 /// influences, then those with more) in a loop made for that count.
 #[inline(always)]
@@ -313,9 +296,10 @@ impl<E: Blend> RunOf<'_, E> {
         if K > 1 {
             E::decode(s, self.inf.iter().step_by(self.groups), &mut decoded);
         }
+        // The outputs are the block's, indexed by the vertex's place in the block: four
+        // instances' slices do not fit the registers, and slicing them again for each run
+        // (an array of twelve slices) costs more than the bounds checks it would save.
         if SORTED {
-            let l = p.len();
-            let mut outs = outs.each_mut().map(|o| o.range::<N, T>(0..l));
             for (i, &local) in self.order.iter().enumerate() {
                 let v = usize::from(local);
                 let head = self.head::<K, G1>(s, inf, &decoded, i);
@@ -326,17 +310,16 @@ impl<E: Blend> RunOf<'_, E> {
                 }
             }
         } else {
-            let r = self.first..self.first + count;
-            let p = &p[r.clone()];
-            let n = if N { &n[r.clone()] } else { n };
-            let t = if T { &t[r.clone()] } else { t };
-            let mut outs = outs.each_mut().map(|o| o.range::<N, T>(r.clone()));
+            // In vertex order: a 16-byte store's fourth lane lands on the next vertex, which
+            // this run or a later one writes afterwards (the block's last vertex is stored
+            // exactly).
             for i in 0..count {
+                let v = self.first + i;
                 let head = self.head::<K, G1>(s, inf, &decoded, i);
-                let ins = Inputs::read::<N, T>(s, (p, n, t), i);
+                let ins = Inputs::read::<N, T>(s, (p, n, t), v);
                 for (k, out) in outs.iter_mut().enumerate() {
                     let m = self.matrix::<K, G1>(s, k, inf, &head, i);
-                    vertex::<false, N, T>(s, m, i, &ins, out);
+                    vertex::<false, N, T>(s, m, v, &ins, out);
                 }
             }
         }
