@@ -28,9 +28,9 @@ pub(crate) struct Src<'a> {
 }
 
 impl Src<'_> {
-    /// Whether `other` deforms the same vertices the same way, its joint matrices aside:
-    /// the same input slices (by address), the same influences and morph blocks, and the
-    /// same morph targets with the same weights.
+    /// Whether `other` skins the same vertices: the same input slices (by address) and the
+    /// same influences. Joint matrices and morph input may differ (each instance's own are
+    /// applied where its weighted targets move a block).
     pub fn same_mesh(&self, other: &Src<'_>) -> bool {
         fn same<T>(a: &[T], b: &[T]) -> bool {
             core::ptr::eq(a, b)
@@ -40,19 +40,7 @@ impl Src<'_> {
             (None, None) => true,
             _ => false,
         };
-        let morph = match (self.morph, other.morph) {
-            (Some((ta, wa)), Some((tb, wb))) => same(ta, tb) && wa == wb,
-            (None, None) => true,
-            _ => false,
-        };
-        let blocks = match (self.morph_blocks, other.morph_blocks) {
-            (Some(a), Some(b)) => core::ptr::eq(a, b),
-            (None, None) => true,
-            _ => false,
-        };
         influences
-            && morph
-            && blocks
             && same(self.positions, other.positions)
             && same(self.normals, other.normals)
             && same(self.tangents, other.tangents)

@@ -195,12 +195,14 @@ impl<'a> SkinningJob<'a> {
 
     /// Runs every job of `jobs` on the calling thread: the same vertices, to the bit, as
     /// [`run`](Self::run) on each. Where [`INSTANCES_AT_ONCE`] jobs in a row deform the same
-    /// mesh — the same input slices, influences and morph input, only their joint matrices
+    /// mesh — the same input slices and influences; only their joint matrices, morph input
     /// and outputs differ, as for a crowd of one character — they are skinned together: each
     /// vertex's inputs and influences are read and decoded once for all of them, which
     /// leaves each instance little more than its blend, transform and stores (see
-    /// BENCHMARKS.md, "Instances skinned together"). That needs the AVX2+FMA loop and skins
-    /// of at most 64 joints; other jobs run one by one.
+    /// BENCHMARKS.md, "Instances skinned together"). Blocks that some instance's weighted
+    /// morph target moves are skinned instance by instance. That needs the AVX2+FMA loop,
+    /// skins of at most 64 joints and no tangent output (four instances' twelve output
+    /// streams ran slower than one instance at a time); other jobs run one by one.
     ///
     /// Every job is validated first: on an error, it is returned and nothing is deformed.
     ///
@@ -266,10 +268,9 @@ pub const INSTANCES_AT_ONCE: usize = 4;
 /// `I` validated jobs of one mesh (`Src::same_mesh`): together where the loop can, else one by
 /// one.
 fn run_together<const I: usize>(group: &mut [SkinningJob<'_>; I]) {
-    let src = group[0].source();
-    let mats = group.each_ref().map(|job| job.source().mats);
+    let srcs = group.each_ref().map(|job| job.source());
     let mut dsts = group.each_mut().map(|job| job.destination());
-    if kernel::run_instances(&src, mats, 0, dsts.each_mut()) {
+    if kernel::run_instances(srcs.each_ref(), 0, dsts.each_mut()) {
         return;
     }
     for job in group {

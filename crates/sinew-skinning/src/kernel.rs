@@ -49,20 +49,19 @@ pub(crate) fn run_range(src: &Src<'_>, start: usize, dst: &mut Dst<'_>) {
     portable(src, start, dst);
 }
 
-/// Skins `I` instances of one mesh (`src` with each instance's joint matrices `mats[i]`)
-/// into `dsts` together, where the AVX2+FMA loop can (`crate::avx2::try_run_instances`);
-/// `false` (nothing done) otherwise.
+/// Skins `I` instances of one mesh (`srcs`, `Src::same_mesh`) into `dsts` together, where
+/// the AVX2+FMA loop can (`crate::avx2::try_run_instances`); `false` (nothing done)
+/// otherwise.
 pub(crate) fn run_instances<const I: usize>(
-    src: &Src<'_>,
-    mats: [&[Mat4]; I],
+    srcs: [&Src<'_>; I],
     start: usize,
     dsts: [&mut Dst<'_>; I],
 ) -> bool {
     #[cfg(target_arch = "x86_64")]
     if !force_portable() {
-        return crate::avx2::try_run_instances(src, mats, start, dsts);
+        return crate::avx2::try_run_instances(srcs, start, dsts);
     }
-    let _ = (src, mats, start, dsts);
+    let _ = (srcs, start, dsts);
     false
 }
 

@@ -299,8 +299,8 @@ pub struct SkinningReport {
 ///   or around the vertices with [`with_exact_bounds`](Self::with_exact_bounds)).
 ///
 /// Nodes are deformed in parallel with rayon, large primitives in chunks; nodes sharing a
-/// small mesh (a crowd) four at a time, each vertex read once for the four
-/// ([`SkinningJob::run_all`]). The result does not depend on the thread count or on how nodes
+/// mesh four at a time, each vertex read once for the four ([`SkinningJob::run_all`]), where
+/// the mesh fits one chunk, or has no tangents and at least four nodes a thread. The result does not depend on the thread count or on how nodes
 /// were grouped. A node whose input is invalid (bad joint indices, a despawned
 /// joint) is skipped and listed in the returned [`SkinningReport`].
 ///
@@ -411,16 +411,15 @@ impl SkinningSystem {
         let failed: Vec<(Entity, SkinningError)> = work
             .par_chunk_by_mut(|a, b| mesh_of(a) == mesh_of(b))
             .flat_map(|same| {
-                // Small meshes a few instances at a time; large ones one by one, each in
-                // parallel chunks.
-                let small = same[0]
-                    .3
-                    .prepared
-                    .mesh
-                    .primitives
-                    .iter()
-                    .all(|p| p.positions.len() <= chunk);
-                same.par_chunks_mut(if small { INSTANCES_AT_ONCE } else { 1 })
+                // A few instances at a time where that leaves every thread work: meshes of
+                // one chunk, or crowds of at least four instances a thread of a mesh without
+                // tangents (whose instances would be skinned one by one anyway, and are
+                // better split into chunks). Otherwise one by one, each in parallel chunks.
+                let primitives = &same[0].3.prepared.mesh.primitives;
+                let small = primitives.iter().all(|p| p.positions.len() <= chunk);
+                let crowd = same.len() >= INSTANCES_AT_ONCE * rayon::current_num_threads()
+                    && primitives.iter().all(|p| p.tangents.is_none());
+                same.par_chunks_mut(if small || crowd { INSTANCES_AT_ONCE } else { 1 })
             })
             .flat_map_iter(|group| deform_group(group, &joint_globals, chunk, exact))
             .collect();

@@ -973,10 +973,11 @@ fn morph_blocks_skip_unmoved_blocks_with_the_same_bits() {
 
 /// `SkinningJob::run_all` over several instances of one mesh gives each the bits of its own
 /// `run`: groups of four and the instances left over, every stream combination, each
-/// influence layout, one and two influence sets, a morph weight shared by all (the morphed
-/// block shared too) and zero, ranges with and without the joint table, skins that fit the
-/// instances' table side by side (24 joints) and skins that do not (80), and a job of another
-/// mesh in the middle of a crowd. Outputs start at 9, so an unwritten vertex fails.
+/// influence layout, one and two influence sets, morph weights that move no block, one block
+/// (for every instance, or some) and every block, ranges with and without the joint table,
+/// skins that fit the instances' table side by side (24 joints) and skins that do not (80),
+/// and a job of another mesh in the middle of a crowd. Outputs start at 9, so an unwritten
+/// vertex fails.
 #[test]
 fn instances_together_match_one_by_one_to_the_bit() {
     let mut rng = Rng(59);
@@ -991,11 +992,31 @@ fn instances_together_match_one_by_one_to_the_bit() {
             sort_by_count: false,
         },
     ];
+    // Morph weights per instance: none, target 0 (which moves only vertices 64..128) the
+    // same for all, target 0 for some instances only, and target 1 (which moves every
+    // block) for all, each with its own weight.
+    type WeightsOf = fn(usize) -> [f32; 2];
+    let morphs: [(&str, WeightsOf); 4] = [
+        ("none", |_| [0.0, 0.0]),
+        ("one block, shared", |_| [0.7, 0.0]),
+        ("one block, some", |i| [[0.0, 0.5, 0.3][i % 3], 0.0]),
+        ("every block, each its own", |i| {
+            [0.1, 0.05 * i as f32 + 0.1]
+        }),
+    ];
     for (vertices, joints, sets) in [(300, 24, 1), (1000, 24, 2), (77, 24, 1), (700, 80, 1)] {
-        let prim = random_primitive(&mut rng, vertices, joints, sets, 1);
-        let other = random_primitive(&mut rng, vertices, joints, sets, 1);
-        for morph in [0.0, 0.7] {
-            let weights = [morph];
+        let mut prim = random_primitive(&mut rng, vertices, joints, sets, 2);
+        for v in (0..vertices).filter(|v| !(64..128).contains(v)) {
+            let t = &mut prim.targets[0];
+            t.positions.as_mut().unwrap()[v] = [0.0; 3];
+            t.normals.as_mut().unwrap()[v] = [0.0; 3];
+            t.tangents.as_mut().unwrap()[v] = [0.0; 3];
+        }
+        let blocks = MorphBlocks::new(&prim.targets, vertices);
+        let other = random_primitive(&mut rng, vertices, joints, sets, 2);
+        let other_blocks = MorphBlocks::new(&other.targets, vertices);
+        for (morph, weight_of) in morphs {
+            let weights: Vec<[f32; 2]> = (0..9).map(weight_of).collect();
             for options in layouts {
                 let inf =
                     Influences::with_options(&prim.joints, &prim.weights, joints, options).unwrap();
@@ -1018,14 +1039,15 @@ fn instances_together_match_one_by_one_to_the_bit() {
                         };
                         let pick = |i: usize| {
                             if odd && i == 2 {
-                                (&other, &other_inf)
+                                (&other, &other_inf, &other_blocks)
                             } else {
-                                (&prim, &inf)
+                                (&prim, &inf, &blocks)
                             }
                         };
                         let make_job = |i: usize, o| {
-                            let (m, f) = pick(i);
-                            crowd_job(m, f, &poses[i], &weights, o, normals, tangents)
+                            let (m, f, b) = pick(i);
+                            crowd_job(m, f, &poses[i], &weights[i], o, normals, tangents)
+                                .morph_blocks(b)
                         };
                         let mut alone: Vec<Out> = (0..count).map(|_| new_out()).collect();
                         for (i, o) in alone.iter_mut().enumerate() {
@@ -1043,7 +1065,7 @@ fn instances_together_match_one_by_one_to_the_bit() {
                             assert!(
                                 bits(a) == bits(b),
                                 "instance {i} of {count}: {vertices} vertices, {joints} \
-                                 joints, {sets} sets, morph {morph}, {options:?}, normals \
+                                 joints, {sets} sets, morph: {morph}, {options:?}, normals \
                                  {normals}, tangents {tangents}"
                             );
                         }
@@ -1077,39 +1099,52 @@ fn crowd_job<'a>(
 
 /// The instances' loop is taken where it should be (else the test above would compare the
 /// one-by-one loop with itself): skins of up to 64 joints, ranges of at least 4 vertices a
-/// joint, with AVX2.
+/// joint, no tangents, with AVX2.
 #[test]
 fn instances_loop_taken_for_small_skins() {
     if kernel::selected_target() == "portable" {
         return;
     }
     let mut rng = Rng(61);
-    for (joints, vertices, taken) in [
-        (24, 96, true),
-        (64, 256, true),
-        (24, 95, false),
-        (65, 300, false),
+    for (joints, vertices, tangents, taken) in [
+        (24, 96, false, true),
+        (64, 256, false, true),
+        (24, 95, false, false),
+        (65, 300, false, false),
+        (24, 96, true, false),
     ] {
         let prim = random_primitive(&mut rng, vertices, joints, 1, 0);
         let inf = Influences::new(&prim.joints, &prim.weights, joints).unwrap();
         let mats: Vec<Mat4> = (0..joints).map(|_| rng.mat()).collect();
-        let src = crate::job::source(Some((&mats, &inf)), None, None, &prim.positions, None, None);
+        let rest_tangents = prim.tangents.as_deref().filter(|_| tangents);
+        let src = crate::job::source(
+            Some((&mats, &inf)),
+            None,
+            None,
+            &prim.positions,
+            None,
+            rest_tangents,
+        );
         let mut outs: Vec<Vec<[f32; 3]>> = (0..2).map(|_| vec![[0.0; 3]; vertices]).collect();
-        let [a, b] = &mut outs[..] else {
+        let mut tangent_outs = vec![vec![[0.0; 4]; if tangents { vertices } else { 0 }]; 2];
+        let ([a, b], [ta, tb]) = (&mut outs[..], &mut tangent_outs[..]) else {
             unreachable!()
         };
         let mut da = crate::block::Dst {
             positions: a,
             normals: &mut [],
-            tangents: &mut [],
+            tangents: ta,
         };
         let mut db = crate::block::Dst {
             positions: b,
             normals: &mut [],
-            tangents: &mut [],
+            tangents: tb,
         };
-        let ran = kernel::run_instances(&src, [&mats[..], &mats[..]], 0, [&mut da, &mut db]);
-        assert_eq!(ran, taken, "{joints} joints, {vertices} vertices");
+        let ran = kernel::run_instances([&src, &src], 0, [&mut da, &mut db]);
+        assert_eq!(
+            ran, taken,
+            "{joints} joints, {vertices} vertices, tangents {tangents}"
+        );
     }
 }
 

@@ -29,14 +29,16 @@ pub(crate) const MAX_INSTANCES: usize = 4;
 /// no reload, for each instance's matrices).
 pub(super) const INSTANCE_STRIDE: usize = 64;
 
-/// Skins `I` instances of one mesh at once: the vertices of `src` (whose own `mats` are not
-/// read) with instance `i`'s joint matrices `mats[i]` into `dsts[i]` (all of `dsts[0]`'s
-/// length, from vertex `start`). `false` (nothing done) where the CPU lacks AVX2+FMA, the
-/// mesh is not skinned, or the skin has more than [`INSTANCE_STRIDE`] joints or fewer than 4
-/// vertices a joint in the range (then the matrices cost more to copy than they save).
+/// Skins `I` instances of one mesh at once: instance `i` is `srcs[i]` (the same streams,
+/// influences, morph targets and morph blocks for all, `Src::same_mesh`; each its own joint
+/// matrices and morph weights) into `dsts[i]` (all of `dsts[0]`'s length, from vertex
+/// `start`). Blocks that no instance's weighted target moves are skinned together; the others
+/// instance by instance, each morphed with its own weights, by the one-instance loop. `false`
+/// (nothing done) where the CPU lacks AVX2+FMA, the mesh is not skinned, or the skin has more
+/// than [`INSTANCE_STRIDE`] joints or fewer than 4 vertices a joint in the range (then the
+/// matrices cost more to copy than they save).
 pub(crate) fn try_run_instances<const I: usize>(
-    src: &Src<'_>,
-    mats: [&[Mat4]; I],
+    srcs: [&Src<'_>; I],
     start: usize,
     dsts: [&mut Dst<'_>; I],
 ) -> bool {
@@ -44,26 +46,42 @@ pub(crate) fn try_run_instances<const I: usize>(
     let Some(simd) = V3::try_new() else {
         return false;
     };
-    let Some(n) = src.influences.map(|i| i.joint_count()) else {
+    let Some(n) = srcs[0].influences.map(|i| i.joint_count()) else {
         return false;
     };
-    if n > INSTANCE_STRIDE || dsts[0].len() < 4 * n || mats.iter().any(|m| m.len() < n) {
+    if n > INSTANCE_STRIDE || dsts[0].len() < 4 * n || srcs.iter().any(|s| s.mats.len() < n) {
+        return false;
+    }
+    // With tangents, four instances write twelve output streams at once: once the outputs
+    // leave the caches that ran 3–5 % slower than one instance at a time (BENCHMARKS.md,
+    // "Instances skinned together"), so tangent jobs are skinned one by one.
+    if !dsts[0].tangents.is_empty() {
         return false;
     }
     JOINT_TABLE.with_borrow_mut(|table| {
-        for (i, m) in mats.iter().enumerate() {
+        for (i, src) in srcs.iter().enumerate() {
             let first = i * INSTANCE_STRIDE;
-            table.0[first..first + n].copy_from_slice(&m[..n]);
+            table.0[first..first + n].copy_from_slice(&src.mats[..n]);
         }
         simd.vectorize(Run {
             simd,
-            src,
+            srcs,
             start,
             dsts,
             table,
         })
     });
     true
+}
+
+impl Table {
+    /// Instance `k`'s matrices as the one-instance loop reads a table: 256 entries from its
+    /// first.
+    #[inline(always)]
+    fn window(&self, k: usize) -> &[Mat4; 256] {
+        let first = k * INSTANCE_STRIDE;
+        self.0[first..first + 256].try_into().unwrap()
+    }
 }
 
 /// Instance `i`'s matrices: the joint table from entry `i · INSTANCE_STRIDE`, indexed by the
@@ -86,7 +104,7 @@ impl JointTable for Window<'_> {
 
 struct Run<'a, 'b, 'c, 'd, 'e, const I: usize> {
     simd: V3,
-    src: &'a Src<'b>,
+    srcs: [&'a Src<'b>; I],
     start: usize,
     dsts: [&'c mut Dst<'d>; I],
     table: &'e Table,
@@ -97,15 +115,13 @@ impl<const I: usize> pulp::NullaryFnOnce for Run<'_, '_, '_, '_, '_, I> {
 
     #[inline(always)]
     fn call(self) {
+        // Tangents are not skinned here (`try_run_instances`).
         let n = !self.dsts[0].normals.is_empty();
-        let t = !self.dsts[0].tangents.is_empty();
-        let (s, src, start, mut dsts, table) =
-            (self.simd, self.src, self.start, self.dsts, self.table);
-        match (n, t) {
-            (false, false) => blocks::<false, false, I>(s, src, start, &mut dsts, table),
-            (true, false) => blocks::<true, false, I>(s, src, start, &mut dsts, table),
-            (false, true) => blocks::<false, true, I>(s, src, start, &mut dsts, table),
-            (true, true) => blocks::<true, true, I>(s, src, start, &mut dsts, table),
+        let (s, srcs, start, mut dsts, table) =
+            (self.simd, self.srcs, self.start, self.dsts, self.table);
+        match n {
+            false => blocks::<false, false, I>(s, srcs, start, &mut dsts, table),
+            true => blocks::<true, false, I>(s, srcs, start, &mut dsts, table),
         }
     }
 }
@@ -114,17 +130,19 @@ impl<const I: usize> pulp::NullaryFnOnce for Run<'_, '_, '_, '_, '_, I> {
 /// streams empty).
 type In<'a> = (&'a [[f32; 3]], &'a [[f32; 3]], &'a [[f32; 4]]);
 
-/// The range's blocks, one by one, for the `I` instances (morphed once for all: they share
-/// the morph input). Not inlined in debug builds, for the stack (as the one-instance loop).
+/// The range's blocks, one by one, for the `I` instances: together where no instance's
+/// weighted morph target moves the block, else instance by instance. Not inlined in debug
+/// builds, for the stack (as the one-instance loop).
 #[cfg_attr(debug_assertions, inline(never))]
 #[cfg_attr(not(debug_assertions), inline(always))]
 fn blocks<const N: bool, const T: bool, const I: usize>(
     s: V3,
-    src: &Src<'_>,
+    srcs: [&Src<'_>; I],
     start: usize,
     dsts: &mut [&mut Dst<'_>; I],
     table: &Table,
 ) {
+    let src = srcs[0];
     let Some(influences) = src.influences else {
         return;
     };
@@ -133,28 +151,15 @@ fn blocks<const N: bool, const T: bool, const I: usize>(
     let mut nb = [[0f32; 3]; BLOCK];
     let mut tb = [[0f32; 4]; BLOCK];
     let mut scratch: [Scratch; I] = core::array::from_fn(|_| Scratch::default());
-    let active = src
-        .morph
-        .map_or(0, |(targets, weights)| active_mask(targets, weights));
+    let active = srcs.map(|src| {
+        src.morph
+            .map_or(0, |(targets, weights)| active_mask(targets, weights))
+    });
     let g = influences.groups();
     let mut off = 0;
     while off < len {
         let l = BLOCK.min(len - off);
         let v0 = start + off;
-        let moved = moved_targets(src, active, v0);
-        let ins: In<'_> = match src.morph.filter(|_| moved != 0) {
-            Some((targets, weights)) => {
-                morph_block::<true, N, T>(
-                    src, targets, weights, v0, l, &mut pb, &mut nb, &mut tb, moved,
-                );
-                (&pb[..l], &nb[..l], &tb[..l])
-            }
-            None => (
-                &src.positions[v0..v0 + l],
-                if N { &src.normals[v0..v0 + l] } else { &[] },
-                if T { &src.tangents[v0..v0 + l] } else { &[] },
-            ),
-        };
         let block = Block {
             table,
             groups: g,
@@ -162,6 +167,63 @@ fn blocks<const N: bool, const T: bool, const I: usize>(
             order: &influences.order()[v0..v0 + l],
         };
         let entries = v0 * g..(v0 + l) * g;
+        let moved: [u64; I] = core::array::from_fn(|k| moved_targets(srcs[k], active[k], v0));
+        if moved.iter().any(|&m| m != 0) {
+            for (k, dst) in dsts.iter_mut().enumerate() {
+                let src = srcs[k];
+                let ins: In<'_> = match src.morph.filter(|_| moved[k] != 0) {
+                    Some((targets, weights)) => {
+                        morph_block::<true, N, T>(
+                            src, targets, weights, v0, l, &mut pb, &mut nb, &mut tb, moved[k],
+                        );
+                        (&pb[..l], &nb[..l], &tb[..l])
+                    }
+                    None => rest::<N, T>(src, v0, l),
+                };
+                let one = super::Block {
+                    mats: block.table.window(k),
+                    groups: g,
+                    plan: block.plan,
+                    order: block.order,
+                };
+                let (p, n, t) = ins;
+                let io = (
+                    p,
+                    n,
+                    t,
+                    &mut dst.positions[off..off + l],
+                    if N {
+                        &mut dst.normals[off..off + l]
+                    } else {
+                        &mut []
+                    },
+                    if T {
+                        &mut dst.tangents[off..off + l]
+                    } else {
+                        &mut []
+                    },
+                );
+                match influences.packed() {
+                    Packed::Wide(d) => super::skin_block::<_, _, N, T>(
+                        s,
+                        &one,
+                        &d[entries.clone()],
+                        io,
+                        &mut scratch[k],
+                    ),
+                    Packed::Compact(d) => super::skin_block::<_, _, N, T>(
+                        s,
+                        &one,
+                        &d[entries.clone()],
+                        io,
+                        &mut scratch[k],
+                    ),
+                }
+            }
+            off += l;
+            continue;
+        }
+        let ins = rest::<N, T>(src, v0, l);
         let mut outs: [Out<'_>; I] = core::array::from_fn(|_| Out::default());
         for ((o, dst), scratch) in outs.iter_mut().zip(dsts.iter_mut()).zip(&mut scratch) {
             let Scratch { normals, tangents } = scratch;
@@ -190,6 +252,16 @@ fn blocks<const N: bool, const T: bool, const I: usize>(
         }
         off += l;
     }
+}
+
+/// The rest streams of the block `v0 .. v0 + l` (absent streams empty).
+#[inline(always)]
+fn rest<'a, const N: bool, const T: bool>(src: &Src<'a>, v0: usize, l: usize) -> In<'a> {
+    (
+        &src.positions[v0..v0 + l],
+        if N { &src.normals[v0..v0 + l] } else { &[] },
+        if T { &src.tangents[v0..v0 + l] } else { &[] },
+    )
 }
 
 /// What the loop over one block needs besides its streams and stored influences.
