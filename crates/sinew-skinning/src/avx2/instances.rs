@@ -29,13 +29,13 @@ pub(crate) const MAX_INSTANCES: usize = 4;
 /// no reload, for each instance's matrices).
 pub(super) const INSTANCE_STRIDE: usize = 64;
 
-/// Skins `I` instances of one mesh at once: instance `i` is `srcs[i]` (the same streams,
-/// influences, morph targets and morph blocks for all, `Src::same_mesh`; each its own joint
-/// matrices and morph weights) into `dsts[i]` (all of `dsts[0]`'s length, from vertex
-/// `start`). Blocks that no instance's weighted target moves are skinned together; the others
-/// instance by instance, each morphed with its own weights, by the one-instance loop. `false`
-/// (nothing done) where the CPU lacks AVX2+FMA, the mesh is not skinned, or the skin has more
-/// than [`INSTANCE_STRIDE`] joints or fewer than 4 vertices a joint in the range (then the
+/// Skins `I` instances of one mesh at once: instance `i` is `srcs[i]` (the same streams and
+/// influences for all, `Src::same_mesh`; each its own joint matrices and morph input) into
+/// `dsts[i]` (all of `dsts[0]`'s length, from vertex `start`). Blocks that no instance's
+/// weighted target moves are skinned together; the others instance by instance, each morphed
+/// with its own weights, by the one-instance loop. `false` (nothing done) where the CPU lacks
+/// AVX2+FMA, the mesh is not skinned, the outputs include tangents, or the skin has more than
+/// [`INSTANCE_STRIDE`] joints or fewer than 4 vertices a joint in the range (then the
 /// matrices cost more to copy than they save).
 pub(crate) fn try_run_instances<const I: usize>(
     srcs: [&Src<'_>; I],
