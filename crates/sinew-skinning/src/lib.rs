@@ -22,8 +22,8 @@
 //!   bit-identical results. [`SkinningJob::run_all`] skins a crowd of one mesh four
 //!   instances at a time, each vertex read once for the four, with the same bits. [`reference`](mod@reference) is the plain scalar version everything is checked
 //!   (and benchmarked) against.
-//! * [`SkinningSystem`]: the `hecs` system that runs all of it for every mesh node (small
-//!   meshes shared by several nodes four at a time) and writes
+//! * [`SkinningSystem`]: the `hecs` system that runs all of it for every mesh node (nodes
+//!   sharing a mesh four at a time, where that pays) and writes
 //!   [`SkinnedMesh`] and [`SkinnedBounds`] components, or ([`SkinningSystem::run_into`], with
 //!   [`StridedSkinningJob`]) the engine's own vertex memory in its format.
 //! * `gpu::GpuSkinningSystem` (features `wgpu`, `vulkan`): the same on the GPU, batched per
