@@ -349,6 +349,26 @@ fn blend<M: JointTable, const K: usize>(
     weighted_sum::<K>(s, |k| (mats.matrix(joints[k]), s.avx._mm256_set1_ps(w[k])))
 }
 
+/// The blend of a vertex with more than four influences: every group of four blended and
+/// the groups summed.
+#[inline(always)]
+fn blend_groups<E: Blend, M: JointTable>(s: V3, mats: M, groups: &[E]) -> [__m256; 2] {
+    let mut m = [s.avx._mm256_setzero_ps(); 2];
+    for a in groups {
+        let b = blend::<M, 4>(
+            s,
+            mats,
+            [a.joint(0), a.joint(1), a.joint(2), a.joint(3)],
+            &a.weights(s),
+        );
+        m = [
+            s.avx._mm256_add_ps(m[0], b[0]),
+            s.avx._mm256_add_ps(m[1], b[1]),
+        ];
+    }
+    m
+}
+
 /// Σ_{k<K} w_k · M_k (`1 <= K <= 4`) for `term(k) = (M_k, w_k broadcast)`, in two
 /// independent chains (even and odd k) added at the end.
 ///
@@ -404,17 +424,36 @@ fn columns(s: V3, m: [__m256; 2]) -> [__m128; 4] {
 /// `c0·x + c1·y + c2·z + c3` (lane w unused: no divide by w, as in the spec's formula).
 #[inline(always)]
 fn point(s: V3, c: &[__m128; 4], p: [f32; 3]) -> __m128 {
-    let o = s.fma._mm_fmadd_ps(c[2], s.sse._mm_set1_ps(p[2]), c[3]);
-    let o = s.fma._mm_fmadd_ps(c[1], s.sse._mm_set1_ps(p[1]), o);
-    s.fma._mm_fmadd_ps(c[0], s.sse._mm_set1_ps(p[0]), o)
+    point_of(s, c, &splat(s, p))
+}
+
+/// [`point`] of a position whose coordinates are already broadcast (`p[i]` all lanes of
+/// coordinate `i`).
+#[inline(always)]
+fn point_of(s: V3, c: &[__m128; 4], p: &[__m128; 3]) -> __m128 {
+    let o = s.fma._mm_fmadd_ps(c[2], p[2], c[3]);
+    let o = s.fma._mm_fmadd_ps(c[1], p[1], o);
+    s.fma._mm_fmadd_ps(c[0], p[0], o)
 }
 
 /// Upper 3×3 times `v`.
 #[inline(always)]
 fn vector(s: V3, c: &[__m128; 4], v: [f32; 3]) -> __m128 {
-    let o = s.sse._mm_mul_ps(c[2], s.sse._mm_set1_ps(v[2]));
-    let o = s.fma._mm_fmadd_ps(c[1], s.sse._mm_set1_ps(v[1]), o);
-    s.fma._mm_fmadd_ps(c[0], s.sse._mm_set1_ps(v[0]), o)
+    vector_of(s, c, &splat(s, v))
+}
+
+/// [`vector`] of a vector whose coordinates are already broadcast.
+#[inline(always)]
+fn vector_of(s: V3, c: &[__m128; 4], v: &[__m128; 3]) -> __m128 {
+    let o = s.sse._mm_mul_ps(c[2], v[2]);
+    let o = s.fma._mm_fmadd_ps(c[1], v[1], o);
+    s.fma._mm_fmadd_ps(c[0], v[0], o)
+}
+
+/// Each coordinate of `x` broadcast to four lanes.
+#[inline(always)]
+fn splat(s: V3, x: [f32; 3]) -> [__m128; 3] {
+    x.map(|c| s.sse._mm_set1_ps(c))
 }
 
 /// xyz / |xyz| (zero stays zero); lane w garbage.
@@ -701,25 +740,11 @@ impl<E: Blend, M: JointTable> RunOf<'_, E, M> {
         decoded: &E::Decoded,
         i: usize,
     ) -> [__m256; 2] {
-        let zero = [s.avx._mm256_setzero_ps(); 2];
         let head = if G1 { &inf[i] } else { &inf[i * self.groups] };
         match K {
             0 => {
                 let g = self.groups;
-                let mut m = zero;
-                for a in &inf[i * g..(i + 1) * g] {
-                    let b = blend::<M, 4>(
-                        s,
-                        self.mats,
-                        [a.joint(0), a.joint(1), a.joint(2), a.joint(3)],
-                        &a.weights(s),
-                    );
-                    m = [
-                        s.avx._mm256_add_ps(m[0], b[0]),
-                        s.avx._mm256_add_ps(m[1], b[1]),
-                    ];
-                }
-                m
+                blend_groups(s, self.mats, &inf[i * g..(i + 1) * g])
             }
             1 => self.mats.matrix(head.joint(0)),
             _ => blend_head::<E, M, K>(s, self.mats, head, decoded, i),

@@ -14,8 +14,8 @@ use glam::Mat4;
 use pulp::x86::V3;
 
 use super::{
-    blend, columns, finish, store3, weighted_sum, with_w, Blend, JointTable, Scratch, Table,
-    JOINT_TABLE,
+    blend_groups, columns, finish, point_of, store3, vector_of, weighted_sum, Blend, JointTable,
+    Scratch, Table, JOINT_TABLE,
 };
 use crate::block::{morph_block, moved_targets, Dst, Src, BLOCK};
 use crate::influences::{BlockPlan, Packed};
@@ -120,22 +120,22 @@ impl<const I: usize> pulp::NullaryFnOnce for Run<'_, '_, '_, '_, '_, I> {
         let (s, srcs, start, mut dsts, table) =
             (self.simd, self.srcs, self.start, self.dsts, self.table);
         match n {
-            false => blocks::<false, false, I>(s, srcs, start, &mut dsts, table),
-            true => blocks::<true, false, I>(s, srcs, start, &mut dsts, table),
+            false => blocks::<false, I>(s, srcs, start, &mut dsts, table),
+            true => blocks::<true, I>(s, srcs, start, &mut dsts, table),
         }
     }
 }
 
-/// One block's inputs: positions, normals, tangents (morphed, or the rest streams; absent
-/// streams empty).
-type In<'a> = (&'a [[f32; 3]], &'a [[f32; 3]], &'a [[f32; 4]]);
+/// One block's inputs: positions and normals (morphed, or the rest streams; normals empty
+/// when absent).
+type In<'a> = (&'a [[f32; 3]], &'a [[f32; 3]]);
 
 /// The range's blocks, one by one, for the `I` instances: together where no instance's
 /// weighted morph target moves the block, else instance by instance. Not inlined in debug
 /// builds, for the stack (as the one-instance loop).
 #[cfg_attr(debug_assertions, inline(never))]
 #[cfg_attr(not(debug_assertions), inline(always))]
-fn blocks<const N: bool, const T: bool, const I: usize>(
+fn blocks<const N: bool, const I: usize>(
     s: V3,
     srcs: [&Src<'_>; I],
     start: usize,
@@ -171,14 +171,14 @@ fn blocks<const N: bool, const T: bool, const I: usize>(
         if moved.iter().any(|&m| m != 0) {
             for (k, dst) in dsts.iter_mut().enumerate() {
                 let src = srcs[k];
-                let ins: In<'_> = match src.morph.filter(|_| moved[k] != 0) {
+                let (p, n) = match src.morph.filter(|_| moved[k] != 0) {
                     Some((targets, weights)) => {
-                        morph_block::<true, N, T>(
+                        morph_block::<true, N, false>(
                             src, targets, weights, v0, l, &mut pb, &mut nb, &mut tb, moved[k],
                         );
-                        (&pb[..l], &nb[..l], &tb[..l])
+                        (&pb[..l], &nb[..l])
                     }
-                    None => rest::<N, T>(src, v0, l),
+                    None => rest::<N>(src, v0, l),
                 };
                 let one = super::Block {
                     mats: block.table.window(k),
@@ -186,32 +186,27 @@ fn blocks<const N: bool, const T: bool, const I: usize>(
                     plan: block.plan,
                     order: block.order,
                 };
-                let (p, n, t) = ins;
                 let io = (
                     p,
                     n,
-                    t,
+                    &[][..],
                     &mut dst.positions[off..off + l],
                     if N {
                         &mut dst.normals[off..off + l]
                     } else {
                         &mut []
                     },
-                    if T {
-                        &mut dst.tangents[off..off + l]
-                    } else {
-                        &mut []
-                    },
+                    &mut [][..],
                 );
                 match influences.packed() {
-                    Packed::Wide(d) => super::skin_block::<_, _, N, T>(
+                    Packed::Wide(d) => super::skin_block::<_, _, N, false>(
                         s,
                         &one,
                         &d[entries.clone()],
                         io,
                         &mut scratch[k],
                     ),
-                    Packed::Compact(d) => super::skin_block::<_, _, N, T>(
+                    Packed::Compact(d) => super::skin_block::<_, _, N, false>(
                         s,
                         &one,
                         &d[entries.clone()],
@@ -223,44 +218,38 @@ fn blocks<const N: bool, const T: bool, const I: usize>(
             off += l;
             continue;
         }
-        let ins = rest::<N, T>(src, v0, l);
+        let ins = rest::<N>(src, v0, l);
         let mut outs: [Out<'_>; I] = core::array::from_fn(|_| Out::default());
         for ((o, dst), scratch) in outs.iter_mut().zip(dsts.iter_mut()).zip(&mut scratch) {
-            let Scratch { normals, tangents } = scratch;
             *o = Out {
                 positions: &mut dst.positions[off..off + l],
-                normals: if N { &mut normals[..l] } else { &mut [] },
-                tangents: if T { &mut tangents[..l] } else { &mut [] },
+                normals: if N {
+                    &mut scratch.normals[..l]
+                } else {
+                    &mut []
+                },
             };
         }
         match influences.packed() {
-            Packed::Wide(d) => skin_block::<_, N, T, I>(s, &block, &d[entries], ins, &mut outs),
-            Packed::Compact(d) => skin_block::<_, N, T, I>(s, &block, &d[entries], ins, &mut outs),
+            Packed::Wide(d) => skin_block::<_, N, I>(s, &block, &d[entries], ins, &mut outs),
+            Packed::Compact(d) => skin_block::<_, N, I>(s, &block, &d[entries], ins, &mut outs),
         }
-        for (dst, scratch) in dsts.iter_mut().zip(&scratch) {
-            let no = if N {
-                &mut dst.normals[off..off + l]
-            } else {
-                &mut []
-            };
-            let to = if T {
-                &mut dst.tangents[off..off + l]
-            } else {
-                &mut []
-            };
-            finish::<N, T>(s, &scratch.normals, &scratch.tangents, no, to);
+        if N {
+            for (dst, scratch) in dsts.iter_mut().zip(&scratch) {
+                let no = &mut dst.normals[off..off + l];
+                finish::<N, false>(s, &scratch.normals, &scratch.tangents, no, &mut []);
+            }
         }
         off += l;
     }
 }
 
-/// The rest streams of the block `v0 .. v0 + l` (absent streams empty).
+/// The rest streams of the block `v0 .. v0 + l` (normals empty when absent).
 #[inline(always)]
-fn rest<'a, const N: bool, const T: bool>(src: &Src<'a>, v0: usize, l: usize) -> In<'a> {
+fn rest<'a, const N: bool>(src: &Src<'a>, v0: usize, l: usize) -> In<'a> {
     (
         &src.positions[v0..v0 + l],
         if N { &src.normals[v0..v0 + l] } else { &[] },
-        if T { &src.tangents[v0..v0 + l] } else { &[] },
     )
 }
 
@@ -273,19 +262,18 @@ struct Block<'a> {
     order: &'a [u8],
 }
 
-/// One instance's outputs for a block: its positions, and its normals and tangents to its
-/// block `Scratch` (absent streams empty).
+/// One instance's outputs for a block: its positions, and its normals to its block
+/// `Scratch` (empty when absent).
 #[derive(Default)]
 struct Out<'a> {
     positions: &'a mut [[f32; 3]],
     normals: &'a mut [[f32; 4]],
-    tangents: &'a mut [[f32; 4]],
 }
 
 /// Skins one block for every instance: each run of its plan (vertices with 1, 2, 3, 4
 /// influences, then those with more) in a loop made for that count.
 #[inline(always)]
-fn skin_block<E: Blend, const N: bool, const T: bool, const I: usize>(
+fn skin_block<E: Blend, const N: bool, const I: usize>(
     s: V3,
     b: &Block<'_>,
     inf: &[E],
@@ -309,10 +297,10 @@ fn skin_block<E: Blend, const N: bool, const T: bool, const I: usize>(
         macro_rules! go {
             ($k:literal) => {
                 match (b.plan.sorted, g == 1) {
-                    (false, true) => run.go::<$k, false, true, N, T, I>(s, ins, outs),
-                    (false, false) => run.go::<$k, false, false, N, T, I>(s, ins, outs),
-                    (true, true) => run.go::<$k, true, true, N, T, I>(s, ins, outs),
-                    (true, false) => run.go::<$k, true, false, N, T, I>(s, ins, outs),
+                    (false, true) => run.go::<$k, false, true, N, I>(s, ins, outs),
+                    (false, false) => run.go::<$k, false, false, N, I>(s, ins, outs),
+                    (true, true) => run.go::<$k, true, true, N, I>(s, ins, outs),
+                    (true, false) => run.go::<$k, true, false, N, I>(s, ins, outs),
                 }
             };
         }
@@ -348,20 +336,12 @@ impl<E: Blend> RunOf<'_, E> {
     /// As the one-instance loop's `go` (`K` influences, 0: all groups; `SORTED`: entries out
     /// of vertex order; `G1`: one group per vertex), for `I` instances.
     #[inline(always)]
-    fn go<
-        const K: usize,
-        const SORTED: bool,
-        const G1: bool,
-        const N: bool,
-        const T: bool,
-        const I: usize,
-    >(
+    fn go<const K: usize, const SORTED: bool, const G1: bool, const N: bool, const I: usize>(
         &self,
         s: V3,
         ins: In<'_>,
         outs: &mut [Out<'_>; I],
     ) {
-        let (p, n, t) = ins;
         let count = self.order.len();
         let inf = if G1 { &self.inf[..count] } else { self.inf };
         let mut decoded = E::Decoded::default();
@@ -375,10 +355,10 @@ impl<E: Blend> RunOf<'_, E> {
             for (i, &local) in self.order.iter().enumerate() {
                 let v = usize::from(local);
                 let head = self.head::<K, G1>(s, inf, &decoded, i);
-                let ins = Inputs::read::<N, T>(s, (p, n, t), v);
+                let inputs = Inputs::read::<N>(s, ins, v);
                 for (k, out) in outs.iter_mut().enumerate() {
                     let m = self.matrix::<K, G1>(s, k, inf, &head, i);
-                    vertex::<true, N, T>(s, m, v, &ins, out);
+                    vertex::<true, N>(s, m, v, &inputs, out);
                 }
             }
         } else {
@@ -388,10 +368,10 @@ impl<E: Blend> RunOf<'_, E> {
             for i in 0..count {
                 let v = self.first + i;
                 let head = self.head::<K, G1>(s, inf, &decoded, i);
-                let ins = Inputs::read::<N, T>(s, (p, n, t), v);
+                let inputs = Inputs::read::<N>(s, ins, v);
                 for (k, out) in outs.iter_mut().enumerate() {
                     let m = self.matrix::<K, G1>(s, k, inf, &head, i);
-                    vertex::<false, N, T>(s, m, v, &ins, out);
+                    vertex::<false, N>(s, m, v, &inputs, out);
                 }
             }
         }
@@ -439,20 +419,7 @@ impl<E: Blend> RunOf<'_, E> {
         match K {
             0 => {
                 let g = self.groups;
-                let mut m = [s.avx._mm256_setzero_ps(); 2];
-                for a in &inf[i * g..(i + 1) * g] {
-                    let b = blend::<_, 4>(
-                        s,
-                        mats,
-                        [a.joint(0), a.joint(1), a.joint(2), a.joint(3)],
-                        &a.weights(s),
-                    );
-                    m = [
-                        s.avx._mm256_add_ps(m[0], b[0]),
-                        s.avx._mm256_add_ps(m[1], b[1]),
-                    ];
-                }
-                m
+                blend_groups(s, mats, &inf[i * g..(i + 1) * g])
             }
             1 => mats.matrix(head.joints[0]),
             _ => weighted_sum::<K>(s, |k| (mats.matrix(head.joints[k]), head.weights[k])),
@@ -465,31 +432,28 @@ impl<E: Blend> RunOf<'_, E> {
 struct Inputs {
     position: [__m128; 3],
     normal: [__m128; 3],
-    tangent: [__m128; 3],
-    /// The tangent's w (handedness), copied.
-    handedness: f32,
 }
 
 impl Inputs {
     #[inline(always)]
-    fn read<const N: bool, const T: bool>(s: V3, ins: In<'_>, v: usize) -> Self {
-        let (p, n, t) = ins;
-        let zero = [s.sse._mm_setzero_ps(); 3];
-        let broadcast = |x: &[f32]| [0, 1, 2].map(|c| s.sse._mm_set1_ps(x[c]));
+    fn read<const N: bool>(s: V3, ins: In<'_>, v: usize) -> Self {
+        let (p, n) = ins;
+        let broadcast = |x: &[f32; 3]| x.map(|c| s.sse._mm_set1_ps(c));
         Inputs {
             position: broadcast(&p[v]),
-            normal: if N { broadcast(&n[v]) } else { zero },
-            tangent: if T { broadcast(&t[v]) } else { zero },
-            handedness: if T { t[v][3] } else { 0.0 },
+            normal: if N {
+                broadcast(&n[v])
+            } else {
+                [s.sse._mm_setzero_ps(); 3]
+            },
         }
     }
 }
 
 /// Transforms one vertex's inputs by the blended matrix `m` and stores them as vertex `v` of
-/// `out` (normals and tangents not yet normalized): the one-instance loop's `point` and
-/// `vector`, on inputs already broadcast.
+/// `out` (normals not yet normalized), as the one-instance loop does.
 #[inline(always)]
-fn vertex<const SORTED: bool, const N: bool, const T: bool>(
+fn vertex<const SORTED: bool, const N: bool>(
     s: V3,
     m: [__m256; 2],
     v: usize,
@@ -497,30 +461,14 @@ fn vertex<const SORTED: bool, const N: bool, const T: bool>(
     out: &mut Out<'_>,
 ) {
     let c = columns(s, m);
-    let point = |p: &[__m128; 3]| {
-        let o = s.fma._mm_fmadd_ps(c[2], p[2], c[3]);
-        let o = s.fma._mm_fmadd_ps(c[1], p[1], o);
-        s.fma._mm_fmadd_ps(c[0], p[0], o)
-    };
-    let vector = |x: &[__m128; 3]| {
-        let o = s.sse._mm_mul_ps(c[2], x[2]);
-        let o = s.fma._mm_fmadd_ps(c[1], x[1], o);
-        s.fma._mm_fmadd_ps(c[0], x[0], o)
-    };
-    let o: [f32; 4] = bytemuck::cast(point(&ins.position));
+    let o = point_of(s, &c, &ins.position);
     if SORTED {
+        let o: [f32; 4] = bytemuck::cast(o);
         out.positions[v] = [o[0], o[1], o[2]];
     } else {
-        store3(
-            bytemuck::cast_slice_mut(out.positions),
-            v,
-            bytemuck::cast(o),
-        );
+        store3(bytemuck::cast_slice_mut(out.positions), v, o);
     }
     if N {
-        out.normals[v] = bytemuck::cast(vector(&ins.normal));
-    }
-    if T {
-        out.tangents[v] = with_w(s, vector(&ins.tangent), ins.handedness);
+        out.normals[v] = bytemuck::cast(vector_of(s, &c, &ins.normal));
     }
 }
