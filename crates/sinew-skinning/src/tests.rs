@@ -45,6 +45,13 @@ impl Rng {
     }
 }
 
+/// One JOINTS_n set: four random joint indices below `joints` a vertex.
+fn random_joints(rng: &mut Rng, vertices: usize, joints: usize) -> Vec<[u16; 4]> {
+    (0..vertices)
+        .map(|_| [0; 4].map(|_: u16| rng.below(joints) as u16))
+        .collect()
+}
+
 /// A random primitive: `sets` influence sets with random (unnormalized) weights, normals,
 /// tangents and `targets` morph targets.
 fn random_primitive(
@@ -69,11 +76,7 @@ fn random_primitive(
         ..Default::default()
     };
     for _ in 0..sets {
-        p.joints.push(
-            (0..vertices)
-                .map(|_| [0; 4].map(|_: u16| rng.below(joints) as u16))
-                .collect(),
-        );
+        p.joints.push(random_joints(rng, vertices, joints));
         p.weights.push(
             (0..vertices)
                 .map(|_| [0; 4].map(|_: u8| if rng.f() < 0.2 { 0.0 } else { rng.f() }))
@@ -532,11 +535,7 @@ fn primitive_with_counts(rng: &mut Rng, counts: &[usize], joints: usize) -> Prim
     let mut p = random_primitive(rng, vertices, joints, 0, 0);
     let sets = if counts.iter().all(|&c| c <= 4) { 1 } else { 2 };
     for set in 0..sets {
-        p.joints.push(
-            (0..vertices)
-                .map(|_| [0; 4].map(|_: u16| rng.below(joints) as u16))
-                .collect(),
-        );
+        p.joints.push(random_joints(rng, vertices, joints));
         p.weights.push(
             counts
                 .iter()
