@@ -2,9 +2,9 @@
 //!
 //! The compute shader is [`SKINNING_WGSL`](super::SKINNING_WGSL), parsed by naga once per
 //! process and translated to SPIR-V once per output layout shape, with the shader's
-//! `override` constants substituted (one pipeline each, cached by the skinner; [`spirv`] is the
-//! default one); there is no second shader and no external compiler. Memory
-//! comes from gpu-allocator (sub-allocated blocks, not one `vkAllocateMemory` per buffer).
+//! `override` constants substituted (one pipeline each, cached by the skinner; [`spirv`] is
+//! the default one); there is no second shader and no external compiler. Memory comes from
+//! gpu-allocator (sub-allocated blocks, not one `vkAllocateMemory` per buffer).
 //!
 //! # Embedding
 //! [`VulkanSkinner::new`] takes the engine's `ash::Instance`, `ash::Device`, physical device,
@@ -15,8 +15,8 @@
 //!
 //! Two ways to run a frame:
 //! * [`VulkanSkinner::record`] records into the engine's command buffer (a pipeline bind
-//!   where the layout shape changes, one dispatch per batch). Before drawing the output, the engine needs a barrier from the
-//!   compute shader's writes to the vertex input's reads:
+//!   where the layout shape changes, one dispatch per batch). Before drawing the output, the
+//!   engine needs a barrier from the compute shader's writes to the vertex input's reads:
 //!   `srcStage = COMPUTE_SHADER, srcAccess = SHADER_WRITE → dstStage = VERTEX_INPUT,
 //!   dstAccess = VERTEX_ATTRIBUTE_READ` — [`VulkanSkinner::record_vertex_barrier`] records
 //!   exactly that. The per-frame inputs ([`VulkanSkinner::write_pose`], or

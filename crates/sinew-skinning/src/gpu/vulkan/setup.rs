@@ -243,10 +243,10 @@ impl VulkanSkinner {
     /// The compute pipeline specialized for `key` (its override values), created from its
     /// own SPIR-V on first use and cached, destroyed with the skinner.
     pub(super) fn pipeline(&mut self, key: ShaderLayout) -> Result<vk::Pipeline> {
-        let shared = self.shared.clone();
         if let Some(&(_, pipeline)) = self.pipelines.iter().find(|(k, _)| *k == key) {
             return Ok(pipeline);
         }
+        let shared = self.shared.clone();
         let code = specialized_spirv(key)?;
         let d = &shared.device;
         let info = vk::ShaderModuleCreateInfo::default().code(&code);

@@ -45,8 +45,9 @@ impl VulkanSkinner {
 
     /// Records the skinning of every batch into `cmd`: binds each batch's pipeline (one per
     /// output layout shape, bound when it changes) and descriptor set (the engine's compute
-    /// bindings must be re-bound afterwards), one dispatch per batch. Follow it with [`record_vertex_barrier`](Self::record_vertex_barrier) (or an
-    /// equivalent barrier) before drawing the outputs.
+    /// bindings must be re-bound afterwards), one dispatch per batch. Follow it with
+    /// [`record_vertex_barrier`](Self::record_vertex_barrier) (or an equivalent barrier)
+    /// before drawing the outputs.
     ///
     /// # Safety
     /// `cmd` must be a primary or secondary command buffer of this skinner's device in the
