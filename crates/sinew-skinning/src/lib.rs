@@ -68,6 +68,7 @@ mod job;
 mod joints;
 mod kernel;
 mod morph;
+mod prefetch;
 pub mod reference;
 mod strided;
 mod system;

@@ -11,6 +11,7 @@ use rayon::prelude::*;
 use sinew_scene::{GlobalTransform, Mesh, MeshBinding, MorphWeights, SkinBinding};
 
 use crate::joints::{check_lengths, joint_matrix};
+use crate::prefetch::prefetch;
 use crate::{
     compute_joint_matrices, Influences, JointBounds, MorphBlocks, SkinnedBounds, SkinningError,
     SkinningJob, DEFAULT_CHUNK_VERTICES, INSTANCES_AT_ONCE,
@@ -300,8 +301,10 @@ pub struct SkinningReport {
 ///
 /// Nodes are deformed in parallel with rayon, large primitives in chunks; nodes sharing a
 /// mesh four at a time, each vertex read once for the four ([`SkinningJob::run_all`]), where
-/// the mesh fits one chunk, or has no tangents and at least four nodes a thread. The result does not depend on the thread count or on how nodes
-/// were grouped. A node whose input is invalid (bad joint indices, a despawned
+/// the mesh fits one chunk, or has no tangents and at least four nodes a thread. Each task
+/// takes a few such groups in turn and prefetches the next group's joint lists and joint
+/// matrices (allocations of their own, cold in a crowd frame) while it deforms one. The
+/// result does not depend on the thread count or on how nodes were grouped. A node whose input is invalid (bad joint indices, a despawned
 /// joint) is skipped and listed in the returned [`SkinningReport`].
 ///
 /// ```
@@ -419,9 +422,15 @@ impl SkinningSystem {
                 let small = primitives.iter().all(|p| p.positions.len() <= chunk);
                 let crowd = same.len() >= INSTANCES_AT_ONCE * rayon::current_num_threads()
                     && primitives.iter().all(|p| p.tangents.is_none());
-                same.par_chunks_mut(if small || crowd { INSTANCES_AT_ONCE } else { 1 })
+                let group = if small || crowd { INSTANCES_AT_ONCE } else { 1 };
+                // Several groups a task, so that each group's buffers can be asked for while
+                // the group before is deformed; as many as leave every thread a few tasks.
+                let tasks = rayon::current_num_threads() * TASKS_PER_THREAD;
+                let groups = (same.len().div_ceil(group) / tasks).clamp(1, GROUPS_PER_TASK);
+                same.par_chunks_mut(group * groups)
+                    .map(move |task| (task, group))
             })
-            .flat_map_iter(|group| deform_group(group, &joint_globals, chunk, exact))
+            .flat_map_iter(|(task, group)| deform_task(task, group, &joint_globals, chunk, exact))
             .collect();
         report.deformed = deformed - failed.len();
         report.errors.extend(failed);
@@ -608,6 +617,45 @@ type Work<'a> = (
     &'a [f32],
     Option<&'a mut SkinnedBounds>,
 );
+
+/// Fewest tasks a thread in [`SkinningSystem::run`], for rayon to balance.
+const TASKS_PER_THREAD: usize = 8;
+
+/// Most groups in one of [`SkinningSystem::run`]'s tasks.
+const GROUPS_PER_TASK: usize = 8;
+
+/// [`deform_group`] on each group of `group` nodes of `task` in turn, with the buffers of the
+/// next group prefetched before each (see [`crate::prefetch`]).
+fn deform_task(
+    task: &mut [Work<'_>],
+    group: usize,
+    joint_globals: &hecs::ViewBorrow<&GlobalTransform>,
+    chunk: usize,
+    exact: bool,
+) -> Vec<(Entity, SkinningError)> {
+    let mut failed = Vec::new();
+    let mut rest = task;
+    prefetch_group(&rest[..group.min(rest.len())]);
+    while !rest.is_empty() {
+        let n = group.min(rest.len());
+        let (this, next) = std::mem::take(&mut rest).split_at_mut(n);
+        prefetch_group(&next[..group.min(next.len())]);
+        failed.extend(deform_group(this, joint_globals, chunk, exact));
+        rest = next;
+    }
+    failed
+}
+
+/// Asks for the buffers [`deform_group`] reads and writes first for each node of `group`: its
+/// skin's joint entities and its joint matrices.
+fn prefetch_group(group: &[Work<'_>]) {
+    for (_, skin, _, out, _, _) in group {
+        if let Some(skin) = skin {
+            prefetch(&skin.joints);
+        }
+        prefetch(&out.joint_matrices);
+    }
+}
 
 /// Updates the joint matrices of `group` (nodes of one prepared mesh), deforms them (one
 /// alone in chunks of `chunk` vertices, several together), and writes their bounds; returns

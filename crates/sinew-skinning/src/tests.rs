@@ -1177,9 +1177,26 @@ fn run_all_with_a_bad_job_writes_nothing() {
 
 /// A crowd of one mesh through the system, skinned a few at a time: each node gets the bits
 /// of its own job with its own joint matrices, and a node whose joint is gone (in the middle of
-/// a group) is reported alone while the others of its group are deformed.
+/// a group) is reported alone while the others of its group are deformed. Crowds of 11 nodes
+/// (one group a task) and of 150 on one and two threads (tasks of several groups, each
+/// group's buffers prefetched while the one before is deformed, and a group of two at the
+/// end), with lost joints in the first group of a task and in later ones.
 #[test]
 fn system_crowd_matches_each_node_alone() {
+    check_crowd(11, &[5], 2);
+    check_crowd(150, &[5, 77, 149], 1);
+    check_crowd(150, &[5, 77, 149], 2);
+}
+
+fn check_crowd(count: usize, lost_at: &[usize], threads: usize) {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    pool.install(|| crowd_frames(count, lost_at));
+}
+
+fn crowd_frames(count: usize, lost_at: &[usize]) {
     let mut rng = Rng(71);
     let joints = 6;
     let prim = random_primitive(&mut rng, 300, joints, 1, 0);
@@ -1196,13 +1213,13 @@ fn system_crowd_matches_each_node_alone() {
     });
     let mut world = hecs::World::new();
     let mut nodes = Vec::new();
-    let mut lost = None;
-    for i in 0..11 {
+    let mut lost = Vec::new();
+    for i in 0..count {
         let joint_entities: Vec<_> = (0..joints)
             .map(|_| world.spawn((GlobalTransform::from_mat4(rng.mat()),)))
             .collect();
-        if i == 5 {
-            lost = Some(joint_entities[3]);
+        if lost_at.contains(&i) {
+            lost.push(joint_entities[3]);
         }
         nodes.push(world.spawn((
             MeshBinding {
@@ -1221,21 +1238,33 @@ fn system_crowd_matches_each_node_alone() {
     }
     let mut system = SkinningSystem::new();
     assert!(system.run(&mut world).errors.is_empty());
-    world.despawn(lost.unwrap()).unwrap();
+    for &joint in &lost {
+        world.despawn(joint).unwrap();
+    }
     // Move every joint, so that every node's vertices change this frame.
     for global in world.query_mut::<&mut GlobalTransform>() {
         *global = GlobalTransform::from_mat4(global.0.to_mat4() * Mat4::from_rotation_y(0.3));
     }
     let report = system.run(&mut world);
-    assert!(
-        matches!(report.errors[..], [(e, SkinningError::MissingJointTransform(3))] if e == nodes[5]),
-        "{:?}",
-        report.errors
-    );
-    assert_eq!(report.deformed, 10);
+    let mut failed: Vec<hecs::Entity> = report
+        .errors
+        .iter()
+        .map(|(e, why)| {
+            assert!(
+                matches!(why, SkinningError::MissingJointTransform(3)),
+                "{why:?}"
+            );
+            *e
+        })
+        .collect();
+    failed.sort();
+    let mut expected_failed: Vec<hecs::Entity> = lost_at.iter().map(|&i| nodes[i]).collect();
+    expected_failed.sort();
+    assert_eq!(failed, expected_failed);
+    assert_eq!(report.deformed, count - lost_at.len());
     let inf = Influences::new(&prim.joints, &prim.weights, joints).unwrap();
     for (i, &node) in nodes.iter().enumerate() {
-        if i == 5 {
+        if lost_at.contains(&i) {
             continue;
         }
         let skinned = world.get::<&SkinnedMesh>(node).unwrap();
