@@ -1188,6 +1188,7 @@ fn system_crowd_matches_each_node_alone() {
     check_crowd(150, &[5, 77, 149], 2);
 }
 
+/// [`crowd_frames`] on a pool of `threads` threads.
 fn check_crowd(count: usize, lost_at: &[usize], threads: usize) {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -1196,6 +1197,8 @@ fn check_crowd(count: usize, lost_at: &[usize], threads: usize) {
     pool.install(|| crowd_frames(count, lost_at));
 }
 
+/// Two frames of `count` nodes of one mesh, each with its own joints; before the second, one
+/// joint of each node in `lost_at` is despawned and every joint moves.
 fn crowd_frames(count: usize, lost_at: &[usize]) {
     let mut rng = Rng(71);
     let joints = 6;
