@@ -164,57 +164,92 @@ fn blocks<M: JointTable, const N: bool, const T: bool>(
     let mut off = 0;
     while off < len {
         let l = BLOCK.min(len - off);
-        let v0 = start + off;
-        let moved = moved_targets(src, active, v0);
-        #[allow(clippy::type_complexity)]
-        let (p, n, t): (&[[f32; 3]], &[[f32; 3]], &[[f32; 4]]) =
-            match src.morph.filter(|_| moved != 0) {
-                Some((targets, weights)) => {
-                    morph_block::<true, N, T>(
-                        src, targets, weights, v0, l, &mut pb, &mut nb, &mut tb, moved,
-                    );
-                    (&pb[..l], &nb[..l], &tb[..l])
-                }
-                None => (
-                    &src.positions[v0..v0 + l],
-                    if N { &src.normals[v0..v0 + l] } else { &[] },
-                    if T { &src.tangents[v0..v0 + l] } else { &[] },
-                ),
+        let moved = moved_targets(src, active, start + off);
+        let morphed = (&mut pb, &mut nb, &mut tb);
+        one_block::<M, N, T>(
+            s,
+            src,
+            start,
+            off,
+            l,
+            moved,
+            dst,
+            mats,
+            morphed,
+            &mut scratch,
+        );
+        off += l;
+    }
+}
+
+/// The block scratch that a morphed block's inputs are written to (positions, normals,
+/// tangents).
+type Morphed<'a> = (
+    &'a mut [[f32; 3]; BLOCK],
+    &'a mut [[f32; 3]; BLOCK],
+    &'a mut [[f32; 4]; BLOCK],
+);
+
+/// Vertices `off .. off + l` of the range that starts at vertex `start` (one block), of one
+/// instance: its inputs morphed into `morphed` by the `moved` targets (or the rest streams
+/// when none), skinned with `mats` into `dst`. The body of the one-instance loop, and of the
+/// instances loop for the blocks it skins instance by instance.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn one_block<M: JointTable, const N: bool, const T: bool>(
+    s: V3,
+    src: &Src<'_>,
+    start: usize,
+    off: usize,
+    l: usize,
+    moved: u64,
+    dst: &mut Dst<'_>,
+    mats: M,
+    (pb, nb, tb): Morphed<'_>,
+    scratch: &mut Scratch,
+) {
+    let v0 = start + off;
+    #[allow(clippy::type_complexity)]
+    let (p, n, t): (&[[f32; 3]], &[[f32; 3]], &[[f32; 4]]) = match src.morph.filter(|_| moved != 0)
+    {
+        Some((targets, weights)) => {
+            morph_block::<true, N, T>(src, targets, weights, v0, l, pb, nb, tb, moved);
+            (&pb[..l], &nb[..l], &tb[..l])
+        }
+        None => (
+            &src.positions[v0..v0 + l],
+            if N { &src.normals[v0..v0 + l] } else { &[] },
+            if T { &src.tangents[v0..v0 + l] } else { &[] },
+        ),
+    };
+    let po = &mut dst.positions[off..off + l];
+    let no: &mut [[f32; 3]] = if N {
+        &mut dst.normals[off..off + l]
+    } else {
+        &mut []
+    };
+    let to: &mut [[f32; 4]] = if T {
+        &mut dst.tangents[off..off + l]
+    } else {
+        &mut []
+    };
+    let io = (p, n, t, po, no, to);
+    match src.influences {
+        None => unskinned::<N, T>(s, io),
+        Some(influences) => {
+            let g = influences.groups();
+            let block = Block {
+                mats,
+                groups: g,
+                plan: influences.plan(v0 / BLOCK),
+                order: &influences.order()[v0..v0 + l],
             };
-        let po = &mut dst.positions[off..off + l];
-        let no: &mut [[f32; 3]] = if N {
-            &mut dst.normals[off..off + l]
-        } else {
-            &mut []
-        };
-        let to: &mut [[f32; 4]] = if T {
-            &mut dst.tangents[off..off + l]
-        } else {
-            &mut []
-        };
-        let io = (p, n, t, po, no, to);
-        match src.influences {
-            None => unskinned::<N, T>(s, io),
-            Some(influences) => {
-                let g = influences.groups();
-                let block = Block {
-                    mats,
-                    groups: g,
-                    plan: influences.plan(v0 / BLOCK),
-                    order: &influences.order()[v0..v0 + l],
-                };
-                let entries = v0 * g..(v0 + l) * g;
-                match influences.packed() {
-                    Packed::Wide(d) => {
-                        skin_block::<_, _, N, T>(s, &block, &d[entries], io, &mut scratch)
-                    }
-                    Packed::Compact(d) => {
-                        skin_block::<_, _, N, T>(s, &block, &d[entries], io, &mut scratch)
-                    }
-                }
+            let entries = v0 * g..(v0 + l) * g;
+            match influences.packed() {
+                Packed::Wide(d) => skin_block::<_, _, N, T>(s, &block, &d[entries], io, scratch),
+                Packed::Compact(d) => skin_block::<_, _, N, T>(s, &block, &d[entries], io, scratch),
             }
         }
-        off += l;
     }
 }
 

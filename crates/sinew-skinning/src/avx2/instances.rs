@@ -14,10 +14,10 @@ use glam::Mat4;
 use pulp::x86::V3;
 
 use super::{
-    blend_groups, columns, finish, point_of, store3, vector_of, weighted_sum, Blend, JointTable,
-    Scratch, Table, JOINT_TABLE,
+    blend_groups, columns, finish, one_block, point_of, splat, store3, vector_of, weighted_sum,
+    Blend, JointTable, Scratch, Table, JOINT_TABLE,
 };
-use crate::block::{morph_block, moved_targets, Dst, Src, BLOCK};
+use crate::block::{moved_targets, Dst, Src, BLOCK};
 use crate::influences::{BlockPlan, Packed};
 use crate::morph::active_mask;
 
@@ -170,50 +170,12 @@ fn blocks<const N: bool, const I: usize>(
         let moved: [u64; I] = core::array::from_fn(|k| moved_targets(srcs[k], active[k], v0));
         if moved.iter().any(|&m| m != 0) {
             for (k, dst) in dsts.iter_mut().enumerate() {
-                let src = srcs[k];
-                let (p, n) = match src.morph.filter(|_| moved[k] != 0) {
-                    Some((targets, weights)) => {
-                        morph_block::<true, N, false>(
-                            src, targets, weights, v0, l, &mut pb, &mut nb, &mut tb, moved[k],
-                        );
-                        (&pb[..l], &nb[..l])
-                    }
-                    None => rest::<N>(src, v0, l),
-                };
-                let one = super::Block {
-                    mats: block.table.window(k),
-                    groups: g,
-                    plan: block.plan,
-                    order: block.order,
-                };
-                let io = (
-                    p,
-                    n,
-                    &[][..],
-                    &mut dst.positions[off..off + l],
-                    if N {
-                        &mut dst.normals[off..off + l]
-                    } else {
-                        &mut []
-                    },
-                    &mut [][..],
+                let morphed = (&mut pb, &mut nb, &mut tb);
+                let mats = table.window(k);
+                let scratch = &mut scratch[k];
+                one_block::<_, N, false>(
+                    s, srcs[k], start, off, l, moved[k], dst, mats, morphed, scratch,
                 );
-                match influences.packed() {
-                    Packed::Wide(d) => super::skin_block::<_, _, N, false>(
-                        s,
-                        &one,
-                        &d[entries.clone()],
-                        io,
-                        &mut scratch[k],
-                    ),
-                    Packed::Compact(d) => super::skin_block::<_, _, N, false>(
-                        s,
-                        &one,
-                        &d[entries.clone()],
-                        io,
-                        &mut scratch[k],
-                    ),
-                }
             }
             off += l;
             continue;
@@ -438,11 +400,10 @@ impl Inputs {
     #[inline(always)]
     fn read<const N: bool>(s: V3, ins: In<'_>, v: usize) -> Self {
         let (p, n) = ins;
-        let broadcast = |x: &[f32; 3]| x.map(|c| s.sse._mm_set1_ps(c));
         Inputs {
-            position: broadcast(&p[v]),
+            position: splat(s, p[v]),
             normal: if N {
-                broadcast(&n[v])
+                splat(s, n[v])
             } else {
                 [s.sse._mm_setzero_ps(); 3]
             },
