@@ -634,14 +634,15 @@ fn deform_task(
     exact: bool,
 ) -> Vec<(Entity, SkinningError)> {
     let mut failed = Vec::new();
-    let mut rest = task;
-    prefetch_group(&rest[..group.min(rest.len())]);
-    while !rest.is_empty() {
-        let n = group.min(rest.len());
-        let (this, next) = std::mem::take(&mut rest).split_at_mut(n);
-        prefetch_group(&next[..group.min(next.len())]);
+    let mut groups = task.chunks_mut(group).peekable();
+    if let Some(first) = groups.peek() {
+        prefetch_group(first);
+    }
+    while let Some(this) = groups.next() {
+        if let Some(next) = groups.peek() {
+            prefetch_group(next);
+        }
         failed.extend(deform_group(this, joint_globals, chunk, exact));
-        rest = next;
     }
     failed
 }
