@@ -1075,6 +1075,8 @@ fn instances_together_match_one_by_one_to_the_bit() {
     }
 }
 
+/// A job of `m` with its own pose, morph weights and outputs (normals and tangents when
+/// asked), as an instance of a crowd.
 fn crowd_job<'a>(
     m: &'a Primitive,
     inf: &'a Influences,
